@@ -18,7 +18,10 @@ Not a test. Three parts, in this order (each can be skipped):
    keep only the arrival time and the bytes, reliable with deep queues so that
    the observer itself loses nothing). Set point 4.3 N for ``--approach-s``,
    then 4.0 N; after ``--settle-s`` the measurement window of ``--duration``
-   seconds starts.
+   seconds starts. The set point is sent again every second, as an experiment
+   holds one: after a sensor-timeout fault (a gap of more than 150 ms in the
+   load cell on a busy machine) the controller resumes at the next one; the
+   faults are counted.
 
 Method of the loop's figures:
 
@@ -138,10 +141,10 @@ def batch_staircase(repeats: int = 3,
         walls, cpus, simulated_s, breakdown = [], [], 0.0, math.nan
         for _ in range(repeats):
             law = build_law(law_values)
-            w0, c0 = time.perf_counter(), time.process_time()
+            w0, c0 = time.perf_counter(), time.thread_time()
             run = simulate(law, PAPER_STAIRCASE, elements=elements)
             walls.append(time.perf_counter() - w0)
-            cpus.append(time.process_time() - c0)
+            cpus.append(time.thread_time() - c0)  # this thread only: idle BLAS threads may spin
             simulated_s = len(run.time_s) * elements.sample_period_s
             breakdown = run.breakdown_time_s
         wall = statistics.median(walls)
@@ -296,7 +299,11 @@ def run_loop(duration_s: float, *, approach_n: float, hold_n: float, approach_s:
             load_at_start = os.getloadavg()[0]
             t_start_ns = time.time_ns()
             cpu.start()
-            observer.spin_for(duration_s, every=cpu.sample)
+
+            def every_second() -> None:
+                cpu.sample()
+                bench.setpoint(hold_n)  # as an experiment holds it: resumes the controller after a fault
+            observer.spin_for(duration_s, every=every_second)
             cpu_result = cpu.stop()
             t_end_ns = time.time_ns()
             observer.spin_for(0.3)  # what was in flight at the end of the window
@@ -399,7 +406,9 @@ def _load_cell_counters(diag: tuple[list[int], list[Any]], window: list[int], wr
     ``samples`` (accepted and published) and ``received`` (bridge samples from
     the plant) against the wrenches the observer got with stamps in the same
     interval (exact: a sample is counted before it is stamped, on the node's
-    one thread) and the bridge samples the observer got in it (+-1).
+    one thread) and the bridge samples that arrived here in it: that
+    difference is a loss *or* the samples the load cell had not yet taken
+    when it sent its last report (its backlog), so it bounds the loss.
     """
     _arrivals, msgs = diag
     points = []
@@ -418,7 +427,7 @@ def _load_cell_counters(diag: tuple[list[int], list[Any]], window: list[int], wr
     return {'reports': len(points), 'interval_s': (s1 - s0) * 1e-9,
             'bridge_received_by_load_cell': r1 - r0, 'bridge_seen_by_observer': bridge_seen,
             'published': n1 - n0, 'dropped_by_logic': d1 - d0, 'wrenches_seen_by_observer': seen,
-            'lost_plant_to_load_cell': bridge_seen - (r1 - r0),
+            'bridge_seen_minus_received': bridge_seen - (r1 - r0),
             'lost_in_load_cell': (r1 - r0) - (n1 - n0),
             'lost_load_cell_to_observer': (n1 - n0) - seen}
 
@@ -490,6 +499,8 @@ def analyse(data: dict[str, Any], floor: dict[str, Any] | None) -> dict[str, Any
                                          rec['/sim/load_cell_bridge_v'][0])
     forces = np.array([s_msgs[i].measured_force_n for i in states_in_window])
     faults = sum(1 for i in states_in_window if s_msgs[i].fault)
+    fault_flags = [bool(s_msgs[i].fault) for i in states_in_window]
+    fault_episodes = sum(1 for a, b in zip([False] + fault_flags, fault_flags) if b and not a)
     latency = summary(latency_ms, (50.0, 90.0, 99.0, 99.9))
     chain = {
         'plant_steps': counts['/sim/load_cell_bridge_v'],
@@ -512,6 +523,7 @@ def analyse(data: dict[str, Any], floor: dict[str, Any] | None) -> dict[str, Any
         'hold': {'measured_force_mean_n': float(np.nanmean(forces)) if np.isfinite(forces).any() else math.nan,
                  'measured_force_std_n': float(np.nanstd(forces)) if np.isfinite(forces).any() else math.nan,
                  'controller_fault_states': faults,
+                 'controller_fault_episodes': fault_episodes,
                  'hv_disarmed_during_run': data['hv_disarmed_during_run']},
         'sensor_to_command_latency_ms': latency,
         'state_after_command_ms': summary(state_after_command_ms),
@@ -561,8 +573,9 @@ def print_loop(r: dict[str, Any]) -> None:
     la = r['load_average_1min']
     print(f"closed loop over {r['window_s']:.1f} s (load average {la['start']:.2f} -> {la['end']:.2f}), "
           f"holding {r['hold']['measured_force_mean_n']:.4f} N "
-          f"(std {r['hold']['measured_force_std_n'] * 1e3:.2f} mN, fault states "
-          f"{r['hold']['controller_fault_states']}, HV disarmed {r['hold']['hv_disarmed_during_run']}x):")
+          f"(std {r['hold']['measured_force_std_n'] * 1e3:.2f} mN; controller faults "
+          f"{r['hold']['controller_fault_episodes']}x, {r['hold']['controller_fault_states']} states in fault; "
+          f"HV disarmed {r['hold']['hv_disarmed_during_run']}x):")
     lat = r['sensor_to_command_latency_ms']
     print(f"  sensor-to-command latency    {fmt_ms(lat)} (p99.9 {lat['p99.9']:.3f}, n {lat['n']})")
     print(f"  wrench stamp -> observer     {fmt_ms(r['wrench_stamp_to_observer_ms'])}")
@@ -583,8 +596,8 @@ def print_loop(r: dict[str, Any]) -> None:
     lc = c['load_cell_diagnostics']
     if 'published' in lc:
         print(f"  load cell's own counters over {lc['interval_s']:.1f} s: {lc['bridge_received_by_load_cell']} "
-              f"received ({lc['bridge_seen_by_observer']} bridge samples seen here), {lc['published']} "
-              f"published, {lc['wrenches_seen_by_observer']} of them seen here")
+              f"received ({lc['bridge_seen_by_observer']} bridge samples arrived here: loss or backlog), "
+              f"{lc['published']} published, {lc['wrenches_seen_by_observer']} of them seen here")
     for topic, v in r['loss_vs_rate'].items():
         print(f"  {topic:26s} {v['received']:6d} received, {v['expected']:8.0f} expected at the rate")
     print('  CPU % of one core (mean / busiest second): ' + ', '.join(

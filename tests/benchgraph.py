@@ -82,6 +82,14 @@ class SimBench:
                                   f'hv_amplifier fault {code}')
 
 
+#: The HV driver's load-cell watchdog in tests that do not test it (those pass their own):
+#: on a 2-core machine full of 1 kHz Python nodes the simulated chain stalls for up to
+#: ~0.35 s now and then (README, Performance), which the 0.2 s default latches.
+HV_TEST_DEFAULTS = {'sensor_timeout_s': 1.0}
+#: The same for the controller's own load-cell watchdog (0.15 s by default).
+CONTROLLER_TEST_DEFAULTS = {'sensor_timeout_s': 1.0}
+
+
 def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
                     plant_params: dict | None = None, load_cell_params: dict | None = None,
                     auto_activate: bool = True, wait_armed: bool = True) -> SimBench:
@@ -95,7 +103,7 @@ def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
     plant = graph.launch('deap_sim', 'plant', params=plant_params)
     load_cell = graph.launch('deap_driver', 'load_cell', params=load_cell_params)
     hv = graph.launch('deap_driver', 'hv_amplifier',
-                      params={'auto_activate': auto_activate, **(hv_params or {})})
+                      params={'auto_activate': auto_activate, **HV_TEST_DEFAULTS, **(hv_params or {})})
     bench = SimBench(graph, plant, load_cell, hv, wrench, dac, enable, hv_voltage, actuator,
                      diagnostics)
     wrench.wait_count(50, timeout=60.0)

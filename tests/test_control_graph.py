@@ -10,7 +10,7 @@ import pytest
 from deap_msgs.msg import ControllerState
 from std_msgs.msg import Float64
 
-from benchgraph import start_sim_bench
+from benchgraph import CONTROLLER_TEST_DEFAULTS, start_sim_bench
 from deap_sim import rosutil
 from rosgraph import Inbox
 
@@ -18,11 +18,14 @@ HIGH_N = 4.0
 
 
 def start_loop(ros_graph, controller_type='pid', extra=None):
-    bench = start_sim_bench(ros_graph)
-    probe = bench.probe
+    # the controller first: its start-up burst of CPU would land on the running bench's
+    # 1 kHz loops (the HV driver arms only after a second of steady streaming)
+    probe = ros_graph.probe
     states = probe.subscribe(ControllerState, '/controller/state', rosutil.RELIABLE_QOS)
     ros_graph.launch('deap_control', 'force_controller',
-                     params={'controller_type': controller_type, **(extra or {})})
+                     params={'controller_type': controller_type, **CONTROLLER_TEST_DEFAULTS,
+                             **(extra or {})})
+    bench = start_sim_bench(ros_graph)
     setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
     probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
     states.wait_count(100, timeout=60.0)

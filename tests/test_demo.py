@@ -21,29 +21,30 @@ from deap_bench.paper_comparison import (comparison_rows, consistency, lowest_se
                                          reached_without_oscillation, rows_markdown)
 
 
-def step(to_n: float, overshoot_pct: float, settling_time_s: float, index: int = 0) -> StepMetrics:
+def step(to_n: float, overshoot_pct: float, settling_time_s: float, index: int = 0,
+         oscillation_n: float = 0.0) -> StepMetrics:
     return StepMetrics(index=index, t_start_s=float(index), from_n=to_n + 0.3, to_n=to_n, rise_time_s=0.05,
                        overshoot_pct=overshoot_pct, settling_time_s=settling_time_s, steady_state_error_n=0.0,
-                       iae_n_s=0.01, oscillation_amplitude_n=0.0, oscillation_frequency_hz=math.nan,
+                       iae_n_s=0.01, oscillation_amplitude_n=oscillation_n,
+                       oscillation_frequency_hz=math.nan if oscillation_n == 0.0 else 1.5,
                        peak_n=to_n, band_n=0.003)
 
 
 # ---------------------------------------------------------------- definitions (pure)
 def test_reached_without_oscillation():
     assert reached_without_oscillation(step(4.0, 0.0, 0.2))
-    assert reached_without_oscillation(step(4.0, 1.0, 0.2))  # the bound is inclusive
-    assert not reached_without_oscillation(step(4.0, 1.01, 0.2))
+    assert reached_without_oscillation(step(4.0, 40.0, 0.2))  # overshoot alone is not an oscillation
+    assert not reached_without_oscillation(step(4.0, 1.0, 0.2, oscillation_n=0.06))  # decays, but oscillated
     assert not reached_without_oscillation(step(4.0, 0.5, math.nan))  # never settled: oscillates on
-    assert reached_without_oscillation(step(4.0, 5.0, 0.2), max_overshoot_pct=10.0)
 
 
 def test_lowest_setpoint_walks_down_until_the_first_failure():
-    steps = [step(4.0, 0.1, 0.2, 0), step(3.7, 0.8, 0.2, 1), step(3.4, 12.0, 0.3, 2),
+    steps = [step(4.0, 0.1, 0.2, 0), step(3.7, 8.0, 0.2, 1), step(3.4, 12.0, 0.3, 2, oscillation_n=0.05),
              step(3.1, 0.2, 0.2, 3), step(2.8, 30.0, math.nan, 4)]
-    assert lowest_setpoint_n(steps) == 3.7  # 3.4 overshoots; 3.1 does not count after a failure
-    assert lowest_setpoint_n(steps, max_overshoot_pct=None) == 3.1  # merely settled; 2.8 never settles
+    assert lowest_setpoint_n(steps) == 3.7  # 3.4 oscillates; 3.1 does not count after a failure
+    assert lowest_setpoint_n(steps, require_no_oscillation=False) == 3.1  # merely settled; 2.8 never settles
     assert lowest_setpoint_n(list(reversed(steps))) == 3.7  # ordered by set point, not by list order
-    assert lowest_setpoint_n([step(4.0, 2.0, 0.2)]) is None
+    assert lowest_setpoint_n([step(4.0, 2.0, 0.2, oscillation_n=0.01)]) is None
     assert lowest_setpoint_n([]) is None
 
 
@@ -65,7 +66,7 @@ def test_comparison_rows_put_the_paper_beside_ours():
     model = {1000.0: 3.97, 4000.0: 3.47, 7000.0: 2.66}
     err = open_loop_error(v, f, lambda x: model[float(x)])
     rows = comparison_rows(ogden_max_error=0.0115, open_loop=err, breakdown_v=7480.0,
-                           pid_steps=[step(4.0, 0.1, 0.2), step(3.7, 11.0, 0.3)],
+                           pid_steps=[step(4.0, 0.1, 0.2), step(3.7, 11.0, 0.3, oscillation_n=0.02)],
                            nonlinear_steps=[step(4.0, 0.1, 0.2), step(3.7, 0.2, 0.21)])
     table = {r.quantity.split(' (')[0]: r for r in rows}
     ogden = table['Ogden fit']
@@ -89,7 +90,7 @@ def test_comparison_rows_put_the_paper_beside_ours():
 
 
 def test_no_clean_pid_step_is_said_so():
-    rows = comparison_rows(pid_steps=[step(4.0, 5.0, 0.2)])
+    rows = comparison_rows(pid_steps=[step(4.0, 5.0, 0.2, oscillation_n=0.03)])
     assert rows[0].ours == 'none of the steps' and rows[0].difference == '—'
 
 

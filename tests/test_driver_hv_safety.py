@@ -126,7 +126,7 @@ def test_slew_and_limit_hold_for_any_command_sequence():
         dt = rng.choice([0.0, 0.0005, 0.001, 0.01, 0.1])
         t += dt
         core.force_sample(1.0, t)
-        core.command(rng.uniform(0.0, 12.0), t)
+        core.command(rng.uniform(0.0, 10.0), t)
         out = core.update(t)
         assert abs(out - prev) <= 7.0 * dt + 1e-12
         assert 0.0 <= out <= s.v_sig_limit_v
@@ -190,7 +190,7 @@ def test_timeout_detection_latency_is_one_update_period():
     assert core.zero_time_s == core.fault_time_s
 
 
-@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf, -0.1, None, 'abc'])
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf, -0.1, 10.001, 1e300, None, 'abc'])
 def test_invalid_command_rejected_output_zero_fault(bad):
     core = armed_core()
     drive(core, 0.0, 0.3, 0.01, 2.0)

@@ -50,6 +50,7 @@ class FakeBench:
         self._state = probe.publisher(ControllerState, '/controller/state', rosutil.RELIABLE_QOS)
         self._hv = probe.publisher(Float64, '/hv_amplifier/voltage', rosutil.SENSOR_PUB_QOS)
         self._diag = probe.publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diagnostics_sent = probe.subscribe(DiagnosticArray, '/diagnostics', 10)
         self._timers = []
 
     def start(self) -> None:
@@ -152,6 +153,30 @@ def test_waits_for_the_recorder_when_asked(ros_graph, tmp_path):
     assert [v for v, _ in runs([m.data for m in setpoints.snapshot()[0]])] == [4.0, 3.5]
 
 
+def test_waits_for_the_start_call(ros_graph, tmp_path):
+    from std_srvs.srv import Trigger
+    path = write_profile(tmp_path, {'type': 'step', 'name': 'go', 'from_n': 4.0, 'to_n': 3.5,
+                                    'step_at_s': 0.2, 'hold_s': 0.2})
+    probe = ros_graph.probe
+    setpoints = probe.subscribe(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
+    bench = FakeBench(probe)
+    bench.fault = ('COMMAND_TIMEOUT', 'no command for 0.6 s')  # being cleared by the script
+    bench.start()
+    exp = ros_graph.launch('deap_bench', 'experiment',
+                           params={'profile_file': str(path), 'wait_for_start': True, 'bench_timeout_s': 1.0})
+    wait_output(exp, 'waiting for a call of /experiment/start')
+    # neither the fault nor the bench timeout counts before the call
+    bench.diagnostics_sent.wait_count(30, 10.0)  # 1.5 s of diagnostics, past bench_timeout_s
+    assert exp.alive() and len(setpoints) == 0
+    bench.fault = ('NONE', '')
+    reply = probe.call(Trigger, '/experiment/start', Trigger.Request())
+    assert reply.success and 'starts as soon as the bench is up' in reply.message
+    assert exp.wait(30.0) == EXIT_DONE, exp.output()
+    assert [v for v, _ in runs([m.data for m in setpoints.snapshot()[0]])] == [4.0, 3.5]
+    again = probe.call(Trigger, '/experiment/start', Trigger.Request()) if exp.alive() else None
+    assert again is None  # the node is gone once the profile is done
+
+
 def test_aborts_on_an_hv_fault_during_a_setpoint_profile(ros_graph, tmp_path):
     path = write_profile(tmp_path, {'type': 'step', 'name': 'f', 'from_n': 4.0, 'to_n': 3.0,
                                     'step_at_s': 30.0, 'hold_s': 1.0})
@@ -196,17 +221,20 @@ def test_gives_up_when_the_bench_does_not_come_up(ros_graph):
     assert 'a subscriber on /force_setpoint (the controller)' in out
 
 
-@pytest.mark.parametrize('params, message', [
+BAD_CONFIGURATIONS = [
     ({}, 'give exactly one of profile:=NAME'),
     ({'profile': 'step', 'profile_file': '/tmp/x.yaml'}, 'give exactly one of'),
     ({'profile': 'no_such_profile'}, "no built-in profile 'no_such_profile'"),
     ({'profile_file': '/nonexistent/p.yaml'}, 'cannot read it'),
     ({'profile': 'step', 'time_scale': 0.0}, 'time_scale out of range'),
-])
-def test_bad_configuration_exits_with_a_reason(ros_graph, params, message):
-    exp = ros_graph.launch('deap_bench', 'experiment', params=params)
-    assert exp.wait(30.0) == EXIT_BAD_CONFIG
-    assert message in exp.output()
+]
+
+
+def test_bad_configuration_exits_with_a_reason(ros_graph):
+    processes = [ros_graph.launch('deap_bench', 'experiment', params=params) for params, _ in BAD_CONFIGURATIONS]
+    for process, (params, message) in zip(processes, BAD_CONFIGURATIONS):
+        assert process.wait(30.0) == EXIT_BAD_CONFIG, params
+        assert message in process.output(), (params, process.output())
 
 
 def test_voltage_ramp_sigint_commands_zero(ros_graph, tmp_path):
@@ -226,14 +254,18 @@ def test_voltage_ramp_sigint_commands_zero(ros_graph, tmp_path):
 
 
 def test_open_loop_ramp_stops_at_breakdown(ros_graph, tmp_path):
-    # V_sig 5 -> 8 V in 6 s: through Eq. 12 the model's breakdown (7.5 kV, V_sig 6.807 V)
-    # comes (6.807 - 5) / 3 * 6 = 3.6 s into the ramp
-    path = write_profile(tmp_path, {'type': 'voltage_ramp', 'name': 'to_breakdown', 'v_sig_from_v': 5.0,
-                                    'v_sig_to_v': 8.0, 'duration_s': 6.0})
+    # V_sig 6 -> 7.5 V in 3 s: through Eq. 12 the model's breakdown (7.5 kV, V_sig 6.807 V)
+    # comes (6.807 - 6) / 1.5 * 3 = 1.6 s into the ramp
+    path = write_profile(tmp_path, {'type': 'voltage_ramp', 'name': 'to_breakdown', 'v_sig_from_v': 6.0,
+                                    'v_sig_to_v': 7.5, 'duration_s': 3.0})
+    commands = ros_graph.probe.subscribe(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
+    # the node first (it waits for the bench): its start-up burst of CPU does not land on the
+    # running bench, whose load-cell watchdog (0.2 s) a busy 2-core machine can trip
+    exp = ros_graph.launch('deap_bench', 'experiment', params={'profile_file': str(path),
+                                                               'bench_timeout_s': 60.0})
+    wait_output(exp, 'waiting for the bench')
     bench = start_sim_bench(ros_graph, hv_params={'v_kv_max_v': 10000.0})
-    commands = bench.probe.subscribe(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
-    exp = ros_graph.launch('deap_bench', 'experiment', params={'profile_file': str(path)})
-    assert exp.wait(40.0) == EXIT_DONE, exp.output()
+    assert exp.wait(60.0) == EXIT_DONE, exp.output()
     out = exp.output()
     assert 'breakdown (' in out and 'profile done' not in out
     values = [m.data for m in commands.wait_count(10, 5.0)]

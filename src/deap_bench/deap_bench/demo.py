@@ -18,17 +18,21 @@ each run recorded to its own bag ``RUNS/<date-time>/<run>``; then it writes the
 report (:mod:`deap_bench.report_writer`): ``OUT/README.md`` with the figures, the
 paper's numbers beside ours, and per-step tables.
 
-Before each closed-loop run the film is brought to the same start: with the
+Each run starts its recorder, then its experiment node (waiting for
+``/experiment/start``), and only then prepares the bench: a node's start-up is
+a burst of CPU that on two cores can starve the bench's 1 kHz loops past the
+HV driver's 0.2 s load-cell watchdog, harmless while the film is prepared. For
+a closed-loop run the film is brought to the same start every time: with the
 controller's output clamped near 0 V (``command_max_v``, set live), a new film
 is mounted and a latched HV fault cleared (after the PID broke the film, say);
-then the PID, unclamped, brings the film to the staircase's first level, and
-only then the run's controller takes over (the nonlinear law is tuned around
-its operating point, not for a start from 0 V) and recording starts; the demo
-keeps publishing that first set point until the experiment node has taken
-over (the controller drops its set point when the load cell falls silent for
-a moment, and waits for a new one). A run that a spurious HV fault stops (a
-load cell gone stale on a busy machine, not a breakdown) is run again, up to
-three times.
+then the PID, unclamped, brings the film to the staircase's first level, the
+run's controller takes over (the nonlinear law is tuned around its operating
+point, not for a start from 0 V), and the experiment is started. The demo keeps
+publishing that first set point until the experiment node has taken over (the
+controller drops its set point when the load cell falls silent for a moment,
+and waits for a new one). The report shows each run from 1 s before its profile
+to 1 s after. A run that a spurious HV fault stops (a load cell gone stale on a
+busy machine, not a breakdown) is run again, up to three times.
 
 One line per phase with the elapsed time goes to stdout; each process's log goes
 to ``RUNS/<date-time>/logs/``. Every process the demo started is stopped when it
@@ -318,8 +322,27 @@ class Demo:
         if not (bag / 'metadata.yaml').is_file() and not any(bag.glob('*.mcap')):
             raise DemoError(f'the recorder wrote no bag at {bag}:\n{recorder.tail(15)}')
 
-    def play(self, name: str, profile_spec: str, recorder: NodeProcess) -> tuple[int, str, float, float]:
-        """Run the experiment node on a profile.
+    @contextlib.contextmanager
+    def experiment(self, name: str, profile_spec: str) -> Iterator[NodeProcess]:
+        """The experiment node for ``profile_spec``, started now and waiting for ``/experiment/start``.
+
+        Started before the bench is prepared (its start-up is a burst of CPU, see
+        :meth:`recording`), at a low CPU priority (it only publishes at 50 Hz);
+        stopped when the block ends if it is still running.
+        """
+        _profile, params = _profile_args(profile_spec, self.time_scale)
+        process = self.group.run(
+            'deap_bench', 'experiment', name=f'experiment-{name}', nice=EXPERIMENT_NICE,
+            params={**params, 'wait_for_start': True, 'wait_for_recorder': True,
+                    'bench_timeout_s': self.args.bench_timeout})
+        try:
+            yield process
+        finally:
+            self.group.stop(process, timeout=5.0)
+
+    def play(self, name: str, profile_spec: str, experiment: NodeProcess,
+             recorder: NodeProcess) -> tuple[int, str, float, float]:
+        """Start the waiting experiment node and wait for it to end.
 
         Returns its exit code, last log line, duration [s], and when its profile
         started (system clock, from its log) [s since the epoch].
@@ -327,16 +350,11 @@ class Demo:
         Raises:
             SpuriousFault: the HV driver latched a fault that is not a breakdown (before or during).
         """
-        profile, params = _profile_args(profile_spec, self.time_scale)
+        profile, _ = _profile_args(profile_spec, self.time_scale)
         fault = self._spurious_fault()
         if fault:
             raise SpuriousFault(f'{name}: the HV driver latched {fault} before the run')
-        # a low CPU priority: it only publishes at 50 Hz; it waits for the recorder's
-        # subscription on /experiment/profile before it starts
         start = time.monotonic()
-        experiment = self.group.run(
-            'deap_bench', 'experiment', name=f'experiment-{name}', nice=EXPERIMENT_NICE,
-            params={**params, 'wait_for_recorder': True, 'bench_timeout_s': self.args.bench_timeout})
         limit_s = self.args.bench_timeout + profile.duration_s + 30.0
 
         def check() -> None:
@@ -345,6 +363,12 @@ class Demo:
                 raise DemoError(f'the recorder exited ({recorder.returncode}):\n{recorder.tail(15)}')
             if time.monotonic() - start > limit_s:
                 raise DemoError(f'the experiment {name} did not end within {limit_s:.0f} s')
+        if experiment.alive():
+            try:
+                self.bench.call_trigger('/experiment/start', timeout_s=self.args.bench_timeout)
+            except BenchError as exc:
+                if experiment.alive():
+                    raise DemoError(f'the experiment {name} did not start: {exc}\n{experiment.tail(10)}') from None
         while (code := experiment.wait(0.05)) is None and 'bench up after' not in experiment.output():
             check()
         self.bench.release_setpoint()  # the experiment publishes the set points now
@@ -392,9 +416,10 @@ class Demo:
         profile, _ = _profile_args(self.args.ramp_profile, self.time_scale)
 
         def attempt() -> RunRecord:
-            with self.recording('open_loop') as (bag, recorder):
+            spec = self.args.ramp_profile
+            with self.recording('open_loop') as (bag, recorder), self.experiment('open_loop', spec) as experiment:
                 self.ensure_armed()  # no controller runs yet: clearing a fault is safe
-                code, note, duration, t0 = self.play('open_loop', self.args.ramp_profile, recorder)
+                code, note, duration, t0 = self.play('open_loop', spec, experiment, recorder)
             return RunRecord('open_loop', bag, profile, code, note, duration, t0)
         rec = self._retrying('the open-loop ramp', attempt)
         self.phases.end('(a) open loop', f'(a) open-loop ramp: {rec.note}')
@@ -412,7 +437,10 @@ class Demo:
     def _closed_loop(self, name: str, phase: str, controller_type: str) -> RunRecord:
         profile, _ = _profile_args(self.args.staircase_profile, self.time_scale)
         first_n = profile.value_at(0.0)
-        with self.recording(name) as (bag, recorder):
+        # the recorder, then the experiment node (waiting for /experiment/start) start first:
+        # their start-up bursts come before the film is prepared
+        spec = self.args.staircase_profile
+        with self.recording(name) as (bag, recorder), self.experiment(name, spec) as experiment:
             # the same start for every run: the PID's output clamped to ~0 V, a new film (and a
             # latched HV fault cleared: safe, the output is clamped), the PID to the first level
             self.set_controller('pid')
@@ -430,7 +458,7 @@ class Demo:
             self.set_controller(controller_type)
             self.phases.say(f'{phase} new film, the PID at {first_n:g} N for {approach_s:g} s, '
                             f'then controller_type:={controller_type}')
-            code, note, duration, t0 = self.play(name, self.args.staircase_profile, recorder)
+            code, note, duration, t0 = self.play(name, spec, experiment, recorder)
         return RunRecord(name, bag, profile, code, note, duration, t0)
 
 

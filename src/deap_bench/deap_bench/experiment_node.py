@@ -28,8 +28,12 @@ voltage profile ``/hv_amplifier/voltage`` publishing and a subscriber on
 ``/hv_amplifier/command``; with ``require_armed`` the HV driver reporting
 ``armed`` on ``/diagnostics``; with ``wait_for_recorder`` a subscriber on
 ``/experiment/profile``. After ``bench_timeout_s`` it says which of these is
-missing and exits. Progress goes to the log (every level change of a staircase,
-every ``progress_period_s`` of a ramp).
+missing and exits. With ``wait_for_start`` it first waits for a call of
+``/experiment/start`` (std_srvs/Trigger), so that a script can start the node
+(a burst of CPU) while it still prepares the bench, and start the profile at
+once when ready; the bench checks and ``bench_timeout_s`` count from the call.
+Progress goes to the log (every level change of a staircase, every
+``progress_period_s`` of a ramp).
 
 Once the profile runs, only the low-rate topics are watched (``/diagnostics``,
 ``/hv_amplifier/voltage`` and ``/sim/actuator_state`` at 100 Hz), not the 1 kHz
@@ -56,6 +60,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float64, String
+from std_srvs.srv import Trigger
 
 from deap_bench.profiles import VOLTAGE, Profile, builtin_profile_names, load_builtin_profile, load_profile
 from deap_sim import rosutil
@@ -90,6 +95,9 @@ NODE_PARAMS = (
               's', min=0.1, max=3600.0, read_only=True),
     ParamSpec('require_armed', True, 'Wait for the HV driver to report "armed" on /diagnostics '
               '(and refuse to start on a latched fault)', read_only=True),
+    ParamSpec('wait_for_start', False, 'Start only when ~/start (std_srvs/Trigger) is called '
+              '(and the bench is up then): lets a script prepare the bench with the node already '
+              'running', read_only=True),
     ParamSpec('wait_for_recorder', False, 'Also wait for a subscriber on /experiment/profile '
               '(a recorder) before starting', read_only=True),
     ParamSpec('collapse_fraction', 0.5, 'Voltage profile: the monitored HV falling below this '
@@ -154,6 +162,7 @@ class ExperimentNode(Node):
         self._last_progress_s = -math.inf
         self._published_value = math.nan
         self._level_index = -1
+        self._start_requested_s: float | None = None
 
         # what the bench says
         self._wrench_count = 0
@@ -165,7 +174,9 @@ class ExperimentNode(Node):
         self._hv_peak_v = 0.0
         self._hv_seen = False
         self._hv_status: HvStatus | None = None
+        self._hv_status_s = -math.inf  # when it arrived (monotonic)
         self._actuator_breakdown: bool | None = None
+        self._actuator_s = -math.inf
 
         self._pub = self.create_publisher(Float64, self.profile.topic, rosutil.RELIABLE_QOS)
         self._profile_pub = self.create_publisher(String, PROFILE_TOPIC, rosutil.LATCHED_QOS)
@@ -182,6 +193,7 @@ class ExperimentNode(Node):
         self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.create_subscription(ActuatorState, '/sim/actuator_state', self._on_actuator,
                                  rosutil.RELIABLE_QOS)
+        self.create_service(Trigger, '~/start', self._on_start)
         self._timer = self.create_timer(1.0 / self.params['rate_hz'], self._tick)
         self.get_logger().info(f'profile {self.profile.summary()}; waiting for the bench '
                                f'(up to {self.params["bench_timeout_s"]:g} s)')
@@ -206,9 +218,11 @@ class ExperimentNode(Node):
         status = hv_status(msg)
         if status is not None:
             self._hv_status = status
+            self._hv_status_s = time.monotonic()
 
     def _on_actuator(self, msg: ActuatorState) -> None:
         self._actuator_breakdown = bool(msg.breakdown)
+        self._actuator_s = time.monotonic()
         self._force_n = msg.force_n
 
     # ------------------------------------------------------------ waiting
@@ -233,13 +247,23 @@ class ExperimentNode(Node):
         return out
 
     def _wait(self, now_s: float) -> None:
-        waited_s = now_s - self._created_s
-        if self.params['require_armed'] and self._hv_status is not None and self._hv_status.faulted:
+        if self.params['wait_for_start'] and self._start_requested_s is None:
+            # before the start call the bench may still be being prepared (a film mounted,
+            # a fault cleared): nothing counts against it yet
+            if now_s - self._last_wait_log_s >= 10.0:
+                self._last_wait_log_s = now_s
+                self.get_logger().info(f'waiting for a call of {self.get_fully_qualified_name()}/start')
+            return
+        since_s = self._created_s if self._start_requested_s is None else self._start_requested_s
+        waited_s = now_s - since_s
+        # after a start call only what the bench said since counts (a fault just cleared)
+        if (self.params['require_armed'] and self._hv_status is not None and self._hv_status.faulted
+                and self._hv_status_s >= since_s):
             self._finish(EXIT_BENCH_NOT_UP, f'the HV driver has a latched fault '
                          f'({self._hv_status.fault_code}: {self._hv_status.fault_reason}); '
                          'clear it with the /hv_amplifier/reset service', error=True)
             return
-        if self._actuator_breakdown:
+        if self._actuator_breakdown and self._actuator_s >= since_s:
             self._finish(EXIT_BENCH_NOT_UP, 'the film is broken down (/sim/actuator_state); '
                          'mount a new one with the /plant/reset service', error=True)
             return
@@ -262,6 +286,19 @@ class ExperimentNode(Node):
         elif now_s - self._last_wait_log_s >= 2.0:
             self._last_wait_log_s = now_s
             self.get_logger().info('waiting for: ' + '; '.join(missing))
+
+    def _on_start(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self._phase != 'waiting':
+            response.success, response.message = False, f'already {self._phase}'
+        elif self._start_requested_s is not None:
+            response.success, response.message = True, 'start already requested'
+        else:
+            self._start_requested_s = time.monotonic()
+            response.success = True
+            response.message = (f'{self.profile.name} starts as soon as the bench is up (within '
+                                f'{self.params["bench_timeout_s"]:g} s)')
+            self.get_logger().info('start requested')
+        return response
 
     # ------------------------------------------------------------ running
     def _tick(self) -> None:

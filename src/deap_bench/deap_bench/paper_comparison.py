@@ -18,10 +18,12 @@ The paper (Secs. 5.1-5.3) reports:
 For the last two we define (on :class:`~deap_bench.analysis.StepMetrics`, whose
 module documents rise, overshoot, settling):
 
-* a step is **reached without oscillation** when its overshoot is at most
-  ``max_overshoot_pct`` (1 %, the bound the paper's Sec. 4 tunes the PID to) and
-  it settles -- stays inside the settling band (1 % of the step) from some time
-  on until the next step, i.e. no sustained oscillation;
+* a step is **reached without oscillation** when it settles -- stays inside
+  the settling band (1 % of the step) from some time on until the next step --
+  and does not oscillate on the way: the force crosses that band about the set
+  point fewer than three times (``oscillation_amplitude_n`` is 0). Overshoot
+  alone does not count against it: the paper separates "oscillatory behavior"
+  from "significant overshoot", and reports the overshoot in its own row;
 * the **lowest set point reached without oscillation** is the lowest target of
   a descending staircase down to which every step is reached without
   oscillation (None if the first step already fails);
@@ -50,27 +52,23 @@ PAPER_OPEN_LOOP_MAX_REL_ERROR = 0.01
 PAPER_BREAKDOWN_V = 7500.0
 #: Sec. 5.3: the PID cannot reach set points below this [N].
 PAPER_PID_LOWEST_SETPOINT_N = 3.1
-#: Overshoot bound of "without oscillation" [%].
-CLEAN_MAX_OVERSHOOT_PCT = 1.0
+def reached_without_oscillation(step: StepMetrics) -> bool:
+    """Settled within the step, with no oscillation about the set point (module docstring)."""
+    return step.settled and step.oscillation_amplitude_n == 0.0
 
 
-def reached_without_oscillation(step: StepMetrics, max_overshoot_pct: float = CLEAN_MAX_OVERSHOOT_PCT) -> bool:
-    """Overshoot at most ``max_overshoot_pct`` and settled within the step (module docstring)."""
-    return step.settled and step.overshoot_pct <= max_overshoot_pct
-
-
-def lowest_setpoint_n(steps: Sequence[StepMetrics], *, max_overshoot_pct: float | None = CLEAN_MAX_OVERSHOOT_PCT
+def lowest_setpoint_n(steps: Sequence[StepMetrics], *, require_no_oscillation: bool = True
                       ) -> float | None:
     """Lowest target of a descending staircase down to which every step passes.
 
-    A step passes when :func:`reached_without_oscillation` with
-    ``max_overshoot_pct``; with ``max_overshoot_pct=None`` when it merely
-    settles (any overshoot). Steps are taken from the highest target down;
-    None if the first one fails or there are none.
+    A step passes when :func:`reached_without_oscillation`; with
+    ``require_no_oscillation=False`` when it merely settles (an oscillation
+    that dies out before the next step allowed). Steps are taken from the
+    highest target down; None if the first one fails or there are none.
     """
     lowest = None
     for step in sorted(steps, key=lambda s: -s.to_n):
-        ok = step.settled if max_overshoot_pct is None else reached_without_oscillation(step, max_overshoot_pct)
+        ok = reached_without_oscillation(step) if require_no_oscillation else step.settled
         if not ok:
             break
         lowest = step.to_n
@@ -163,11 +161,12 @@ def comparison_rows(*, ogden_max_error: float | None = None, open_loop: OpenLoop
                         _diff(breakdown_v * 1e-3, PAPER_BREAKDOWN_V * 1e-3, '.2f', ' kV')))
     if pid_steps is not None:
         clean = lowest_setpoint_n(pid_steps)
-        settled = lowest_setpoint_n(pid_steps, max_overshoot_pct=None)
+        settled = lowest_setpoint_n(pid_steps, require_no_oscillation=False)
         paper_mn = PAPER_PID_LOWEST_SETPOINT_N * 1e3
-        for label, value in ((f'PID: lowest set point reached without oscillation (overshoot ≤ '
-                              f'{CLEAN_MAX_OVERSHOOT_PCT:g} %, settled) (Sec. 5.3)', clean),
-                             ('PID: lowest set point it settles at (any overshoot)', settled)):
+        for label, value in (('PID: lowest set point reached without oscillation (settled, fewer '
+                              'than 3 crossings of the 1 % band) (Sec. 5.3)', clean),
+                             ('PID: lowest set point it settles at (a decaying oscillation allowed)',
+                              settled)):
             mn = None if value is None else value * 1e3
             rows.append(Row(label, '≈ 3100 mN', 'none of the steps' if mn is None else f'{mn:.0f} mN',
                             _diff(mn, paper_mn, '.0f', ' mN')))
@@ -201,7 +200,7 @@ def rows_markdown(rows: Sequence[Row]) -> str:
     return '\n'.join(lines)
 
 
-__all__ = ['CLEAN_MAX_OVERSHOOT_PCT', 'Consistency', 'PAPER_BREAKDOWN_V', 'PAPER_OGDEN_MAX_ERROR',
+__all__ = ['Consistency', 'PAPER_BREAKDOWN_V', 'PAPER_OGDEN_MAX_ERROR',
            'PAPER_OPEN_LOOP_MAX_ABS_ERROR_N', 'PAPER_OPEN_LOOP_MAX_REL_ERROR', 'PAPER_OPEN_LOOP_RMS_ERROR_N',
            'PAPER_PID_LOWEST_SETPOINT_N', 'Row', 'comparison_rows', 'consistency', 'lowest_setpoint_n',
            'reached_without_oscillation', 'rows_markdown']

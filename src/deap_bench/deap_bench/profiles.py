@@ -47,6 +47,8 @@ from typing import Any
 
 import yaml
 
+from deap_sim.checks import require_finite, require_non_negative, require_positive
+
 #: Set-point profiles drive the closed loop on this topic [N].
 SETPOINT = 'setpoint'
 #: Voltage profiles drive the amplifier input directly (open loop) [V].
@@ -210,31 +212,16 @@ class _Type:
     build: Callable[[Mapping[str, Any]], list[Segment]]
 
 
-def _number(key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f'{key} must be a number, got {value!r}')
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f'{key} must be finite, got {value!r}')
-    return value
-
-
 def _positive(key: str, value: Any) -> float:
-    value = _number(key, value)
-    if value <= 0.0:
-        raise ValueError(f'{key} must be > 0 s, got {value!r}')
-    return value
+    return require_positive(key, value, unit='s')
 
 
 def _non_negative(key: str, value: Any) -> float:
-    value = _number(key, value)
-    if value < 0.0:
-        raise ValueError(f'{key} must be >= 0 s, got {value!r}')
-    return value
+    return require_non_negative(key, value, unit='s')
 
 
 def _force(key: str, value: Any) -> float:
-    value = _number(key, value)
+    value = require_finite(key, value)
     if not 0.0 <= value <= SETPOINT_MAX_N:
         raise ValueError(f'{key} = {value!r} N is outside 0-{SETPOINT_MAX_N:g} N '
                          '(set points are in newtons: 4.3 means 4300 mN)')
@@ -242,7 +229,7 @@ def _force(key: str, value: Any) -> float:
 
 
 def _v_sig(key: str, value: Any) -> float:
-    value = _number(key, value)
+    value = require_finite(key, value)
     if not 0.0 <= value <= V_SIG_MAX_V:
         raise ValueError(f'{key} = {value!r} V is outside the amplifier input range '
                          f'0-{V_SIG_MAX_V:g} V (V_sig, not kV: V_kv = C10 V_sig + C11, Eq. 12)')

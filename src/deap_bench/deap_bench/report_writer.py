@@ -13,9 +13,9 @@
   topic (a real bench) the measured force is used;
 * the Ogden fit of the simulated stretch test (Sec. 5.1, Figs. 5-6).
 
-Each run is shown and analysed from ``LEAD_S`` before its profile started (the
-film's preparation before it is left out) when the run's record says when
-that was. The report is ``README.md`` (the table of
+Each run is shown and analysed from ``LEAD_S`` before its profile started to
+``LEAD_S`` after its end (the film's preparation is left out) when the run's
+record says when that was. The report is ``README.md`` (the table of
 :mod:`deap_bench.paper_comparison`, the figures, the per-step tables, how each
 number was obtained), ``metrics.json`` and ``figures/*.png`` in the report
 folder. No ROS is needed: it runs on bags.
@@ -44,7 +44,7 @@ from deap_sim.model import DEFAULT_PARAMETERS, Parameters, prestretched_film, st
 
 #: Voltages at which the static force model is tabulated for the open-loop comparison.
 MODEL_GRID_POINTS = 4000
-#: A run is shown and analysed from this long before its profile started [s].
+#: A run is shown and analysed from this long before its profile started to this long after its end [s].
 LEAD_S = 1.0
 
 
@@ -59,7 +59,8 @@ class RunRecord:
     note: str = ''  #: how it ended, e.g. the breakdown line of the experiment node
     duration_s: float = math.nan  #: wall time of the run
     #: when the experiment's profile started (system clock, the bag's clock) [s since the epoch];
-    #: the report shows the run from ``LEAD_S`` before it (the film's preparation is left out)
+    #: the report shows the run from ``LEAD_S`` before it to ``LEAD_S`` after the profile's end
+    #: (the film's preparation and what follows are left out)
     t_start_unix_s: float = math.nan
 
 
@@ -209,9 +210,9 @@ def _load(record: RunRecord | None, problems: list[str]) -> RunData | None:
     if not run.complete:
         problems.append(f'{record.name}: the bag {record.bag} was not closed cleanly (read up to its last chunk)')
     if math.isfinite(record.t_start_unix_s):
-        t0 = record.t_start_unix_s - run.start_ns * 1e-9 - LEAD_S
-        if t0 > 0.0:
-            run = window(run, t0)
+        t_start_s = record.t_start_unix_s - run.start_ns * 1e-9
+        t_end_s = t_start_s + record.profile.duration_s + LEAD_S if record.profile is not None else math.inf
+        run = window(run, max(t_start_s - LEAD_S, 0.0), t_end_s)
     return run
 
 
@@ -351,8 +352,9 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
         doc += ['', 'Phases (wall time): ' + '; '.join(f'{name} {t:.1f} s' for name, t in inputs.phases) + '.']
     doc += ['', '## The paper\'s numbers and ours', '', rows_markdown(rows) if rows else '(nothing measured)', '',
             'Definitions: the Sec. 5.2 "mean square error" in mN is compared as a root-mean-square error; '
-            '"reached without oscillation" means overshoot ≤ 1 % and settled (inside ±1 % of the step until '
-            'the next step, i.e. no sustained oscillation), and the lowest such set point is the lowest of '
+            '"reached without oscillation" means settled (inside ±1 % of the step from some time until the '
+            'next step) with the true force crossing that band about the set point fewer than three times '
+            '(overshoot alone is reported apart, as the paper does), and the lowest such set point is the lowest of '
             'the descending staircase down to which every step qualifies; "settling time range" is the '
             'smallest and largest settling time over the steps. See `deap_bench.paper_comparison`.']
     if problems:

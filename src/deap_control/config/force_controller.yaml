@@ -88,7 +88,7 @@ force_controller:
     # A gap between load-cell stamps longer than this re-synchronises the law
     # (nothing integrated or differentiated across it, the output continues) [s].
     max_dt_s: 0.1
-    # Set points outside this range are clamped to it [N].
+    # Set points outside this range are refused (the last accepted one stays) [N].
     setpoint_min_n: 2.0
     setpoint_max_n: 5.0
     # A set point is refused when the film model says it needs a voltage within this
@@ -98,8 +98,9 @@ force_controller:
     # the load cell publishes the raw force; 0 = off [Hz]. The gains assume 3 Hz.
     measurement_lowpass_hz: 3.0
     # No load-cell sample for this long: command 0 and report a fault until data returns
-    # and a new set point arrives [s].
-    sensor_timeout_s: 0.05
+    # and a new set point arrives; below the HV driver's 0.2 s, so that the controller
+    # goes to 0 first [s].
+    sensor_timeout_s: 0.15
     # Plant parameter file whose film model the nonlinear law and the set-point check use;
     # empty = the deap_sim defaults. Start-up only.
     film_params_file: ''

@@ -38,10 +38,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
+from deap_sim.checks import require_finite, require_non_negative, require_positive
 from deap_sim.model import DEFAULT_PARAMETERS, Parameters, Plant
 
 from .laws.filters import FirstOrderLowPass
-from .laws.limits import require_finite, require_non_negative, require_positive
 from .laws.pid import PidController, PidGains
 
 

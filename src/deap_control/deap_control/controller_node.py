@@ -9,9 +9,9 @@ every term on ``/controller/state`` (deap_msgs/ControllerState).
 
 Gains, limits and the law are parameters, changed live and bumplessly with
 ``ros2 param set``; refused values leave the running controller untouched.
-Set points are clamped to ``[setpoint_min_n, setpoint_max_n]`` and refused
-(with a logged reason) when NaN or when the film model says they cannot be
-held below breakdown. If the load cell is silent for ``sensor_timeout_s``
+Set points are refused (with a logged reason; the last accepted one stays)
+when not finite, outside ``[setpoint_min_n, setpoint_max_n]``, or when the
+film model says they cannot be held below breakdown. If the load cell is silent for ``sensor_timeout_s``
 the node commands 0 and reports a fault until data returns *and* a new set
 point arrives.
 """
@@ -114,15 +114,16 @@ class ForceControllerNode(Node):
             self.get_logger().error(f'set point {value} refused: not a finite number')
             return
         low_cfg, high_cfg = self.params['setpoint_min_n'], self.params['setpoint_max_n']
-        clamped = min(max(value, low_cfg), high_cfg)
-        if clamped != value:
-            self.get_logger().warning(
-                f'set point {value:.4f} N clamped to {clamped:.4f} N '
-                f'(safe range {low_cfg:g}-{high_cfg:g} N)')
-        low, high = self._reachable_n
-        if not low <= clamped <= high:
+        if not low_cfg <= value <= high_cfg:
+            # refused, not clamped: a typo (40 for 4.0) must not drive the film to a limit
             self.get_logger().error(
-                f'set point {clamped:.4f} N refused: the film model can hold only '
+                f'set point {value:.4f} N refused: outside the safe range {low_cfg:g}-{high_cfg:g} N '
+                '(setpoint_min_n, setpoint_max_n)')
+            return
+        low, high = self._reachable_n
+        if not low <= value <= high:
+            self.get_logger().error(
+                f'set point {value:.4f} N refused: the film model can hold only '
                 f'{low:.3f}-{high:.3f} N below breakdown (margin '
                 f'{self.params["breakdown_margin"]:.0%})')
             return
@@ -132,7 +133,7 @@ class ForceControllerNode(Node):
             self._law.reset(command_v=0.0)
             self._lowpass.reset()
             self.get_logger().info('load cell back and a new set point: control resumes')
-        self._setpoint_n = clamped
+        self._setpoint_n = value
 
     def _sensor_fresh(self) -> bool:
         return (self._last_wrench_s is not None

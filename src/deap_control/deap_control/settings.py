@@ -63,9 +63,9 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
               'V/s', min=0.0, max=10000.0),
     ParamSpec('max_dt_s', 0.1, 'A longer gap between load-cell stamps re-synchronises the law',
               's', min=1e-4, max=10.0),
-    ParamSpec('setpoint_min_n', 2.0, 'Set points below are clamped to this', 'N',
+    ParamSpec('setpoint_min_n', 2.0, 'Set points below this are refused', 'N',
               min=0.0, max=100.0),
-    ParamSpec('setpoint_max_n', 5.0, 'Set points above are clamped to this', 'N',
+    ParamSpec('setpoint_max_n', 5.0, 'Set points above this are refused', 'N',
               min=0.0, max=100.0),
     ParamSpec('breakdown_margin', 0.01, 'A set point is refused when the film model says it '
               'needs a voltage within this fraction of the breakdown voltage', '',
@@ -73,8 +73,9 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('measurement_lowpass_hz', 3.0, 'Cut-off of the first-order low-pass on the measured '
               'force before the law sees it (the load cell publishes it raw); 0 = off', 'Hz',
               min=0.0, max=500.0),
-    ParamSpec('sensor_timeout_s', 0.05, 'No load-cell sample for this long: command 0 and report '
-              'a fault until data returns and a new set point arrives', 's', min=0.001, max=10.0),
+    ParamSpec('sensor_timeout_s', 0.15, 'No load-cell sample for this long: command 0 and report '
+              'a fault until data returns and a new set point arrives (below the HV driver\'s '
+              '0.2 s, so that the controller goes to 0 first)', 's', min=0.001, max=10.0),
 )
 
 

@@ -23,7 +23,9 @@ Rules
   by at most ``slew_rate_v_per_s * dt`` per :meth:`HvSafety.update`, up or
   down, whatever is asked: between two updates ``|dV| <= slew * dt``.
 * **Faults** (latched, each with a :class:`FaultCode` and a reason):
-  a command that is NaN, infinite or negative (``INVALID_COMMAND``); no
+  a command that is NaN, infinite, negative or above the amplifier's input
+  range ``AMPLIFIER_INPUT_RANGE_V`` -- no controller sends one, so it is a
+  fault, not a value to clamp (``INVALID_COMMAND``); no
   command for longer than ``command_timeout_s`` while armed, counted from the
   first command after arming or reset -- before it the output is 0 anyway,
   so a bench armed before its controller starts does not trip
@@ -61,11 +63,16 @@ from collections import deque
 from dataclasses import dataclass
 from enum import Enum, IntEnum
 
-from deap_driver.params import param_specs, setting, validate_settings
+from deap_sim.params import param_specs, setting, validate_settings
 
 # Eq. 12 fit of the paper: V_kv = C10 * V_sig + C11.
 PAPER_C10_V_PER_V = 1071.0
 PAPER_C11_V = 210.0
+
+
+AMPLIFIER_INPUT_RANGE_V = 10.0
+"""Full scale of the amplifier input V_sig (0-10 V; about 0-10.9 kV through Eq. 12): a
+command above it is invalid, not clamped."""
 
 
 @dataclass(frozen=True)
@@ -296,8 +303,9 @@ class HvSafety:
     def command(self, v_sig_v: float, now_s: float) -> Fault | None:
         """A new command V_sig [V]. Returns the fault it latched, if any.
 
-        NaN, infinite or negative commands latch ``INVALID_COMMAND`` (armed or
-        not). Valid commands refresh the command watchdog and set the target
+        NaN, infinite, negative commands and those above the amplifier's input
+        range (:data:`AMPLIFIER_INPUT_RANGE_V`) latch ``INVALID_COMMAND`` (armed
+        or not). Valid commands refresh the command watchdog and set the target
         (clamped to :attr:`HvSafetySettings.v_sig_limit_v`).
         """
         now_s = _check_time(now_s)
@@ -305,11 +313,12 @@ class HvSafety:
             value = float(v_sig_v)
         except (TypeError, ValueError):
             value = math.nan
-        if not math.isfinite(value) or value < 0.0:
+        if not math.isfinite(value) or value < 0.0 or value > AMPLIFIER_INPUT_RANGE_V:
             self.rejected_commands += 1
             return self._latch(
                 FaultCode.INVALID_COMMAND,
-                f'command {v_sig_v!r} V rejected (NaN, infinite or negative)', now_s)
+                f'command {v_sig_v!r} V rejected (NaN, infinite, negative or above the '
+                f'amplifier input range 0-{AMPLIFIER_INPUT_RANGE_V:g} V)', now_s)
         self._last_command_s = now_s
         limit = self._settings.v_sig_limit_v
         self._clamped = value > limit

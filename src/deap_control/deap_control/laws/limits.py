@@ -1,42 +1,15 @@
-"""Argument checks and the output limits shared by the force-control laws.
+"""The output limits shared by the force-control laws.
 
 The laws run once per load-cell sample (1 kHz), so everything here is plain
-Python floats and :mod:`math`; no numpy in the hot path.
+Python floats; no numpy in the hot path. Their argument checks are
+:mod:`deap_sim.checks`.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-
-def require_finite(name: str, value: float) -> float:
-    """Return ``value`` as a float, or raise ValueError naming ``name``.
-
-    Booleans are refused: ``True`` is not a force.
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f'{name} must be a number, got {type(value).__name__}')
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f'{name} must be finite, got {value}')
-    return value
-
-
-def require_non_negative(name: str, value: float) -> float:
-    """Return a finite ``value`` >= 0, or raise ValueError naming ``name``."""
-    value = require_finite(name, value)
-    if value < 0.0:
-        raise ValueError(f'{name} must be >= 0, got {value:g}')
-    return value
-
-
-def require_positive(name: str, value: float) -> float:
-    """Return a finite ``value`` > 0, or raise ValueError naming ``name``."""
-    value = require_finite(name, value)
-    if value <= 0.0:
-        raise ValueError(f'{name} must be > 0, got {value:g}')
-    return value
+from deap_sim.checks import require_finite, require_non_negative, require_positive
 
 
 @dataclass(frozen=True)

@@ -73,8 +73,9 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
-from .limits import (OutputLimits, require_finite, require_non_negative,
-                     require_positive)
+from deap_sim.checks import require_finite, require_non_negative, require_positive
+
+from .limits import OutputLimits
 from .pid import ControlOutput, PidController, PidGains
 
 ThicknessModel = Callable[[float], float]

@@ -66,7 +66,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .limits import OutputLimits, require_finite, require_non_negative
+from deap_sim.checks import require_finite, require_non_negative
+
+from .limits import OutputLimits
 
 # A command is reported as limited only when the limits moved it by more
 # than this; it absorbs the round-off of mapping a command back and forth.

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 from deap_driver.backends.base import AmplifierBackend, AmplifierMonitor, BoardFault
 from deap_driver.backends.serial_link import SerialLink
-from deap_driver.params import param_specs, setting, validate_settings
 from deap_driver.protocol import (
     DEFAULT_BAUDRATE,
     MAX_COMMAND_MV,
@@ -37,6 +36,7 @@ from deap_driver.protocol import (
     format_enable_command,
     format_voltage_command,
 )
+from deap_sim.params import param_specs, setting, validate_settings
 
 
 @dataclass(frozen=True)

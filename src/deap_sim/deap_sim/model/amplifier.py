@@ -17,23 +17,23 @@ from __future__ import annotations
 
 import math
 
-from . import _checks
+from ..checks import require_finite, require_non_negative, require_positive
 
 
 def amplifier_output_v(v_sig_v: float, gain_c10: float, offset_c11_v: float, max_output_v: float) -> float:
     """Steady-state output of Eq. 12, V_kv = C₁₀ V_sig + C₁₁, saturated to [0, max_output_v] [V]."""
-    v_sig = _checks.finite('v_sig_v', v_sig_v)
-    gain = _checks.positive('gain_c10', gain_c10)
-    offset = _checks.finite('offset_c11_v', offset_c11_v)
-    v_max = _checks.positive('max_output_v', max_output_v)
+    v_sig = require_finite('v_sig_v', v_sig_v)
+    gain = require_positive('gain_c10', gain_c10)
+    offset = require_finite('offset_c11_v', offset_c11_v)
+    v_max = require_positive('max_output_v', max_output_v)
     return min(max(gain * v_sig + offset, 0.0), v_max)
 
 
 def amplifier_input_for_output_v(v_kv: float, gain_c10: float, offset_c11_v: float) -> float:
     """Inverse of Eq. 12: V_sig = (V_kv - C₁₁) / C₁₀ [V] (negative below the offset C₁₁)."""
-    v = _checks.finite('v_kv', v_kv)
-    gain = _checks.positive('gain_c10', gain_c10)
-    offset = _checks.finite('offset_c11_v', offset_c11_v)
+    v = require_finite('v_kv', v_kv)
+    gain = require_positive('gain_c10', gain_c10)
+    offset = require_finite('offset_c11_v', offset_c11_v)
     return (v - offset) / gain
 
 
@@ -53,11 +53,11 @@ class HighVoltageAmplifier:
 
     def __init__(self, gain_c10: float = 1071.0, offset_c11_v: float = 210.0, max_output_v: float = 10_000.0,
                  tau_s: float = 0.01, slew_v_per_s: float = 20_000.0) -> None:
-        self.gain_c10 = _checks.positive('gain_c10', gain_c10)
-        self.offset_c11_v = _checks.finite('offset_c11_v', offset_c11_v)
-        self.max_output_v = _checks.positive('max_output_v', max_output_v)
-        self.tau_s = _checks.non_negative('tau_s', tau_s)
-        self.slew_v_per_s = _checks.positive('slew_v_per_s', slew_v_per_s)
+        self.gain_c10 = require_positive('gain_c10', gain_c10)
+        self.offset_c11_v = require_finite('offset_c11_v', offset_c11_v)
+        self.max_output_v = require_positive('max_output_v', max_output_v)
+        self.tau_s = require_non_negative('tau_s', tau_s)
+        self.slew_v_per_s = require_positive('slew_v_per_s', slew_v_per_s)
         self._v = 0.0
         self._dt = math.nan
         self._lag = 0.0
@@ -89,7 +89,7 @@ class HighVoltageAmplifier:
         v ← T + (v - T) e^{-Δt/τ}, and the change is then clipped to ±slew·Δt.
         """
         if dt_s != self._dt:
-            _checks.positive('dt_s', dt_s)
+            require_positive('dt_s', dt_s)
             self._dt = dt_s
             self._lag = 1.0 - math.exp(-dt_s / self.tau_s) if self.tau_s > 0.0 else 1.0
             self._max_step = self.slew_v_per_s * dt_s

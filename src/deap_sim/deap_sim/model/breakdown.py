@@ -23,7 +23,7 @@ fraction of the mechanical pre-tension until it is reset.
 
 from __future__ import annotations
 
-from . import _checks
+from ..checks import require_at_least, require_finite, require_non_negative, require_positive
 
 
 def breakdown_field_v_per_m(area_stretch: float, field_unstretched_v_per_m: float, exponent: float) -> float:
@@ -34,14 +34,14 @@ def breakdown_field_v_per_m(area_stretch: float, field_unstretched_v_per_m: floa
         field_unstretched_v_per_m: E_B0 [V/m], > 0.
         exponent: k [-], >= 0.
     """
-    lam = _checks.at_least('area_stretch', area_stretch, 1.0)
-    e0 = _checks.positive('field_unstretched_v_per_m', field_unstretched_v_per_m)
-    k = _checks.non_negative('exponent', exponent)
+    lam = require_at_least('area_stretch', area_stretch, 1.0)
+    e0 = require_positive('field_unstretched_v_per_m', field_unstretched_v_per_m)
+    k = require_non_negative('exponent', exponent)
     return e0 * lam ** k
 
 
 def is_breakdown(voltage_v: float, thickness_m: float, breakdown_field: float) -> bool:
     """True when the field |V|/z has reached the breakdown field."""
-    v = _checks.finite('voltage_v', voltage_v)
-    z = _checks.positive('thickness_m', thickness_m)
-    return abs(v) / z >= _checks.positive('breakdown_field', breakdown_field)
+    v = require_finite('voltage_v', voltage_v)
+    z = require_positive('thickness_m', thickness_m)
+    return abs(v) / z >= require_positive('breakdown_field', breakdown_field)

@@ -66,7 +66,7 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from . import _checks
+from ..checks import require_finite, require_non_negative, require_positive
 
 
 def clamp_mode_transition(frequency_hz: float, damping_ratio: float, dt_s: float
@@ -78,9 +78,9 @@ def clamp_mode_transition(frequency_hz: float, damping_ratio: float, dt_s: float
         damping_ratio: ζ [-], >= 0.
         dt_s: step [s], > 0.
     """
-    f = _checks.positive('frequency_hz', frequency_hz)
-    zeta = _checks.non_negative('damping_ratio', damping_ratio)
-    dt = _checks.positive('dt_s', dt_s)
+    f = require_positive('frequency_hz', frequency_hz)
+    zeta = require_non_negative('damping_ratio', damping_ratio)
+    dt = require_positive('dt_s', dt_s)
     omega = 2.0 * math.pi * f
     phi = expm(np.array([[0.0, 1.0], [-omega * omega, -2.0 * zeta * omega]]) * dt)
     return float(phi[0, 0]), float(phi[0, 1]), float(phi[1, 0]), float(phi[1, 1])
@@ -98,8 +98,8 @@ class ClampMode:
     __slots__ = ('frequency_hz', 'damping_ratio', '_force', '_rate', '_dt', '_phi')
 
     def __init__(self, frequency_hz: float, damping_ratio: float, force_n: float = 0.0) -> None:
-        self.frequency_hz = _checks.non_negative('frequency_hz', frequency_hz)
-        self.damping_ratio = _checks.non_negative('damping_ratio', damping_ratio)
+        self.frequency_hz = require_non_negative('frequency_hz', frequency_hz)
+        self.damping_ratio = require_non_negative('damping_ratio', damping_ratio)
         self._dt = math.nan
         self._phi = (1.0, 0.0, 0.0, 1.0)
         self.reset(force_n)
@@ -116,7 +116,7 @@ class ClampMode:
 
     def reset(self, force_n: float = 0.0) -> None:
         """At rest under ``force_n``: F_lc = F_film = force_n, dF_lc/dt = 0."""
-        self._force = _checks.finite('force_n', force_n)
+        self._force = require_finite('force_n', force_n)
         self._rate = 0.0
 
     def step(self, film_force_n: float, dt_s: float) -> float:

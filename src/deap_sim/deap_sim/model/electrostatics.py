@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from scipy.constants import epsilon_0
 
-from . import _checks
+from ..checks import require_finite, require_positive
 
 VACUUM_PERMITTIVITY_F_PER_M: float = float(epsilon_0)
 """ε₀, the permittivity of free space [F/m] (CODATA, from ``scipy.constants``)."""
@@ -24,17 +24,17 @@ def maxwell_pressure_pa(voltage_v: float, thickness_m: float, relative_permittiv
     Returns:
         P [Pa] (compressive, acting through the thickness).
     """
-    voltage_v = _checks.finite('voltage_v', voltage_v)
-    thickness_m = _checks.positive('thickness_m', thickness_m)
-    relative_permittivity = _checks.positive('relative_permittivity', relative_permittivity)
+    voltage_v = require_finite('voltage_v', voltage_v)
+    thickness_m = require_positive('thickness_m', thickness_m)
+    relative_permittivity = require_positive('relative_permittivity', relative_permittivity)
     field = voltage_v / thickness_m
     return relative_permittivity * VACUUM_PERMITTIVITY_F_PER_M * field * field
 
 
 def electric_field_v_per_m(voltage_v: float, thickness_m: float) -> float:
     """Nominal field across one layer, E = V / z [V/m] (the field of Eq. 1)."""
-    voltage_v = _checks.finite('voltage_v', voltage_v)
-    thickness_m = _checks.positive('thickness_m', thickness_m)
+    voltage_v = require_finite('voltage_v', voltage_v)
+    thickness_m = require_positive('thickness_m', thickness_m)
     return abs(voltage_v) / thickness_m
 
 
@@ -57,7 +57,7 @@ def capacitive_force_n(voltage_v: float, thickness_m: float, electrode_width_m: 
     Returns:
         F [N], >= 0.
     """
-    electrode_width_m = _checks.positive('electrode_width_m', electrode_width_m)
+    electrode_width_m = require_positive('electrode_width_m', electrode_width_m)
     if isinstance(layers, bool) or int(layers) != layers or layers < 1:
         raise ValueError(f'layers must be an integer >= 1, got {layers!r}')
     pressure = maxwell_pressure_pa(voltage_v, thickness_m, relative_permittivity)

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import random
 
-from . import _checks
+from ..checks import require_finite, require_non_negative, require_positive
 
 
 def load_cell_signal_v(force_n: float, sensitivity_v_per_n: float) -> float:
     """Eq. 14: V_f = C₂ F [V]."""
-    return _checks.positive('sensitivity_v_per_n', sensitivity_v_per_n) * _checks.finite('force_n', force_n)
+    return require_positive('sensitivity_v_per_n', sensitivity_v_per_n) * require_finite('force_n', force_n)
 
 
 def quantise_v(signal_v: float, adc_bits: int, adc_range_v: float) -> float:
@@ -29,10 +29,10 @@ def quantise_v(signal_v: float, adc_bits: int, adc_range_v: float) -> float:
     Rounds to the nearest code, saturates at the end codes (-2^(n-1) … 2^(n-1)-1)
     and returns code × LSB with LSB = 2·range / 2^n.
     """
-    signal = _checks.finite('signal_v', signal_v)
+    signal = require_finite('signal_v', signal_v)
     if isinstance(adc_bits, bool) or int(adc_bits) != adc_bits or not 2 <= adc_bits <= 32:
         raise ValueError(f'adc_bits must be an integer in [2, 32], got {adc_bits!r}')
-    rng = _checks.positive('adc_range_v', adc_range_v)
+    rng = require_positive('adc_range_v', adc_range_v)
     lsb = 2.0 * rng / (1 << int(adc_bits))
     half = 1 << (int(adc_bits) - 1)
     code = round(signal / lsb)
@@ -57,9 +57,9 @@ class LoadCell:
 
     def __init__(self, sensitivity_v_per_n: float, noise_rms_v: float, offset_v: float = 0.0,
                  adc_bits: int = 24, adc_range_v: float = 0.01953125, rng: random.Random | None = None) -> None:
-        self.sensitivity_v_per_n = _checks.positive('sensitivity_v_per_n', sensitivity_v_per_n)
-        self.noise_rms_v = _checks.non_negative('noise_rms_v', noise_rms_v)
-        self.offset_v = _checks.finite('offset_v', offset_v)
+        self.sensitivity_v_per_n = require_positive('sensitivity_v_per_n', sensitivity_v_per_n)
+        self.noise_rms_v = require_non_negative('noise_rms_v', noise_rms_v)
+        self.offset_v = require_finite('offset_v', offset_v)
         quantise_v(0.0, adc_bits, adc_range_v)  # validates both
         self.adc_bits = int(adc_bits)
         self.adc_range_v = float(adc_range_v)

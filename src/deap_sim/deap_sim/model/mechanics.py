@@ -17,10 +17,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from . import _checks
+from ..checks import require_finite, require_in_range, require_non_negative, require_positive
 from .electrostatics import VACUUM_PERMITTIVITY_F_PER_M, maxwell_pressure_pa
 from .errors import PullInError
 from .thickness_solver import PULL_IN_COEFFICIENT, stable_thickness_ratio
+
+
+def _poisson_ratio(name: str, value: float) -> float:
+    """Return a Poisson ratio; raise ``ValueError`` unless it is in [0, 0.5] (stable isotropic solid, no auxetics)."""
+    return require_in_range(name, value, 0.0, 0.5)
 
 
 # --------------------------------------------------------------------------- Sec. 3.1
@@ -52,24 +57,24 @@ class RectangularActuatorState:
 def rectangular_strain_y(maxwell_pressure_pa: float, force_y_n: float, width_x_m: float,
                          thickness_m: float, youngs_modulus_pa: float, poisson_ratio: float) -> float:
     """ε_y of the rectangular actuator, Eq. 4: ε_y = [F_y/(xz)·(1-ν²) + P/2·(1+ν)] / E."""
-    p = _checks.non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
-    f = _checks.finite('force_y_n', force_y_n)
-    x = _checks.positive('width_x_m', width_x_m)
-    z = _checks.positive('thickness_m', thickness_m)
-    e = _checks.positive('youngs_modulus_pa', youngs_modulus_pa)
-    nu = _checks.poisson('poisson_ratio', poisson_ratio)
+    p = require_non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
+    f = require_finite('force_y_n', force_y_n)
+    x = require_positive('width_x_m', width_x_m)
+    z = require_positive('thickness_m', thickness_m)
+    e = require_positive('youngs_modulus_pa', youngs_modulus_pa)
+    nu = _poisson_ratio('poisson_ratio', poisson_ratio)
     return (f / (x * z) * (1.0 - nu * nu) + 0.5 * p * (1.0 + nu)) / e
 
 
 def rectangular_strain_z(maxwell_pressure_pa: float, force_y_n: float, width_x_m: float,
                          thickness_m: float, youngs_modulus_pa: float, poisson_ratio: float) -> float:
     """ε_z of the rectangular actuator, Eq. 5: ε_z = -(1+ν)/E · [P/2 + ν F_y/(xz)]."""
-    p = _checks.non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
-    f = _checks.finite('force_y_n', force_y_n)
-    x = _checks.positive('width_x_m', width_x_m)
-    z = _checks.positive('thickness_m', thickness_m)
-    e = _checks.positive('youngs_modulus_pa', youngs_modulus_pa)
-    nu = _checks.poisson('poisson_ratio', poisson_ratio)
+    p = require_non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
+    f = require_finite('force_y_n', force_y_n)
+    x = require_positive('width_x_m', width_x_m)
+    z = require_positive('thickness_m', thickness_m)
+    e = require_positive('youngs_modulus_pa', youngs_modulus_pa)
+    nu = _poisson_ratio('poisson_ratio', poisson_ratio)
     return -(1.0 + nu) / e * (0.5 * p + nu * f / (x * z))
 
 
@@ -80,12 +85,12 @@ def rectangular_force_y_n(strain_y: float, maxwell_pressure_pa: float, width_x_m
     F_y = E x z ε_y / (1-ν²) - P/2 · x z / (1-ν), valid for the isotropic
     (E_x = E) and the anisotropic case alike (ε_y and ε_z do not depend on E_x).
     """
-    eps = _checks.finite('strain_y', strain_y)
-    p = _checks.non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
-    x = _checks.positive('width_x_m', width_x_m)
-    z = _checks.positive('thickness_m', thickness_m)
-    e = _checks.positive('youngs_modulus_pa', youngs_modulus_pa)
-    nu = _checks.in_range('poisson_ratio', poisson_ratio, 0.0, 0.5)
+    eps = require_finite('strain_y', strain_y)
+    p = require_non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
+    x = require_positive('width_x_m', width_x_m)
+    z = require_positive('thickness_m', thickness_m)
+    e = require_positive('youngs_modulus_pa', youngs_modulus_pa)
+    nu = require_in_range('poisson_ratio', poisson_ratio, 0.0, 0.5)
     return e * x * z * eps / (1.0 - nu * nu) - 0.5 * p * x * z / (1.0 - nu)
 
 
@@ -114,15 +119,15 @@ def rectangular_actuator(voltage_v: float, force_y_n: float, *, width_x_m: float
     Raises:
         PullInError: no stable thickness exists (past pull-in).
     """
-    v = _checks.finite('voltage_v', voltage_v)
-    f = _checks.finite('force_y_n', force_y_n)
-    x = _checks.positive('width_x_m', width_x_m)
-    z0 = _checks.positive('thickness0_m', thickness0_m)
-    y0 = _checks.positive('length0_y_m', length0_y_m)
-    eps_r = _checks.positive('relative_permittivity', relative_permittivity)
-    e = _checks.positive('youngs_modulus_pa', youngs_modulus_pa)
-    nu = _checks.poisson('poisson_ratio', poisson_ratio)
-    ex = e if modulus_x_pa is None else _checks.positive('modulus_x_pa', modulus_x_pa)
+    v = require_finite('voltage_v', voltage_v)
+    f = require_finite('force_y_n', force_y_n)
+    x = require_positive('width_x_m', width_x_m)
+    z0 = require_positive('thickness0_m', thickness0_m)
+    y0 = require_positive('length0_y_m', length0_y_m)
+    eps_r = require_positive('relative_permittivity', relative_permittivity)
+    e = require_positive('youngs_modulus_pa', youngs_modulus_pa)
+    nu = _poisson_ratio('poisson_ratio', poisson_ratio)
+    ex = e if modulus_x_pa is None else require_positive('modulus_x_pa', modulus_x_pa)
     # ln u = -(1+ν)/E [ε V²/(2 z₀² u²) + ν F/(x z₀ u)]
     a = (1.0 + nu) / e * 0.5 * eps_r * VACUUM_PERMITTIVITY_F_PER_M * v * v / (z0 * z0)
     b = (1.0 + nu) / e * nu * f / (x * z0)
@@ -154,11 +159,11 @@ def force_control_stresses_pa(maxwell_pressure_pa: float, poisson_ratio: float, 
     Returns:
         (σ_x, σ_y, σ_z) [Pa].
     """
-    p = _checks.non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
-    nu = _checks.in_range('poisson_ratio', poisson_ratio, 0.0, 0.5)
-    ex = _checks.positive('modulus_x_pa', modulus_x_pa)
-    ey = _checks.positive('modulus_y_pa', modulus_y_pa)
-    ez = _checks.positive('modulus_z_pa', modulus_z_pa)
+    p = require_non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
+    nu = require_in_range('poisson_ratio', poisson_ratio, 0.0, 0.5)
+    ex = require_positive('modulus_x_pa', modulus_x_pa)
+    ey = require_positive('modulus_y_pa', modulus_y_pa)
+    ez = require_positive('modulus_z_pa', modulus_z_pa)
     k = -0.5 * p * nu / (1.0 - nu)
     return k * ex / ez, k * ey / ez, -0.5 * p
 
@@ -168,9 +173,9 @@ def force_control_strain_z(maxwell_pressure_pa: float, poisson_ratio: float, mod
 
     ν = 0.5 gives ε_z = 0 (volume conservation with ε_x = ε_y = 0).
     """
-    p = _checks.non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
-    nu = _checks.poisson('poisson_ratio', poisson_ratio)
-    ez = _checks.positive('modulus_z_pa', modulus_z_pa)
+    p = require_non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
+    nu = _poisson_ratio('poisson_ratio', poisson_ratio)
+    ez = require_positive('modulus_z_pa', modulus_z_pa)
     return p / ez * (nu * nu / (1.0 - nu) - 0.5)
 
 
@@ -180,10 +185,10 @@ def force_control_pressure_coefficient(prestretched_thickness_m: float, relative
 
     k = -[ν²/(1-ν) - 1/2] · ε_r ε₀ / (E_z z_p²) >= 0.
     """
-    zp = _checks.positive('prestretched_thickness_m', prestretched_thickness_m)
-    eps_r = _checks.positive('relative_permittivity', relative_permittivity)
-    ez = _checks.positive('modulus_z_pa', modulus_z_pa)
-    nu = _checks.poisson('poisson_ratio', poisson_ratio)
+    zp = require_positive('prestretched_thickness_m', prestretched_thickness_m)
+    eps_r = require_positive('relative_permittivity', relative_permittivity)
+    ez = require_positive('modulus_z_pa', modulus_z_pa)
+    nu = _poisson_ratio('poisson_ratio', poisson_ratio)
     coefficient = nu * nu / (1.0 - nu) - 0.5
     return max(0.0, -coefficient) * eps_r * VACUUM_PERMITTIVITY_F_PER_M / (ez * zp * zp)
 
@@ -206,7 +211,7 @@ def force_control_thickness_m(voltage_v: float, prestretched_thickness_m: float,
     Raises:
         PullInError: past pull-in (no root); ``critical_voltage_v`` carries the pull-in voltage.
     """
-    v = _checks.finite('voltage_v', voltage_v)
+    v = require_finite('voltage_v', voltage_v)
     k = force_control_pressure_coefficient(prestretched_thickness_m, relative_permittivity,
                                            modulus_z_pa, poisson_ratio)
     try:

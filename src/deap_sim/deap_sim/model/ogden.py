@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from . import _checks
+from ..checks import require_finite, require_in_range, require_positive
 
 
 def ogden_stress_pa(stretch: ArrayLike, mu1_pa: float, alpha1: float, mu2_pa: float, alpha2: float):
@@ -64,7 +64,7 @@ class OgdenModel:
 
     def __post_init__(self) -> None:
         for name in ('mu1_pa', 'alpha1', 'mu2_pa', 'alpha2'):
-            _checks.finite(name, getattr(self, name))
+            require_finite(name, getattr(self, name))
         if self.shear_modulus_pa <= 0.0:
             raise ValueError('mu1_pa*alpha1 + mu2_pa*alpha2 must be > 0 (positive shear modulus), '
                              f'got {self.mu1_pa}*{self.alpha1} + {self.mu2_pa}*{self.alpha2}')
@@ -93,8 +93,8 @@ class OgdenModel:
 
     def biaxial_stress_pa(self, stretch_x: float, stretch_y: float) -> tuple[float, float]:
         """Cauchy stresses (σ_x, σ_y) of a membrane stretched by λ_x, λ_y with σ_z = 0 [Pa]."""
-        lx = _checks.positive('stretch_x', stretch_x)
-        ly = _checks.positive('stretch_y', stretch_y)
+        lx = require_positive('stretch_x', stretch_x)
+        ly = require_positive('stretch_y', stretch_y)
         lz = 1.0 / (lx * ly)
         sx = sy = 0.0
         for mu, alpha in ((self.mu1_pa, self.alpha1), (self.mu2_pa, self.alpha2)):
@@ -112,8 +112,8 @@ class OgdenModel:
         gives E_i = a_i + 1 / (1/a_j + 1/a_k). At λ = 1 this is 3 G₀, the
         small-strain Young's modulus.
         """
-        lx = _checks.positive('stretch_x', stretch_x)
-        ly = _checks.positive('stretch_y', stretch_y)
+        lx = require_positive('stretch_x', stretch_x)
+        ly = require_positive('stretch_y', stretch_y)
         ax, ay, az = self._a(lx), self._a(ly), self._a(1.0 / (lx * ly))
         return (ax + 1.0 / (1.0 / ay + 1.0 / az),
                 ay + 1.0 / (1.0 / ax + 1.0 / az),
@@ -176,8 +176,8 @@ def fit_ogden(stretch: ArrayLike, stress_pa: ArrayLike, *, nominal: bool = True,
         raise ValueError('stretch must be finite and > 0')
     if not np.all(np.isfinite(sigma)):
         raise ValueError('stress_pa must be finite')
-    _checks.in_range('min_stress_fraction', min_stress_fraction, 0.0, 1.0)
-    _checks.positive('max_alpha', max_alpha)
+    require_in_range('min_stress_fraction', min_stress_fraction, 0.0, 1.0)
+    require_positive('max_alpha', max_alpha)
     scale = float(np.max(np.abs(sigma)))
     if scale == 0.0:
         raise ValueError('stress_pa is all zero')

@@ -35,7 +35,7 @@ import math
 import random
 from dataclasses import dataclass
 
-from . import _checks
+from ..checks import require_positive
 from .amplifier import HighVoltageAmplifier
 from .clamp_mode import ClampMode
 from .electrostatics import VACUUM_PERMITTIVITY_F_PER_M
@@ -101,7 +101,7 @@ class Plant:
             raise ValueError(f'params must be a Parameters, got {type(params).__name__}')
         self._params = params
         self._seed = seed
-        self._dt = _checks.positive('dt_s', dt_s)
+        self._dt = require_positive('dt_s', dt_s)
         film = prestretched_film(params)
         self._film = film
         self._zp = film.thickness_m

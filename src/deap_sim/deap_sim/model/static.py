@@ -18,7 +18,7 @@ import math
 
 from scipy.optimize import brentq
 
-from . import _checks
+from ..checks import require_finite, require_in_range, require_non_negative, require_positive
 from .amplifier import amplifier_input_for_output_v
 from .breakdown import breakdown_field_v_per_m
 from .errors import PullInError
@@ -33,7 +33,7 @@ def thickness_m(v_kv: float, params: Parameters = DEFAULT_PARAMETERS) -> float:
     Raises:
         PullInError: past pull-in.
     """
-    v = _checks.finite('v_kv', v_kv)
+    v = require_finite('v_kv', v_kv)
     film = prestretched_film(params)
     try:
         u = stable_thickness_ratio(film.pressure_coefficient_per_v2 * v * v, voltage_v=v)
@@ -44,8 +44,8 @@ def thickness_m(v_kv: float, params: Parameters = DEFAULT_PARAMETERS) -> float:
 
 def electrostatic_force_n(v_kv: float, thickness_m: float, params: Parameters = DEFAULT_PARAMETERS) -> float:
     """Eq. 13 summed over the layers: F_es = layers · x₀ · ε_r ε₀ V² / z [N]."""
-    v = _checks.finite('v_kv', v_kv)
-    z = _checks.positive('thickness_m', thickness_m)
+    v = require_finite('v_kv', v_kv)
+    z = require_positive('thickness_m', thickness_m)
     return prestretched_film(params).electrostatic_coefficient * v * v / z
 
 
@@ -102,7 +102,7 @@ def v_sig_for_voltage(v_kv: float, params: Parameters = DEFAULT_PARAMETERS) -> f
     Below the offset C₁₁ the result is negative (the amplifier cannot go
     there); above ``amplifier_max_output_v`` it raises ``ValueError``.
     """
-    v = _checks.non_negative('v_kv', v_kv)
+    v = require_non_negative('v_kv', v_kv)
     if v > params.amplifier_max_output_v:
         raise ValueError(f'v_kv must be <= amplifier_max_output_v ({params.amplifier_max_output_v} V), got {v_kv!r}')
     return amplifier_input_for_output_v(v, params.amplifier_gain_c10, params.amplifier_offset_c11_v)
@@ -114,7 +114,7 @@ def voltage_for_force_v(force_n: float, params: Parameters = DEFAULT_PARAMETERS)
     Raises:
         ValueError: ``force_n`` is above F_mech or below the force at breakdown.
     """
-    f = _checks.finite('force_n', force_n)
+    f = require_finite('force_n', force_n)
     high = pretension_force_n(params)
     v_bd = breakdown_voltage_v(params)
     low = static_force_n(v_bd, params)
@@ -132,7 +132,7 @@ def lowest_reachable_force_n(params: Parameters = DEFAULT_PARAMETERS, margin_fra
     breakdown (or past it); a controller should refuse them. With the default
     parameters: 2.48 N at 1 % (7.43 kV), 2.53 N at 2 %, 2.44 N at 0 %.
     """
-    m = _checks.in_range('margin_fraction', margin_fraction, 0.0, 1.0)
+    m = require_in_range('margin_fraction', margin_fraction, 0.0, 1.0)
     return static_force_n((1.0 - m) * breakdown_voltage_v(params), params)
 
 
@@ -159,7 +159,7 @@ def thickness_for_electrostatic_force_m(force_es_n: float, params: Parameters = 
         ValueError: ``force_es_n`` < 0.
         PullInError: no intact-film state has that force (b > 1/e).
     """
-    f = _checks.non_negative('force_es_n', force_es_n)
+    f = require_non_negative('force_es_n', force_es_n)
     film = prestretched_film(params)
     b = film.pressure_coefficient_per_v2 * f * film.thickness_m / film.electrostatic_coefficient
     try:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _checks
+from ..checks import require_non_negative, require_positive
 from .film import ogden_model, prony_series
 from .parameters import DEFAULT_PARAMETERS, Parameters
 from .viscoelastic import hereditary_response
@@ -82,18 +82,18 @@ def simulate_stretch_test(params: Parameters = DEFAULT_PARAMETERS, *, width_m: f
         seed: seed of the noise (numpy Generator).
         after_rupture_s: how long to keep sampling after rupture [s].
     """
-    w = _checks.positive('width_m', width_m)
-    z0 = params.film_thickness_m if thickness_m is None else _checks.positive('thickness_m', thickness_m)
-    length0 = _checks.positive('initial_length_m', initial_length_m)
-    step = _checks.positive('step_m', step_m)
-    dwell = _checks.positive('dwell_s', dwell_s)
-    ramp = _checks.non_negative('step_duration_s', step_duration_s)
+    w = require_positive('width_m', width_m)
+    z0 = params.film_thickness_m if thickness_m is None else require_positive('thickness_m', thickness_m)
+    length0 = require_positive('initial_length_m', initial_length_m)
+    step = require_positive('step_m', step_m)
+    dwell = require_positive('dwell_s', dwell_s)
+    ramp = require_non_negative('step_duration_s', step_duration_s)
     if ramp >= dwell:
         raise ValueError(f'step_duration_s must be < dwell_s, got {step_duration_s!r} >= {dwell_s!r}')
-    rate = _checks.positive('sample_rate_hz', sample_rate_hz)
-    after = _checks.non_negative('after_rupture_s', after_rupture_s)
+    rate = require_positive('sample_rate_hz', sample_rate_hz)
+    after = require_non_negative('after_rupture_s', after_rupture_s)
     c2 = params.load_cell_sensitivity_v_per_n
-    noise = params.load_cell_noise_rms_v / c2 if noise_rms_n is None else _checks.non_negative('noise_rms_n',
+    noise = params.load_cell_noise_rms_v / c2 if noise_rms_n is None else require_non_negative('noise_rms_n',
                                                                                                 noise_rms_n)
     dt = 1.0 / rate
     n_steps = math.ceil((params.rupture_stretch - 1.0) * length0 / step - 1e-9)

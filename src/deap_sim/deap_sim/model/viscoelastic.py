@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import lfilter
 
-from . import _checks
+from ..checks import require_finite, require_non_negative, require_positive
 
 
 @dataclass(frozen=True)
@@ -52,8 +52,8 @@ class PronySeries:
             raise ValueError(f'weights and tau_s must have the same length, got {len(self.weights)} '
                              f'and {len(self.tau_s)}')
         for i, (g, tau) in enumerate(zip(self.weights, self.tau_s)):
-            _checks.non_negative(f'weights[{i}]', g)
-            _checks.positive(f'tau_s[{i}]', tau)
+            require_non_negative(f'weights[{i}]', g)
+            require_positive(f'tau_s[{i}]', tau)
         if not sum(self.weights) < 1.0:
             raise ValueError(f'sum of weights must be < 1 (g_inf > 0), got {sum(self.weights)!r}')
 
@@ -78,7 +78,7 @@ class PronySeries:
 
     def creep_kernel(self, creep_fraction: float) -> 'PronyKernel':
         """K(t) = 1 + κ (1 - Σ (g_i/Σg) exp(-t/τ_i)): a load that creeps by κ (Figs. 10–11)."""
-        kappa = _checks.non_negative('creep_fraction', creep_fraction)
+        kappa = require_non_negative('creep_fraction', creep_fraction)
         total = sum(self.weights)
         if total == 0.0 or kappa == 0.0:
             return PronyKernel(1.0, tuple(0.0 for _ in self.weights), tuple(self.tau_s))
@@ -94,12 +94,12 @@ class PronyKernel:
     tau_s: tuple[float, ...]
 
     def __post_init__(self) -> None:
-        _checks.finite('c_inf', self.c_inf)
+        require_finite('c_inf', self.c_inf)
         if len(self.coefficients) != len(self.tau_s):
             raise ValueError('coefficients and tau_s must have the same length')
         for i, (c, tau) in enumerate(zip(self.coefficients, self.tau_s)):
-            _checks.finite(f'coefficients[{i}]', c)
-            _checks.positive(f'tau_s[{i}]', tau)
+            require_finite(f'coefficients[{i}]', c)
+            require_positive(f'tau_s[{i}]', tau)
 
     @property
     def instantaneous(self) -> float:
@@ -146,7 +146,7 @@ class HereditaryFilter:
 
     def reset(self, initial_input: float = 0.0) -> None:
         """Forget the history; relaxed at ``initial_input``."""
-        x = _checks.finite('initial_input', initial_input)
+        x = require_finite('initial_input', initial_input)
         self._h = [0.0] * len(self._kernel.coefficients)
         self._x = x
         self._y = self._kernel.c_inf * x
@@ -158,7 +158,7 @@ class HereditaryFilter:
         previous internal states decay over dt_s.
         """
         if dt_s != self._dt:
-            _checks.positive('dt_s', dt_s)
+            require_positive('dt_s', dt_s)
             self._dt = dt_s
             self._decay = [math.exp(-dt_s / tau) for tau in self._kernel.tau_s]
         if x != x or x in (math.inf, -math.inf):
@@ -189,13 +189,13 @@ def hereditary_response(kernel: PronyKernel, x: ArrayLike, dt_s: float, initial_
     Returns:
         y_n, same length as x.
     """
-    dt = _checks.positive('dt_s', dt_s)
+    dt = require_positive('dt_s', dt_s)
     samples = np.asarray(x, dtype=float).ravel()
     if samples.size == 0:
         return samples.copy()
     if not np.all(np.isfinite(samples)):
         raise ValueError('x must be finite')
-    x0 = float(samples[0]) if initial_input is None else _checks.finite('initial_input', initial_input)
+    x0 = float(samples[0]) if initial_input is None else require_finite('initial_input', initial_input)
     dx = np.diff(samples, prepend=x0)
     y = kernel.c_inf * samples
     for c, tau in zip(kernel.coefficients, kernel.tau_s):

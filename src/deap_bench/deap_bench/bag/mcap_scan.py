@@ -1,12 +1,22 @@
 """A lean, fault-tolerant scanner of MCAP files (finished or not).
 
-Why not ``mcap.reader``: its seeking reader needs the footer and summary that a killed
-writer never wrote, its stream reader stops with an exception at the first truncated
-record, and both build a dataclass per record (about 8 µs per message here). This scanner
-walks the top-level records of the file once, memory-mapped, keeping only where each
-chunk is; messages are parsed with ``struct.unpack_from`` when a chunk is read (about
-1 µs per message). It stops at the first record that does not fit in the file or is
-malformed and reports where and why, so everything before a crash is readable.
+Why not ``mcap.reader`` (mcap 1.6.0; checked by cutting bags, uncompressed, zstd, lz4 and
+unchunked, at ~3,900 offsets and at every byte of one chunk): ``make_reader`` picks the
+seeking reader, which needs the footer and summary a killed writer never wrote (0 messages
+from every truncated file), and ``NonSeekingReader.iter_messages()`` sorts by log time by
+default, so the exception at the cut tail loses every message. ``StreamReader`` does yield
+every record before the cut (if one catches ``McapError`` *and* ``struct.error``, both
+raised there), but it reads a chunk whole before yielding it: a chunk cut short is lost
+entirely, and ``breakup_chunk`` on the partial chunk raises, or returns its last message
+with a truncated payload. An uncompressed chunk cut short is what SIGKILL leaves with the
+default ``compression='none'``; this scanner keeps its complete messages
+(``Segment.truncated``). It also stops at opcode 0x00 (a zero-filled tail after a power
+cut), which the library skips as an unknown record, and it builds no dataclass per record
+(``StreamReader`` takes about 5 µs per message here). This scanner walks the top-level
+records of the file once, memory-mapped, keeping only where each chunk is; messages are
+parsed with ``struct.unpack_from`` when a chunk is read (about 1 µs per message). It stops
+at the first record that does not fit in the file or is malformed and reports where and
+why, so everything before a crash is readable.
 
 Layout handled (MCAP spec, https://mcap.dev/spec): magic, Header, then any of Schema,
 Channel, Message, Chunk (+ MessageIndex), Metadata, Attachment records, then DataEnd,

@@ -60,7 +60,8 @@ def sample_messages() -> list[tuple[str, str, bytes]]:
         'hv_voltage': T['std_msgs/msg/Float64'](data=4600.0),
         'controller_state': T['deap_msgs/msg/ControllerState'](
             header=hdr, controller_type='nonlinear', setpoint_n=3.0, measured_force_n=3.01,
-            error_n=-0.01, p_term_v=0.1, i_term_v=4.0, d_term_v=0.0, gain_factor=0.002,
+            error_n=-0.01, p_term_v=0.1, i_term_v=4.0, d_term_v=0.0, gain_factor=0.98, raw_gain_factor=0.98,
+            electrostatic_force_estimate_n=1.2,
             thickness_estimate_m=21.7e-6, command_v=4.1, saturated=False, fault=False, fault_reason=''),
         'actuator_state': T['deap_msgs/msg/ActuatorState'](
             header=hdr, voltage_v=4600.0, force_n=3.0, electrostatic_force_n=1.2, thickness_m=21.7e-6,

@@ -20,6 +20,7 @@ explicit ``ros2 lifecycle set /hv_amplifier activate``.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 
@@ -66,7 +67,7 @@ class HvAmplifierNode(LifecycleNode):
         self.safety = HvSafety(self._settings(self.params.values), now_s=time.monotonic())
         self._backend: AmplifierBackend | None = None
         self._update_timer = None
-        self._last_written = None
+        self._last_written: tuple[float, bool | None] = (math.nan, None)  # (DAC, enable) last written
         self._last_write_s = 0.0
         self._reported_fault = None
         self._last_monitor_s = None
@@ -252,7 +253,8 @@ class HvAmplifierNode(LifecycleNode):
                                 over_current=monitor.over_current)
         for fault in backend.take_faults():
             self.safety.board_fault(fault.code, fault.text, now)
-        if not backend.connected and self.safety.armed and self.params['backend'] == 'serial':
+        # (cheapest test first: ``connected`` asks the graph on the sim backend)
+        if self.params['backend'] == 'serial' and self.safety.armed and not backend.connected:
             self.safety.raise_fault(FaultCode.BACKEND, 'amplifier link lost', now)
         self.safety.update(now)
         self._apply_output()
@@ -268,11 +270,17 @@ class HvAmplifierNode(LifecycleNode):
             State.PRIMARY_STATE_ACTIVE, State.TRANSITION_STATE_ACTIVATING,
             State.TRANSITION_STATE_DEACTIVATING)
         now = time.monotonic()
-        key = (value, enabled)
-        if force or key != self._last_written or now - self._last_write_s > 0.05:
-            backend.write(value if enabled else 0.0)
+        last_value, last_enabled = self._last_written
+        # each line is written when it changes, and both again every 50 ms (a keep-alive):
+        # the enable line rarely changes, and a write costs ~25 us of a 1 ms period
+        keepalive = force or now - self._last_write_s > 0.05
+        output = value if enabled else 0.0
+        if keepalive or output != last_value:
+            backend.write(output)
+        if keepalive or enabled != last_enabled:
             backend.set_enabled(enabled)
-            self._last_written = key
+        self._last_written = (output, enabled)
+        if keepalive:
             self._last_write_s = now
 
     def _on_fault(self) -> None:

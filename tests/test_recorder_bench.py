@@ -10,6 +10,7 @@ played into a fresh domain and compared again, bytes, order and timing.
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import signal
@@ -461,6 +462,13 @@ def _quantile(values: list[float], q: float) -> float:
     return ordered[round(q * (len(ordered) - 1))]
 
 
+def _densest_window_start(times_ns: list[int], earliest_ns: int, width_ns: int) -> int:
+    """The start (one of ``times_ns``, sorted) of the ``width_ns`` window holding the most of them."""
+    starts = [t for t in times_ns if earliest_ns <= t <= times_ns[-1] - width_ns]
+    assert starts, 'the recording is too short for the clip'
+    return max(starts, key=lambda t: bisect.bisect_left(times_ns, t + width_ns) - bisect.bisect_left(times_ns, t))
+
+
 def _check_timing(topic: str, sent_ns: list[int], log_ns: list[int], rate: float) -> str:
     """Intervals kept within a few ms, and no drift over the whole replay."""
     errors = _interval_errors_ms(sent_ns, log_ns, rate)
@@ -494,10 +502,11 @@ def test_played_bag_equals_the_recording_in_values_order_and_timing(run, ros_gra
         assert messages == [data for _, data in recorded[topic]], topic
         if len(messages) > 100:
             print('\n' + _check_timing(topic, sent_ns, [t for t, _ in recorded[topic]], 1.0))
-    # then half speed on a clip of two topics: 0.5 s of bag time from 1 s after the first
-    # load-cell sample
+    # then half speed on a clip of two topics: 0.5 s of bag time, at least 1 s after the first
+    # load-cell sample, where the recording is densest (a busy 2-core machine can stall the
+    # recorded bench for a moment, and a clip of a few messages says little about timing)
     clip = {WRENCH: topics[WRENCH], VOLTAGE: topics[VOLTAGE]}
-    lo = recorded[WRENCH][0][0] + NS
+    lo = _densest_window_start([t for t, _ in recorded[WRENCH]], recorded[WRENCH][0][0] + NS, NS // 2)
     expected = {t: [(log, data) for log, data in recorded[t] if lo <= log < lo + NS // 2]
                 for t in clip}
     inboxes = _play(ros_graph, run['bag'], {t: (clip[t], len(expected[t])) for t in clip},

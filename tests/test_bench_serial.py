@@ -113,3 +113,56 @@ def test_serial_amplifier_needs_explicit_activation_and_ramps_down(
     assert len([v for v in volts if 0 < v < 2000]) >= 10      # a ramp, not a jump
     assert EnableCommand(False) in after
     assert not amplifier_board.state.enabled
+
+
+def test_unplugged_load_cell_stops_the_loop_and_zeroes_the_amplifier(
+        ros_graph, load_cell_board, amplifier_board):
+    """The real-bench chain (both drivers on serial, the controller between them): the
+    load-cell device unplugged mid-run -> the controller commands 0 and reports, and the
+    HV driver latches SENSOR_STALE and puts 0 V on the board, each within its timeout."""
+    from deap_msgs.msg import ControllerState
+    probe = ros_graph.probe
+    wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
+    states = probe.subscribe(ControllerState, '/controller/state', rosutil.RELIABLE_QOS)
+    commands = probe.subscribe(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
+    diagnostics = probe.subscribe(DiagnosticArray, '/diagnostics', 10)
+    controller = ros_graph.launch('deap_control', 'force_controller')   # default timeouts
+    ros_graph.launch('deap_driver', 'load_cell', params={
+        'backend': 'serial', 'serial.port': load_cell_board.port.link_path})
+    ros_graph.launch('deap_driver', 'hv_amplifier', params={
+        'backend': 'serial', 'serial.port': amplifier_board.port.link_path,
+        'command_timeout_s': 5.0})
+    wrench.wait_count(500, timeout=30.0)
+    for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+        reply = probe.call(ChangeState, '/hv_amplifier/change_state',
+                           ChangeState.Request(transition=Transition(id=transition)))
+        assert reply.success
+    setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
+    probe.wait_for_subscribers(setpoint, 1, timeout=30.0)
+    # the board's force stays at 3.25 N whatever the voltage: asking 3.0 N makes the
+    # controller raise its command until the board has real volts on it
+    setpoint.publish(Float64(data=3.0))
+    assert amplifier_board.wait_for(lambda: amplifier_board.state.enabled
+                                    and amplifier_board.state.millivolts > 500, 20.0), amplifier_board.state
+    count = len(amplifier_board.commands())
+
+    load_cell_board.stop_streaming()
+    load_cell_board.port.unplug()
+    unplugged = time.monotonic()
+    commands.wait_for(lambda m: m and m[-1].data == 0.0, 5.0, 'the controller commanding 0')
+    controller_zero_s = commands.times[-1] - unplugged
+    fault = states.wait_for(lambda m: m and m[-1].fault, 5.0, 'the controller reporting')[-1]
+    assert 'silent' in fault.fault_reason
+    assert amplifier_board.wait_for(lambda: amplifier_board.state.millivolts == 0
+                                    and not amplifier_board.state.enabled, 5.0), amplifier_board.state
+    board_zero_s = time.monotonic() - unplugged
+    print(f'load cell unplugged: controller commands 0 after {controller_zero_s * 1e3:.0f} ms, '
+          f'the board at 0 V and disabled after {board_zero_s * 1e3:.0f} ms')
+    assert controller_zero_s < 0.15 + 0.1           # the controller's sensor_timeout_s (default)
+    assert board_zero_s < 0.2 + 0.1                  # the HV driver's sensor_timeout_s (default)
+    after = amplifier_board.commands()[count:]
+    assert EnableCommand(False) in after
+    diagnostics.wait_for(
+        lambda _m: _status(diagnostics, 'hv_amplifier')[1].get('fault_code') == 'SENSOR_STALE',
+        10.0, 'SENSOR_STALE reported')
+    assert controller.alive()

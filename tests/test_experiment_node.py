@@ -8,7 +8,6 @@ processes) and stops at the film's breakdown.
 """
 
 import signal
-import time
 from pathlib import Path
 
 import pytest
@@ -30,13 +29,6 @@ def write_profile(tmp_path: Path, data: dict, name: str = 'profile.yaml') -> Pat
     path.write_text(yaml.safe_dump(data))
     return path
 
-
-def wait_output(process, text: str, timeout: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout
-    while text not in process.output():
-        if not process.alive() or time.monotonic() > deadline:
-            raise AssertionError(f'never saw {text!r}; output:\n{process.output()}')
-        time.sleep(0.02)
 
 
 class FakeBench:
@@ -93,7 +85,7 @@ def test_staircase_waits_for_the_bench_then_plays_the_levels(ros_graph, tmp_path
     exp = ros_graph.launch('deap_bench', 'experiment', params={'profile_file': str(path), 'rate_hz': 50.0})
 
     # nothing is published while the bench is missing
-    wait_output(exp, 'waiting for: the load cell streaming')
+    exp.wait_output('waiting for: the load cell streaming')
     assert len(setpoints) == 0
     assert 'the controller publishing /controller/state' in exp.output()
     assert 'the HV driver armed' in exp.output()
@@ -146,7 +138,7 @@ def test_waits_for_the_recorder_when_asked(ros_graph, tmp_path):
     FakeBench(probe).start()
     exp = ros_graph.launch('deap_bench', 'experiment',
                            params={'profile_file': str(path), 'wait_for_recorder': True})
-    wait_output(exp, 'a recorder subscribed to /experiment/profile')
+    exp.wait_output('a recorder subscribed to /experiment/profile')
     assert len(setpoints) == 0
     probe.subscribe(String, '/experiment/profile', rosutil.LATCHED_QOS)  # the "recorder"
     assert exp.wait(30.0) == EXIT_DONE, exp.output()
@@ -164,7 +156,7 @@ def test_waits_for_the_start_call(ros_graph, tmp_path):
     bench.start()
     exp = ros_graph.launch('deap_bench', 'experiment',
                            params={'profile_file': str(path), 'wait_for_start': True, 'bench_timeout_s': 1.0})
-    wait_output(exp, 'waiting for a call of /experiment/start')
+    exp.wait_output('waiting for a call of /experiment/start')
     # neither the fault nor the bench timeout counts before the call
     bench.diagnostics_sent.wait_count(30, 10.0)  # 1.5 s of diagnostics, past bench_timeout_s
     assert exp.alive() and len(setpoints) == 0
@@ -263,7 +255,7 @@ def test_open_loop_ramp_stops_at_breakdown(ros_graph, tmp_path):
     # running bench, whose load-cell watchdog (0.2 s) a busy 2-core machine can trip
     exp = ros_graph.launch('deap_bench', 'experiment', params={'profile_file': str(path),
                                                                'bench_timeout_s': 60.0})
-    wait_output(exp, 'waiting for the bench')
+    exp.wait_output('waiting for the bench')
     bench = start_sim_bench(ros_graph, hv_params={'v_kv_max_v': 10000.0})
     assert exp.wait(60.0) == EXIT_DONE, exp.output()
     out = exp.output()

@@ -18,13 +18,6 @@ from deap_bench.processes import (SETPRIV, DomainLease, NodeProcess, ProcessGrou
                                   ros_args, ros_env, yaml_scalar)
 
 
-def wait_output(process: NodeProcess, text: str, timeout: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout
-    while text not in process.output():
-        if not process.alive() or time.monotonic() > deadline:
-            raise AssertionError(f'{process.name} never wrote {text!r}; output:\n{process.output()}')
-        time.sleep(0.01)
-
 
 def child(tmp_path: Path, name: str, body: str) -> list[str]:
     """argv of a Python child that runs ``body`` after its imports, then says ready and waits."""
@@ -89,7 +82,7 @@ def test_sigint_is_enough_for_a_well_behaved_node(tmp_path):
     p = NodeProcess(child(tmp_path, 'nice', '''
         signal.signal(signal.SIGINT, lambda *_: (log('clean shutdown'), sys.exit(7)))
         '''), None, tmp_path / 'nice.log')
-    wait_output(p, 'ready')
+    p.wait_output('ready')
     assert p.alive() and p.returncode is None
     start = time.monotonic()
     assert p.stop(timeout=5.0) == 7
@@ -104,7 +97,7 @@ def test_escalates_to_sigterm_when_sigint_is_ignored(tmp_path):
         signal.signal(signal.SIGINT, lambda *_: log('SIGINT ignored'))
         signal.signal(signal.SIGTERM, lambda *_: (log('SIGTERM'), sys.exit(5)))
         '''), None, tmp_path / 'deaf.log')
-    wait_output(p, 'ready')
+    p.wait_output('ready')
     start = time.monotonic()
     assert p.stop(timeout=0.5) == 5
     took = time.monotonic() - start
@@ -122,7 +115,7 @@ def test_escalates_to_sigkill_of_the_whole_group(tmp_path):
         g = subprocess.Popen([sys.executable, '-c', 'import time\\nwhile True: time.sleep(1)'])
         open({str(pid_file)!r}, 'w').write(str(g.pid))
         '''), None, tmp_path / 'stubborn.log')
-    wait_output(p, 'ready')
+    p.wait_output('ready')
     grandchild = int(pid_file.read_text())
     assert alive_pid(grandchild)
     assert p.stop(timeout=0.3) == -signal.SIGKILL
@@ -138,7 +131,7 @@ def test_escalates_to_sigkill_of_the_whole_group(tmp_path):
 def test_child_runs_in_its_own_session(tmp_path):
     p = NodeProcess(child(tmp_path, 'session', 'log(f"sid {os.getsid(0)} pgid {os.getpgid(0)}")\n'), None,
                     tmp_path / 'session.log', name='session')
-    wait_output(p, 'ready')
+    p.wait_output('ready')
     assert f'sid {p.pid} pgid {p.pid}' in p.output()
     assert os.getsid(0) != p.pid
     assert repr(p).startswith(f'<NodeProcess session pid {p.pid} running')
@@ -207,7 +200,7 @@ def test_group_stops_all_newest_first_on_an_exception(tmp_path):
                 argv = child(tmp_path, name, f'NAME = {name!r}\n' + textwrap.dedent(body.format(order=str(order))))
                 started.append(group.start(argv, name=name))
             for p in started:
-                wait_output(p, 'ready')
+                p.wait_output('ready')
             assert [p.name for p in group.alive()] == ['first', 'second', 'third']
             raise RuntimeError('boom')
     assert not any(p.alive() for p in started)
@@ -227,7 +220,7 @@ def test_stop_all_defers_a_second_ctrl_c_until_everything_is_stopped(tmp_path):
     group = ProcessGroup(tmp_path / 'logs')
     procs = [group.start(child(tmp_path, n, body), name=n) for n in ('a', 'b')]
     for p in procs:
-        wait_output(p, 'ready')
+        p.wait_output('ready')
     with pytest.raises(KeyboardInterrupt):
         group.stop_all(timeout=5.0)
     assert [p.returncode for p in procs] == [0, 0]

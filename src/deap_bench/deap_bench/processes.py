@@ -209,6 +209,19 @@ class NodeProcess:
         except FileNotFoundError:
             return ''
 
+    def wait_output(self, text: str, timeout: float = 20.0) -> None:
+        """Wait until :meth:`output` contains ``text`` (the log file is read every 10 ms).
+
+        Raises:
+            AssertionError: the process ended, or ``timeout`` seconds passed, first
+                (with its output).
+        """
+        deadline = time.monotonic() + timeout
+        while text not in self.output():
+            if not self.alive() or time.monotonic() > deadline:
+                raise AssertionError(f'{self.name} never wrote {text!r}; output:\n{self.output()}')
+            time.sleep(0.01)
+
     def tail(self, lines: int = 20) -> str:
         """The last ``lines`` lines of :meth:`output`."""
         return '\n'.join(self.output().splitlines()[-lines:])

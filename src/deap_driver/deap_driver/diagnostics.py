@@ -1,10 +1,20 @@
-"""diagnostic_msgs helpers shared by the driver nodes (ROS side)."""
+"""What the two driver nodes share on the ROS side: diagnostic_msgs helpers and the
+parameters both declare (``backend``, ``diagnostics_period_s``)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from deap_sim.params import ParamSpec
+
+#: Both drivers' ``backend`` parameter.
+BACKEND_PARAM = ParamSpec('backend', 'sim', 'I/O backend: sim (plant wire topics) or serial '
+                          '(acquisition board)', read_only=True, choices=('sim', 'serial'))
+#: Both drivers' ``diagnostics_period_s`` parameter.
+DIAGNOSTICS_PERIOD_PARAM = ParamSpec('diagnostics_period_s', 1.0, 'Period of /diagnostics reports',
+                                     's', min=0.05, max=60.0)
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN

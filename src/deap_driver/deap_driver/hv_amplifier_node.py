@@ -38,16 +38,14 @@ from deap_sim import rosutil
 from deap_sim.params import ParamSpec, settings_from_mapping, with_prefix
 
 NODE_PARAMS = (
-    ParamSpec('backend', 'sim', 'I/O backend: sim (plant wire topics) or serial (acquisition board)',
-              read_only=True, choices=('sim', 'serial')),
+    diagnostics.BACKEND_PARAM,
     ParamSpec('auto_activate', False, 'Configure and activate at start once the load cell streams '
               '(sim backend only; refused with serial)', read_only=True),
     ParamSpec('auto_activate_settle_s', 1.0, 'auto_activate waits for the load cell to stream '
               'this long without a gap', 's', min=0.0, max=60.0, read_only=True),
     ParamSpec('update_rate_hz', 1000.0, 'Rate of the safety update, slew limiting and output',
               'Hz', min=10.0, max=10000.0, read_only=True),
-    ParamSpec('diagnostics_period_s', 1.0, 'Period of /diagnostics reports', 's',
-              min=0.05, max=60.0),
+    diagnostics.DIAGNOSTICS_PERIOD_PARAM,
 )
 
 

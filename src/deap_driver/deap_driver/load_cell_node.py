@@ -31,13 +31,11 @@ from deap_sim import rosutil
 from deap_sim.params import ParamSpec, settings_from_mapping, with_prefix
 
 NODE_PARAMS = (
-    ParamSpec('backend', 'sim', 'I/O backend: sim (plant wire topics) or serial (acquisition board)',
-              read_only=True, choices=('sim', 'serial')),
+    diagnostics.BACKEND_PARAM,
     ParamSpec('frame_id', 'load_cell', 'frame_id of the published wrench', read_only=True),
     ParamSpec('poll_rate_hz', 1000.0, 'Rate at which the serial backend is polled', 'Hz',
               min=1.0, max=10000.0, read_only=True),
-    ParamSpec('diagnostics_period_s', 1.0, 'Period of /diagnostics reports', 's',
-              min=0.05, max=60.0),
+    diagnostics.DIAGNOSTICS_PERIOD_PARAM,
 )
 
 

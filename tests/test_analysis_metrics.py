@@ -11,6 +11,7 @@ from scipy.optimize import brentq
 
 from deap_bench.analysis.loader import sample_and_hold
 from deap_bench.analysis.metrics import (
+    largest_gap_s,
     oscillation,
     overshoot_pct,
     rise_time,
@@ -210,3 +211,18 @@ def test_sample_and_hold():
     assert np.all(np.isnan(sample_and_hold(np.array([1.0]), np.array([]), np.array([]))))
     with pytest.raises(ValueError, match='differ in length'):
         sample_and_hold(t, t, v[:2])
+
+
+def test_largest_gap_between_the_stamps_in_a_window():
+    t = np.arange(0.0, 1.0, 0.001)
+    stamps = t - 0.0005                                   # stamped half a period before receipt
+    stamps[400:430] = np.nan                              # no stamp: not counted
+    keep = np.ones_like(t, dtype=bool)
+    keep[600:625] = False                                 # 25 samples lost: a 26 ms gap
+    t, stamps = t[keep], stamps[keep]
+    assert largest_gap_s(t, stamps, 0.0, 0.35) == pytest.approx(0.001)
+    assert largest_gap_s(t, stamps, 0.5, 0.8) == pytest.approx(0.026)
+    assert largest_gap_s(t, stamps, 0.0, 1.0) == pytest.approx(0.031)   # across the NaN stamps
+    assert math.isnan(largest_gap_s(t, stamps, 2.0, 3.0))
+    with pytest.raises(ValueError):
+        largest_gap_s(t[::-1], stamps, 0.0, 1.0)

@@ -326,7 +326,10 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                   'set (`controller_type:=nonlinear`), each on a new film. Step metrics on the '
                   f'{force_used}, definitions in `deap_bench.analysis.metrics`: rise 10-90 %, overshoot '
                   'past the new set point, settling into ±1 % of the step size for the rest of the step, '
-                  'steady-state error over the last 10 % of the step, oscillation from band crossings.']
+                  'steady-state error over the last 10 % of the step, oscillation from band crossings; '
+                  '"max loop gap" is the largest interval between the load-cell stamps the controller '
+                  'computed on during the step (1 ms when the 1 kHz loop kept up): a step with a gap of '
+                  'tens of ms was disturbed by the machine running the graph, not by the law.']
         at = next(i for i, s in enumerate(sections) if s.startswith('### '))
         sections.insert(at, '\n'.join(header))
     if 'pid' in closed and 'nonlinear' in closed:

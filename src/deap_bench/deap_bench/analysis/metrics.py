@@ -173,6 +173,10 @@ class StepMetrics:
     oscillation_frequency_hz: float
     peak_n: float
     band_n: float
+    #: Largest interval between the sensor stamps the controller computed on during the
+    #: step [s] (1 ms at 1 kHz when nothing was lost or late); NaN when not known. A step
+    #: with a long gap was disturbed by the machine running the loop, not by the law.
+    max_loop_gap_s: float = math.nan
 
     @property
     def size_n(self) -> float:
@@ -185,6 +189,20 @@ class StepMetrics:
     def to_dict(self) -> dict[str, Any]:
         """Plain dict; NaN becomes None (JSON null)."""
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in asdict(self).items()}
+
+
+def largest_gap_s(t_s: np.ndarray, stamps_s: np.ndarray, t_from_s: float, t_to_s: float) -> float:
+    """Largest interval between consecutive ``stamps_s`` of the samples with ``t_s`` in [from, to).
+
+    ``t_s`` orders the samples (receive times); ``stamps_s`` are their sensor stamps
+    on the same time base. NaN with fewer than two samples in the window.
+    """
+    t_s, stamps_s = _check_xy(t_s, stamps_s)
+    sel = (t_s >= t_from_s) & (t_s < t_to_s) & np.isfinite(stamps_s)
+    stamps = np.sort(stamps_s[sel])
+    if len(stamps) < 2:
+        return math.nan
+    return float(np.max(np.diff(stamps)))
 
 
 def step_metrics(

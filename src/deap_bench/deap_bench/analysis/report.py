@@ -7,6 +7,7 @@ open-loop ramp of §5.2) it compares the force with a model ``F(V)`` if one is g
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -15,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from .loader import RunData
-from .metrics import StepMetrics, step_metrics
+from .metrics import StepMetrics, largest_gap_s, step_metrics
 from .open_loop import ForceModel, OpenLoopError, open_loop_error, ramp_samples
 from .steps import detect_steps
 
@@ -103,14 +104,20 @@ def analyze_run(
             run.setpoint.t_s, run.setpoint['setpoint_n'], min_step_n=min_step_n,
             min_hold_s=min_hold_s, t_end_s=max(run.duration_s, float(run.setpoint.t_s[-1])),
         )
+    loop = run.controller if len(run.controller) and 'stamp_s' in run.controller.columns else None
     for step in steps:
         try:
-            report.steps.append(step_metrics(
+            metrics = step_metrics(
                 run.force.t_s, run.force['force_n'] if len(run.force) else np.empty(0), step,
                 settling_band=settling_band, band_basis=band_basis,
-            ))
+            )
         except ValueError as exc:
             report.skipped_steps.append(str(exc))
+            continue
+        if loop is not None:
+            metrics = dataclasses.replace(metrics, max_loop_gap_s=largest_gap_s(
+                loop.t_s, loop['stamp_s'], step.t_start_s, step.t_end_s))
+        report.steps.append(metrics)
     if not steps and model is not None and len(run.force) and len(run.hv_voltage):
         v, f = ramp_samples(run)
         report.open_loop = open_loop_error(v, f, model)
@@ -131,6 +138,7 @@ _COLUMNS = (
     ('IAE [N·s]', 'iae_n_s', 1.0),
     ('osc. amp. [mN]', 'oscillation_amplitude_n', 1e3),
     ('osc. freq. [Hz]', 'oscillation_frequency_hz', 1.0),
+    ('max loop gap [ms]', 'max_loop_gap_s', 1e3),
 )
 
 

@@ -18,6 +18,10 @@ plant:
     monitor_decimation: 10
     # Seed of the load-cell noise (reset re-uses it). Start-up only.
     seed: 0
+    # Late or skipped timer ticks are caught up (the physics keeps wall-clock time) up to
+    # this much at once; a longer stall leaves the simulated time behind; 0 = one step per
+    # tick [s]. Start-up only.
+    catch_up_max_s: 0.5
     # --- physics (deap_sim.model.Parameters); all start-up only
     # number of film layers in parallel (each sees the full voltage) [-]; paper Sec. 5.2 (double-layer actuator)
     layers: 2

@@ -7,6 +7,12 @@ quantisation) at a fixed rate from the amplifier input it receives on its
 wire topic to the bridge signal it publishes (``deap_sim.wires``), and
 publishes the ground truth on ``/sim/actuator_state``.
 
+The physics keeps wall-clock time, as a real film does while the host is busy:
+when timer ticks come late or are skipped (a busy machine), the next tick runs
+the steps that are due (:class:`deap_sim.stepping.WallClockStepper`, up to
+``catch_up_max_s`` of them) and publishes one bridge sample, the latest -- a
+gap in the load-cell stream, not a pause of the world.
+
 The model parameters are read-only ROS parameters (defaults in
 ``config/plant.yaml``): another film or geometry is another YAML file. After
 a breakdown the film stays destroyed until ``~/reset`` (std_srvs/Trigger).
@@ -15,6 +21,7 @@ a breakdown the film stays destroyed until ``~/reset`` (std_srvs/Trigger).
 from __future__ import annotations
 
 import math
+import time
 
 from deap_msgs.msg import ActuatorState
 from rclpy.node import Node
@@ -22,6 +29,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from deap_sim import rosutil, wires
+from deap_sim.stepping import WallClockStepper
 from deap_sim.model import Parameters, Plant, parameter_specs
 from deap_sim.params import ParamSpec
 
@@ -34,6 +42,9 @@ NODE_PARAMS = (
               min=1, max=10000),
     ParamSpec('seed', 0, 'Seed of the load-cell noise (reset re-uses it)', '',
               min=0, max=2**31 - 1, read_only=True),
+    ParamSpec('catch_up_max_s', 0.5, 'Late or skipped timer ticks are caught up (the physics '
+              'keeps wall-clock time) up to this much at once; a longer stall leaves the simulated '
+              'time behind; 0 = one step per tick', 's', min=0.0, max=10.0, read_only=True),
 )
 
 
@@ -60,7 +71,11 @@ class PlantNode(Node):
         self._plant = Plant(self._model, seed=self.params['seed'], dt_s=dt_s)
         self._v_sig_v = 0.0
         self._enabled = False
-        self._steps = 0
+        self._steps = 0  # physics steps done
+        catch_up_s = self.params['catch_up_max_s']
+        self._stepper = (WallClockStepper(dt_s, max(1, int(round(catch_up_s / dt_s))))
+                         if catch_up_s > 0.0 else None)
+        self._lagged_steps = 0
 
         self._bridge_pub = self.create_publisher(Float64, wires.LOAD_CELL_BRIDGE,
                                                  rosutil.SENSOR_PUB_QOS)
@@ -104,21 +119,39 @@ class PlantNode(Node):
         self.get_logger().info(response.message)
         return response
 
+    def _steps_due(self) -> int:
+        """How many physics steps this tick runs: those due by wall-clock time (module docstring)."""
+        if self._stepper is None:
+            return 1
+        due = self._stepper.due(time.monotonic())
+        if self._stepper.lagged_steps != self._lagged_steps:
+            self._lagged_steps = self._stepper.lagged_steps
+            self.get_logger().warning(
+                f'the plant was not run for longer than catch_up_max_s '
+                f'({self.params["catch_up_max_s"]:g} s): the simulated time is now '
+                f'{self._stepper.behind_s:.3f} s behind the wall clock', throttle_duration_sec=10.0)
+        return due
+
     def _step(self) -> None:
         was_broken = self._plant.breakdown
-        bridge_v = self._plant.step(self._v_sig_v, self._enabled)
+        before = self._steps
+        for _ in range(self._steps_due()):
+            bridge_v = self._plant.step(self._v_sig_v, self._enabled)
+            self._steps += 1
         self._bridge_pub.publish(Float64(data=bridge_v))
-        self._steps += 1
         if self._plant.breakdown and not was_broken:
             self.get_logger().error(
                 f'dielectric breakdown at {self._plant.breakdown_event_voltage_v:.0f} V; '
                 'the film is destroyed until ~/reset')
-        if self._steps % self.params['monitor_decimation'] == 0 or self._plant.breakdown != was_broken:
+
+        def crossed(every: int) -> bool:  # a multiple of ``every`` among the steps just run
+            return self._steps // every != before // every
+        if crossed(self.params['monitor_decimation']) or self._plant.breakdown != was_broken:
             state = self._plant.state
             current_a = wires.BREAKDOWN_CURRENT_A if state.over_current else 0.0
             self._hv_monitor_pub.publish(Float64(data=state.voltage_v * wires.HV_MONITOR_V_PER_V))
             self._current_pub.publish(Float64(data=current_a * wires.CURRENT_MONITOR_V_PER_A))
-        if self._steps % self.params['state_decimation'] == 0:
+        if crossed(self.params['state_decimation']):
             self._publish_state()
 
     def _publish_state(self) -> None:

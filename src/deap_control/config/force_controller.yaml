@@ -21,9 +21,15 @@
 #   pid       kp 2.237 V/N, ti_s 0.05690 s, td_s 0.004740 s   (score 0.1375 s)
 #   nonlinear kp 0.6252 V/N, ti_s 0.008893 s, td_s 0.01175 s  (score 0.159 s)
 # then rounded, each off its overshoot constraint: pid kp down 2 % (kp 2.24
-# gives 0.5 % at 4.0 N, +5 % gives 4 %), nonlinear kp down 4 % and ti_s up 1 %
-# (+5 % kp gives 6 % at 4.0 N). force_filter_s stays 0: with the 3 Hz
-# measurement low-pass the 40 Hz mode does not disturb the gain factor.
+# gives 0.5 % at 4.0 N, +5 % gives 4 %), nonlinear kp down 4 %; then the
+# nonlinear ti_s raised from 0.009 to 0.012 s for margin against loop delay:
+# with 0.009 s the first step (4.3 -> 4.0 N, where the gain factor is largest)
+# overshoots 5.6 % with 6 ms of transport delay and 15 % with 10 ms, and the
+# node graph on a busy 2-core machine stalls for 10-25 ms now and then (the
+# demo report's "max loop gap"); with 0.012 s it stays under 0.3 % (under 1 %
+# with the noise) up to 20 ms, for 0.2 s more settling. force_filter_s stays 0:
+# with the 3 Hz measurement low-pass the 40 Hz mode does not disturb the gain
+# factor (and filtering the F_es estimate costs margin: 0.02 s gives 15 %).
 #
 # Result on deap_control.closed_loop.PAPER_STAIRCASE (4.3 -> 4.0 -> 3.7 -> 3.4
 # -> 3.1 -> 2.8 -> 2.5 N, 2.5 s per level), film force, band 1 % of the step
@@ -34,14 +40,14 @@
 #   pid settling [s]      0.112  0.249  0.257  never  never  (45 ms into the step)
 #   pid oscillation [mN]  0.08   0.11   0.45   3.4    20.4
 #   pid growth [-]        0.27   0.43   0.97   2.2    2.8
-#   nonlinear os. [%]     0.12   0.11   0.11   0.15   0.18   0.19
-#   nonlinear sett. [s]   0.237  0.239  0.231  0.242  0.242  0.241
+#   nonlinear os. [%]     0.09   0.08   0.11   0.12   0.13   0.13
+#   nonlinear sett. [s]   0.446  0.442  0.446  0.446  0.445  0.445
 #   default noise (6.7 mN rms, seed 0)
 #   pid overshoot [%]     0.62   12.9   24.5   33.3   42.7   film breaks down
 #   pid settling [s]      0.109  0.241  0.238  2.478  never
 #   pid oscillation [mN]  1.6    1.3    1.7    3.8    19.4
-#   nonlinear os. [%]     0.72   0.54   0.52   0.72   0.59   0.67
-#   nonlinear sett. [s]   0.238  0.249  0.250  0.223  0.243  0.219
+#   nonlinear os. [%]     0.67   0.52   0.46   0.71   0.55   0.60
+#   nonlinear sett. [s]   0.449  0.425  0.440  0.422  0.448  0.397
 # The pid's residual oscillation is the clamp mode at 39-40 Hz: stable at 4.0
 # and 3.7 N, about undamped at 3.4 N, growing from 3.1 N down into a limit
 # cycle of about 20 mN; with a rigid mount (clamp_mode_frequency_hz: 0) every
@@ -64,7 +70,7 @@ force_controller:
       tracking_time_s: 0.0
     nonlinear:
       kp: 0.6
-      ti_s: 0.009
+      ti_s: 0.012
       td_s: 0.0117
       derivative_filter_s: 0.00117
       tracking_time_s: 0.0

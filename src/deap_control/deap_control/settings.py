@@ -42,7 +42,7 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
               choices=CONTROLLER_TYPES),
     # defaults: config/force_controller.yaml (tests/test_control_config.py checks they agree)
     *_gain_specs('pid', 'standard PID', 2.2, 0.057, 0.0047, 0.00047),
-    *_gain_specs('nonlinear', 'nonlinear controller', 0.6, 0.009, 0.0117, 0.00117),
+    *_gain_specs('nonlinear', 'nonlinear controller', 0.6, 0.012, 0.0117, 0.00117),
     ParamSpec('nonlinear.calibration_force_n', 4.0, 'Force at which the gain factor sqrt(z/F) '
               'is normalised to 1 (the high-force set point the gains were tuned at)', 'N',
               min=0.0, max=100.0),

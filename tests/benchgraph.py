@@ -113,6 +113,26 @@ def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
     return bench
 
 
+def start_closed_loop(graph: RosGraph, controller_params: dict | None = None):
+    """The sim bench and a ``force_controller``; return (bench, controller, states inbox,
+    set-point publisher) once the controller publishes states and hears set points.
+
+    The controller starts first: its start-up burst of CPU would otherwise land on the
+    running bench's 1 kHz loops (the HV driver arms only after a second of steady
+    streaming). It runs with :data:`CONTROLLER_TEST_DEFAULTS` under ``controller_params``.
+    """
+    from deap_msgs.msg import ControllerState
+    probe = graph.probe
+    states = probe.subscribe(ControllerState, '/controller/state', rosutil.RELIABLE_QOS)
+    controller = graph.launch('deap_control', 'force_controller',
+                              params={**CONTROLLER_TEST_DEFAULTS, **(controller_params or {})})
+    bench = start_sim_bench(graph)
+    setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
+    probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
+    states.wait_count(100, timeout=60.0)
+    return bench, controller, states, setpoint
+
+
 def mean_force(inbox: Inbox, since_s: float) -> float:
     """Mean force.y of the wrenches received after monotonic time ``since_s``."""
     messages, times = inbox.snapshot()

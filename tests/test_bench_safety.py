@@ -15,6 +15,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from benchgraph import start_sim_bench
+from deap_driver.hv_safety import HvSafetySettings
 
 HOLD_V = 2.0
 
@@ -75,10 +76,12 @@ def test_command_timeout_zeroes_output(ros_graph):
     _ramp_up(bench, pub)  # after the reset, commands apply again
 
 
-def test_nan_and_negative_commands_are_rejected(ros_graph):
+def test_invalid_commands_are_rejected(ros_graph):
+    """NaN, infinite, negative, and above the amplifier's 0-10 V input range (huge ones too)."""
     bench = start_sim_bench(ros_graph)
     pub = bench.command_publisher()
-    for bad in (math.nan, -1.0, math.inf):
+    limit_v = HvSafetySettings().v_sig_limit_v
+    for bad in (math.nan, -1.0, math.inf, -math.inf, 10.5, 1e300):
         _ramp_up(bench, pub)
         sent = time.monotonic()
         pub.publish(Float64(data=bad))
@@ -86,6 +89,7 @@ def test_nan_and_negative_commands_are_rejected(ros_graph):
         print(f'command {bad}: output 0 after {(zero_at - sent) * 1e3:.1f} ms')
         assert zero_at - sent < 0.1
         bench.wait_fault('INVALID_COMMAND')
+        assert max(m.data for m in bench.dac.snapshot()[0]) <= limit_v + 1e-9
         assert bench.probe.call(Trigger, '/hv_amplifier/reset', Trigger.Request()).success
         bench.diagnostics.wait_for(lambda _m: bench.hv_fault() is None, 5.0, 'fault cleared')
 

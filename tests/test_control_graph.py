@@ -7,10 +7,9 @@ import time
 
 import numpy as np
 import pytest
-from deap_msgs.msg import ControllerState
 from std_msgs.msg import Float64
 
-from benchgraph import CONTROLLER_TEST_DEFAULTS, start_sim_bench
+from benchgraph import start_closed_loop
 from deap_sim import rosutil
 from rosgraph import Inbox
 
@@ -18,17 +17,8 @@ HIGH_N = 4.0
 
 
 def start_loop(ros_graph, controller_type='pid', extra=None):
-    # the controller first: its start-up burst of CPU would land on the running bench's
-    # 1 kHz loops (the HV driver arms only after a second of steady streaming)
-    probe = ros_graph.probe
-    states = probe.subscribe(ControllerState, '/controller/state', rosutil.RELIABLE_QOS)
-    ros_graph.launch('deap_control', 'force_controller',
-                     params={'controller_type': controller_type, **CONTROLLER_TEST_DEFAULTS,
-                             **(extra or {})})
-    bench = start_sim_bench(ros_graph)
-    setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
-    probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
-    states.wait_count(100, timeout=60.0)
+    bench, _controller, states, setpoint = start_closed_loop(
+        ros_graph, {'controller_type': controller_type, **(extra or {})})
     return bench, states, setpoint
 
 

@@ -3,7 +3,7 @@ lab sees that the other graph tests do not already inject, each with its time to
 the safe state asserted against a bound.
 
 Elsewhere: the silent or killed load cell (``test_control_graph.py``,
-``test_bench_safety.py``), NaN/inf/negative commands, the command timeout, the
+``test_bench_safety.py``), invalid commands (NaN, inf, negative, above 10 V), the command timeout, the
 absolute limit and breakdown (``test_bench_safety.py``, ``test_bench_open_loop.py``),
 bad parameters (``test_fault_parameters.py``), serial garbage and unplugging
 (``test_bench_serial.py``), the recorder killed (``test_recorder_bench.py``).
@@ -16,12 +16,9 @@ import signal
 import time
 from pathlib import Path
 
-import pytest
-from deap_msgs.msg import ControllerState
 from std_msgs.msg import Float64
-from std_srvs.srv import Trigger
 
-from benchgraph import CONTROLLER_TEST_DEFAULTS, start_sim_bench
+from benchgraph import start_closed_loop, start_sim_bench
 from deap_driver.hv_safety import HvSafetySettings
 from deap_sim import rosutil, wires
 from rosgraph import RosGraph
@@ -31,14 +28,7 @@ COMMAND_TIMEOUT_S = HvSafetySettings().command_timeout_s  # the HV driver's defa
 
 
 def _start_loop(ros_graph):
-    # the controller first: a process's start-up is a burst of CPU that, on two cores,
-    # can starve a running bench's 1 kHz loops past the HV driver's 0.2 s load-cell
-    # watchdog; the HV driver arms only after a second of steady streaming
-    states = ros_graph.probe.subscribe(ControllerState, '/controller/state', rosutil.RELIABLE_QOS)
-    controller = ros_graph.launch('deap_control', 'force_controller', params=CONTROLLER_TEST_DEFAULTS)
-    bench = start_sim_bench(ros_graph)
-    setpoint = bench.probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
-    bench.probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
+    bench, controller, states, setpoint = start_closed_loop(ros_graph)
     setpoint.publish(Float64(data=SETPOINT_N))
     # controlling: the set point taken and the output live
     states.wait_for(lambda m: m and m[-1].setpoint_n == SETPOINT_N and m[-1].command_v > 0.5, 30.0,
@@ -98,27 +88,6 @@ def test_bad_setpoints_are_refused_and_the_output_stays_in_the_limit(ros_graph):
     bench.wait_output(lambda v: v > 0.5, 5.0, 'still live')
     assert bench.hv_fault() is None
     assert max(m.data for m in bench.dac.snapshot()[0]) <= limit_v + 1e-9
-
-
-@pytest.mark.parametrize('bad', [1e300, 10.5, -math.inf])
-def test_huge_and_out_of_range_commands_latch_a_fault(ros_graph, bad):
-    bench = start_sim_bench(ros_graph)
-    pub = bench.command_publisher()
-    limit_v = HvSafetySettings().v_sig_limit_v
-    deadline = time.monotonic() + 10.0
-    while bench.output_v() < 1.0:  # live first
-        pub.publish(Float64(data=1.0))
-        bench.dac.wait_count(len(bench.dac) + 5, timeout=5.0)
-        assert time.monotonic() < deadline, 'output never went live'
-    sent = time.monotonic()
-    pub.publish(Float64(data=bad))
-    zero_at = bench.wait_output(lambda v: v == 0.0, 1.0, f'0 after {bad}')
-    print(f'command {bad}: output 0 after {(zero_at - sent) * 1e3:.1f} ms')
-    assert zero_at - sent < 0.1
-    bench.wait_fault('INVALID_COMMAND')
-    assert max(m.data for m in bench.dac.snapshot()[0]) <= limit_v + 1e-9
-    # cleared only by a reset
-    assert bench.probe.call(Trigger, '/hv_amplifier/reset', Trigger.Request()).success
 
 
 def _environ(pid: int) -> dict[str, str]:

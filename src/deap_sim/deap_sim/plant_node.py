@@ -143,15 +143,14 @@ class PlantNode(Node):
             self.get_logger().error(
                 f'dielectric breakdown at {self._plant.breakdown_event_voltage_v:.0f} V; '
                 'the film is destroyed until ~/reset')
-
-        def crossed(every: int) -> bool:  # a multiple of ``every`` among the steps just run
-            return self._steps // every != before // every
-        if crossed(self.params['monitor_decimation']) or self._plant.breakdown != was_broken:
+        # publish when a multiple of the decimation is among the steps just run
+        monitor_every, state_every = self.params['monitor_decimation'], self.params['state_decimation']
+        if self._steps // monitor_every != before // monitor_every or self._plant.breakdown != was_broken:
             state = self._plant.state
             current_a = wires.BREAKDOWN_CURRENT_A if state.over_current else 0.0
             self._hv_monitor_pub.publish(Float64(data=state.voltage_v * wires.HV_MONITOR_V_PER_V))
             self._current_pub.publish(Float64(data=current_a * wires.CURRENT_MONITOR_V_PER_A))
-        if crossed(self.params['state_decimation']):
+        if self._steps // state_every != before // state_every:
             self._publish_state()
 
     def _publish_state(self) -> None:

@@ -54,28 +54,31 @@ class RectangularActuatorState:
     stress_z_pa: float
 
 
-def rectangular_strain_y(maxwell_pressure_pa: float, force_y_n: float, width_x_m: float,
-                         thickness_m: float, youngs_modulus_pa: float, poisson_ratio: float) -> float:
-    """ε_y of the rectangular actuator, Eq. 4: ε_y = [F_y/(xz)·(1-ν²) + P/2·(1+ν)] / E."""
+def _strain_args(maxwell_pressure_pa: float, force_y_n: float, width_x_m: float, thickness_m: float,
+                 youngs_modulus_pa: float, poisson_ratio: float) -> tuple[float, float, float, float]:
+    """The checked arguments of Eqs. 4-5 as (P, F_y / (x z), E, nu)."""
     p = require_non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
     f = require_finite('force_y_n', force_y_n)
     x = require_positive('width_x_m', width_x_m)
     z = require_positive('thickness_m', thickness_m)
     e = require_positive('youngs_modulus_pa', youngs_modulus_pa)
-    nu = _poisson_ratio('poisson_ratio', poisson_ratio)
-    return (f / (x * z) * (1.0 - nu * nu) + 0.5 * p * (1.0 + nu)) / e
+    return p, f / (x * z), e, _poisson_ratio('poisson_ratio', poisson_ratio)
+
+
+def rectangular_strain_y(maxwell_pressure_pa: float, force_y_n: float, width_x_m: float,
+                         thickness_m: float, youngs_modulus_pa: float, poisson_ratio: float) -> float:
+    """ε_y of the rectangular actuator, Eq. 4: ε_y = [F_y/(xz)·(1-ν²) + P/2·(1+ν)] / E."""
+    p, stress, e, nu = _strain_args(maxwell_pressure_pa, force_y_n, width_x_m, thickness_m,
+                                    youngs_modulus_pa, poisson_ratio)
+    return (stress * (1.0 - nu * nu) + 0.5 * p * (1.0 + nu)) / e
 
 
 def rectangular_strain_z(maxwell_pressure_pa: float, force_y_n: float, width_x_m: float,
                          thickness_m: float, youngs_modulus_pa: float, poisson_ratio: float) -> float:
     """ε_z of the rectangular actuator, Eq. 5: ε_z = -(1+ν)/E · [P/2 + ν F_y/(xz)]."""
-    p = require_non_negative('maxwell_pressure_pa', maxwell_pressure_pa)
-    f = require_finite('force_y_n', force_y_n)
-    x = require_positive('width_x_m', width_x_m)
-    z = require_positive('thickness_m', thickness_m)
-    e = require_positive('youngs_modulus_pa', youngs_modulus_pa)
-    nu = _poisson_ratio('poisson_ratio', poisson_ratio)
-    return -(1.0 + nu) / e * (0.5 * p + nu * f / (x * z))
+    p, stress, e, nu = _strain_args(maxwell_pressure_pa, force_y_n, width_x_m, thickness_m,
+                                    youngs_modulus_pa, poisson_ratio)
+    return -(1.0 + nu) / e * (0.5 * p + nu * stress)
 
 
 def rectangular_force_y_n(strain_y: float, maxwell_pressure_pa: float, width_x_m: float,

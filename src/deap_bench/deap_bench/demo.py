@@ -232,7 +232,15 @@ class Demo:
                 else {'lowpass_cutoff_hz': float(self.args.load_cell_lowpass)}),
             run('deap_driver', 'hv_amplifier', params={'auto_activate': True, 'v_kv_max_v': HV_LIMIT_V}),
         ]
-        self._wait(lambda: self.bench.wait_armed(self.args.bench_timeout))
+        try:
+            self.bench.wait_armed(self.args.bench_timeout)
+        except BenchError as exc:
+            # a stale load cell just after arming (a start-up burst on a busy machine) is
+            # cleared like one before a run; anything else ends the demo
+            if not self._spurious_fault():
+                self._check_alive()
+                raise DemoError(str(exc)) from None
+            self._arm_again()
         lowpass = '' if self.args.load_cell_lowpass is None else f' (low-pass {self.args.load_cell_lowpass:g} Hz)'
         self.phases.end('bench start', f'bench up: plant, load_cell{lowpass}, hv_amplifier (armed, HV limit '
                         f'{HV_LIMIT_V:.0f} V)')
@@ -280,6 +288,16 @@ class Demo:
             except BenchError as exc:
                 self._check_alive()
                 raise SpuriousFault(str(exc)) from None
+
+    def _arm_again(self) -> None:
+        """:meth:`ensure_armed`, tried up to ``RETRIES`` + 1 times."""
+        for k in range(RETRIES + 1):
+            try:
+                self.ensure_armed()
+                return
+            except SpuriousFault as exc:
+                if k == RETRIES:
+                    raise DemoError(f'the HV driver does not stay armed: {exc}') from None
 
     def _retrying(self, what: str, attempt: Any) -> RunRecord:
         """Run ``attempt()``, again (up to ``RETRIES`` times) after a spurious HV fault.

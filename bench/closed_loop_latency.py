@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Closed-loop latency, jitter, loss and CPU of the bench's ROS graph at 1 kHz.
+"""Closed-loop latency, jitter, loss and CPU of the bench's ROS graph at 1 kHz, in two arrangements.
 
 Not a test. Three parts, in this order (each can be skipped):
 
@@ -9,60 +9,104 @@ Not a test. Three parts, in this order (each can be skipped):
    ``src/deap_control/config/force_controller.yaml``, both laws; the
    real-time factor is simulated seconds per wall-clock second.
 2. **Floor**: the bare rclpy ping-pong of ``bench/ping_pong_floor.py`` (same
-   executor, QoS and message types as the loop), right before the loop.
-3. **The loop**: ``plant`` (1 kHz), ``load_cell``, ``hv_amplifier``
-   (``auto_activate:=true``) and ``force_controller`` (its YAML), each its own
-   process started as ``ros2 run`` starts it, on a private ``ROS_DOMAIN_ID``
-   with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; this process is the
-   observer (rclpy, EventsExecutor spun with timeouts, raw subscriptions that
-   keep only the arrival time and the bytes, reliable with deep queues so that
-   the observer itself loses nothing). Set point 4.3 N for ``--approach-s``,
-   then 4.0 N; after ``--settle-s`` the measurement window of ``--duration``
-   seconds starts. The set point is sent again every second, as an experiment
-   holds one: after a sensor-timeout fault (a gap of more than 150 ms in the
-   load cell on a busy machine) the controller resumes at the next one; the
-   faults are counted.
+   executor, QoS and message types as the loop), once, right before the loop;
+   every arrangement's latency is set against it.
+3. **The loop**, in each arrangement of ``--arrangement`` (default ``both``),
+   one after the other, each on a private ``ROS_DOMAIN_ID`` with the project's
+   DDS profile (UDP on localhost, shared memory off), each for ``--duration``
+   seconds:
 
-Method of the loop's figures:
+   * ``processes``: ``plant`` (1 kHz), ``load_cell``, ``hv_amplifier``
+     (``auto_activate:=true``), ``force_controller`` (its installed YAML) and
+     ``recorder`` (``bag:=`` a new folder), each its own process started as
+     ``ros2 run`` starts it;
+   * ``composed``: ``ros2 run deap_bench bench --controller --recorder``, the
+     same five nodes in one process on one EventsExecutor
+     (``-p hv_amplifier:auto_activate:=true -p recorder:bag:=...``, the
+     controller's YAML as ``--params-file``);
+   * then, for ``composed``, a shorter window ``composed_sim``
+     (``--sim-bench-duration``): ``bench`` *without* ``--controller`` and
+     ``--recorder``, with ``force_controller`` and ``recorder`` as processes of
+     their own. The CPU of that ``bench`` process is the composed **simulated
+     bench** (plant and both drivers): one executor thread runs all nodes of a
+     process, so their CPU cannot be told apart inside the composed process.
+     The simulated bench then carries the same load (1 kHz loop, commands, the
+     same subscribers: controller, recorder, observer) except that its
+     messages to the controller and the recorder leave the process through
+     UDP instead of Fast DDS's in-process delivery; the figure errs, if
+     anything, high.
+
+   This process is the observer (rclpy, EventsExecutor spun with timeouts,
+   raw subscriptions that keep only the arrival time and the bytes, reliable
+   with deep queues so that the observer itself loses nothing). Set point
+   4.3 N for ``--approach-s``, then 4.0 N; after ``--settle-s`` the
+   measurement window of ``--duration`` seconds starts. The set point is sent
+   again every second, as an experiment holds one: after a sensor-timeout
+   fault (a gap of more than 150 ms in the load cell on a busy machine) the
+   controller resumes at the next one; the faults are counted.
+
+Method of the loop's figures (the same in every arrangement):
 
 * **Sensor-to-command latency**: the controller publishes, for each load-cell
   sample, ``/hv_amplifier/command`` and then ``/controller/state`` whose
   header *is* the sample's header. Commands and states are paired in order,
   each pair checked by value (``state.command_v == command.data``, bit for
   bit); the latency of a sample is *command arrival at the observer minus the
-  sample's stamp*. The stamp is taken in the load-cell driver when the bridge
-  sample reaches it (backdated by the driver to the sample's reception), so
-  the figure spans load-cell processing and publish, the best-effort hop to
-  the controller, the controller's filter, law and publish, and the reliable
-  hop to a subscriber of the command, up to that subscriber's callback: the
-  same two hops as the floor's round trip. Bias: the arrival time is the first
-  statement of the observer's Python callback, so the observer's own queueing
-  (it takes ~5 kHz of messages) adds to the figure, as a busy
-  ``hv_amplifier`` would for its own copy; the plant-to-load-cell wire hop is
-  not included (it is the simulated ADC). One clock (CLOCK_REALTIME) on one
+  sample's stamp*. The stamp is the load-cell driver's: when the sample was
+  taken. With the sim backend that is the plant's own stamp of the bridge
+  sample (``deap_msgs/WireSample``, the end of its physics step; a bridge of
+  std_msgs/Float64 instead is stamped when it reaches the driver), so the
+  figure spans the plant-to-load-cell wire (the simulated ADC), load-cell
+  processing and publish, the best-effort hop to the controller, the
+  controller's filter, law and publish, and the reliable hop to a subscriber
+  of the command, up to that subscriber's callback: the floor's two hops plus
+  the wire (composed: the wire and the controller hop stay in the process,
+  only the last crosses processes). p50, p99 and max are each also given as a
+  ratio to the floor's round trip of the same run. Bias: the arrival time is
+  the first statement of the observer's Python callback, so the observer's
+  own queueing (it takes ~5 kHz of messages) adds to the figure, as a busy
+  ``hv_amplifier`` would for its own copy. One clock (CLOCK_REALTIME) on one
   host: no offset.
 * **Period jitter** of ``/load_cell/wrench``: the intervals between
   consecutive header stamps and between consecutive arrivals at the observer;
   the deviation from the nominal 1 ms as p50/p99/max of its absolute value.
-  The same for the plant's bridge wire (its timer, seen from outside).
+  The same for the plant's bridge wire (its timer, seen from outside). The
+  **largest loop gap** is the largest of those wrench intervals (stamps and
+  arrivals, each reported) in the window.
 * **Loss**: per topic, messages arriving within the window against the rate
   (the count in the window is exact to +-1 at its edges); along the chain:
-  plant steps (one bridge sample per step) -> wrenches -> controller states
-  (matched to wrenches by stamp: exact) -> commands (paired as above).
-* **CPU** of each node process: user + system time from ``/proc/<pid>/stat``
-  over the window, in % of one core (and the busiest second).
+  plant ticks (one bridge sample each; a late tick runs the physics steps
+  due and publishes only the last) -> wrenches -> controller states
+  (matched to wrenches by stamp: exact) -> commands (paired as above). The
+  recorder's own counts (received and DDS SAMPLE_LOST per topic, read from
+  the ``deap_bench.recorder_stats`` record of its bag after it stopped) span
+  its whole run, not only the window.
+* **CPU** of each process: user + system time from ``/proc/<pid>/stat``
+  over the window, in % of one core (and the busiest second). The **whole
+  graph** is the sum over the arrangement's processes (the observer
+  excluded); the **simulated bench** is plant + load_cell + hv_amplifier:
+  the sum of those three processes (``processes``), the ``bench`` process of
+  the ``composed_sim`` window (``composed``, see above).
 
 ``--stages SECONDS`` instead measures each node's CPU as the graph grows
-(:func:`run_stages`); ``--profile NODE`` runs one node under cProfile timed by
-its thread's CPU time (:func:`profile_child`) and prints the top entries.
+(:func:`run_stages`, separate processes); ``--profile NODE`` runs one node of
+the ``processes`` arrangement under cProfile timed by its thread's CPU time
+(:func:`profile_child`) and prints the top entries.
 
-Targets (``bench/README.md``): no sample lost at 1 kHz; p99 sensor-to-command
-latency within 1.5x the floor; every node under 30 % of one core.
-JSON to ``bench/results/closed_loop_latency.json``.
+Targets (``bench/README.md``), per arrangement: no sample lost (along the
+chain, at the rate, and by the recorder); p99 sensor-to-command latency
+within 1.5x the floor's; largest loop gap under 20 ms; the whole graph with
+controller and recorder within 1.2 cores (120 %); the composed simulated
+bench within 0.6 of one core (60 %; for ``processes`` only shown); and, for
+``processes``, every node under 30 % of one core. JSON to
+``bench/results/closed_loop_latency.json``: ``arrangements.<name>``, each
+with ``targets.<key>`` = ``{figure, value, fmt, target, met}`` as
+``bench/common.py targets`` prints them.
 
 Usage:
     scripts/in-env python bench/closed_loop_latency.py [--duration 60] [--floor-duration 20]
-        [--no-floor] [--no-batch] [--no-loop] [--wait-load 1.5]
+        [--arrangement processes|composed|both] [--sim-bench-duration S]
+        [--no-floor] [--no-batch] [--no-loop] [--wait-load 1.5] [--keep-bags]
     scripts/in-env python bench/closed_loop_latency.py --no-batch --no-floor --stages 15
     scripts/in-env python bench/closed_loop_latency.py --no-batch --no-floor --profile load_cell
 """
@@ -97,7 +141,25 @@ TOPIC_RATES_HZ = {
 #: Targets of bench/README.md.
 MAX_LATENCY_RATIO = 1.5
 MAX_NODE_CPU_PCT = 30.0
-NODES = ('plant', 'load_cell', 'hv_amplifier', 'force_controller')
+MAX_LOOP_GAP_MS = 20.0
+MAX_SIM_BENCH_CPU_PCT = 60.0
+MAX_GRAPH_CPU_PCT = 120.0
+NODES = ('plant', 'load_cell', 'hv_amplifier', 'force_controller', 'recorder')
+#: The plant's bridge wire (its type, Float64 or deap_msgs/WireSample, is taken from the plant).
+BRIDGE = '/sim/load_cell_bridge_v'
+#: Seconds each stop stage (SIGINT, SIGTERM) waits: the recorder drains and closes its bag.
+STOP_TIMEOUT_S = 15.0
+#: The simulated bench: the plant and both drivers (``ros2 run deap_bench bench`` alone).
+SIM_BENCH_NODES = ('plant', 'load_cell', 'hv_amplifier')
+#: The arrangements of ``--arrangement`` (``composed`` adds the ``composed_sim`` window).
+ARRANGEMENTS = ('processes', 'composed')
+#: What each measured window runs (for the JSON and the printout).
+WINDOWS = {
+    'processes': 'plant, load_cell, hv_amplifier, force_controller, recorder: one process each',
+    'composed': '`bench --controller --recorder`: the five nodes in one process, one EventsExecutor',
+    'composed_sim': '`bench` (plant, load_cell, hv_amplifier) in one process, force_controller and '
+                    'recorder each their own: the CPU of `bench` is the composed simulated bench',
+}
 
 
 # ---------------------------------------------------------------------- 1. batch staircase
@@ -183,26 +245,98 @@ NODE_SPECS: dict[str, tuple[str, str, str, dict[str, Any]]] = {
     'load_cell': ('deap_driver', 'load_cell', 'deap_driver.load_cell_node', {}),
     'hv_amplifier': ('deap_driver', 'hv_amplifier', 'deap_driver.hv_amplifier_node', {'auto_activate': True}),
     'force_controller': ('deap_control', 'force_controller', 'deap_control.controller_node', {}),
+    'recorder': ('deap_bench', 'recorder', 'deap_bench.recorder_node', {}),
 }
 
 
-def _params_file(name: str) -> Path | None:
-    if name != 'force_controller':
-        return None
+def _controller_yaml() -> Path:
+    """The controller's installed YAML (a ``force_controller:`` section)."""
     from ament_index_python.packages import get_package_share_directory
     return Path(get_package_share_directory('deap_control')) / 'config' / 'force_controller.yaml'
 
 
-def start_node(group: Any, name: str, profile_dir: Path | None = None) -> Any:
-    """Start node ``name`` as ``ros2 run`` does, or profiled (:func:`profile_child`) into ``profile_dir``."""
+def _params_file(name: str) -> Path | None:
+    return _controller_yaml() if name == 'force_controller' else None
+
+
+def start_node(group: Any, name: str, profile_dir: Path | None = None,
+               params: dict[str, Any] | None = None) -> Any:
+    """Start node ``name`` as ``ros2 run`` does, or profiled (:func:`profile_child`) into ``profile_dir``.
+
+    ``params`` are added to the node's own (the recorder's ``bag``).
+    """
     from deap_bench.processes import ros_args
-    package, executable, module, params = NODE_SPECS[name]
+    package, executable, module, own = NODE_SPECS[name]
+    params = {**own, **(params or {})}
     if profile_dir is None:
         return group.run(package, executable, params=params, params_file=_params_file(name))
     profile_dir.mkdir(parents=True, exist_ok=True)
     argv = [sys.executable, str(Path(__file__).resolve()), '--profile-child', str(profile_dir / f'{name}.prof'),
             module, *ros_args(params=params, params_file=_params_file(name))]
     return group.start(argv, name=name)
+
+
+def start_bench(group: Any, *, controller: bool, bag: Path | None) -> Any:
+    """Start the composed bench, ``ros2 run deap_bench bench [--controller] [--recorder]``.
+
+    With ``bag`` the recorder runs in it too, writing there; with
+    ``controller`` the controller, with its installed YAML.
+    """
+    args = (['--controller'] if controller else []) + (['--recorder'] if bag is not None else [])
+    params: dict[str, Any] = {'hv_amplifier:auto_activate': True}
+    if bag is not None:
+        params['recorder:bag'] = str(bag)
+    return group.run('deap_bench', 'bench', *args, params=params,
+                     params_file=_controller_yaml() if controller else None, name='bench')
+
+
+def start_window(group: Any, window: str, bag: Path, profile: str | None = None,
+                 profile_dir: Path | None = None) -> dict[str, Any]:
+    """Start the processes of ``window`` (:data:`WINDOWS`); ``{process name: NodeProcess}``.
+
+    The recorder, wherever it runs, writes its bag to ``bag`` (a new folder).
+    """
+    if window == 'processes':
+        return {name: start_node(group, name, profile_dir if name == profile else None,
+                                 {'bag': str(bag)} if name == 'recorder' else None)
+                for name in NODES}
+    if window == 'composed':
+        return {'bench': start_bench(group, controller=True, bag=bag)}
+    if window == 'composed_sim':
+        return {'bench': start_bench(group, controller=False, bag=None),
+                'force_controller': start_node(group, 'force_controller'),
+                'recorder': start_node(group, 'recorder', params={'bag': str(bag)})}
+    raise ValueError(f'no window {window!r}; expected one of {", ".join(WINDOWS)}')
+
+
+def _published_type(observer: Observer, topic: str) -> Any:
+    """The message class ``topic``'s publishers use (the first found; they all must agree)."""
+    from deap_bench.topic_qos import message_class
+    infos = observer.node.get_publishers_info_by_topic(topic)
+    if not infos:
+        raise RuntimeError(f'{topic} has no publisher')
+    return message_class(infos[0].topic_type)
+
+
+def _recording_by(observer: Observer, topic: str, node_name: str) -> bool:
+    """Whether node ``node_name`` has a subscription to ``topic`` (the recorder recording it)."""
+    return any(info.node_name == node_name
+               for info in observer.node.get_subscriptions_info_by_topic(topic))
+
+
+def recorder_counts(bag: Path) -> dict[str, Any] | None:
+    """The recorder's own counts from its closed bag (``deap_bench.recorder_stats``), or None."""
+    from deap_bench.bag.reader import BagReader
+    from deap_bench.bag.run_config import config_from_record
+    from deap_bench.run_info import STATS_RECORD
+    try:
+        with BagReader(bag) as reader:
+            for name, data in reader.metadata_records:
+                if name == STATS_RECORD:
+                    return config_from_record(data)
+    except (OSError, ValueError) as exc:
+        print(f'  (no recorder counts from {bag}: {exc})')
+    return None
 
 
 def profile_child(out: Path, module: str, argv: list[str]) -> int:
@@ -255,37 +389,46 @@ class _Bench:
 
 
 def run_loop(duration_s: float, *, approach_n: float, hold_n: float, approach_s: float,
-             settle_s: float, log_dir: Path | None = None, profile: str | None = None,
-             profile_dir: Path | None = None) -> dict[str, Any]:
-    """Start the graph, hold the set point, record the window; return raw data for :func:`analyse`.
+             settle_s: float, window: str = 'processes', log_dir: Path | None = None,
+             profile: str | None = None, profile_dir: Path | None = None,
+             keep_bag: bool = False) -> dict[str, Any]:
+    """Start ``window``'s graph (:data:`WINDOWS`), hold the set point, record the window.
 
-    With ``profile`` (a node name) that node runs under cProfile, its profile
-    written to ``profile_dir/<node>.prof`` when it stops.
+    Returns the raw data for :func:`analyse`, with the recorder's own counts
+    read from its bag once it stopped (the bag is then removed unless
+    ``keep_bag``). With ``profile`` (a node name; ``processes`` only) that
+    node runs under cProfile, its profile written to
+    ``profile_dir/<node>.prof`` when it stops.
     """
+    import shutil
+
     from deap_msgs.msg import ActuatorState, ControllerState
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
     from std_msgs.msg import Float64
 
     with bench_graph(log_dir) as (group, domain):
+        bag = group.log_dir / f'bag_{window}'
         observer = Observer('bench_observer', domain)
         try:
             qos = _record_qos()
-            types = {'/sim/load_cell_bridge_v': Float64, '/load_cell/wrench': WrenchStamped,
+            types = {'/load_cell/wrench': WrenchStamped,
                      '/controller/state': ControllerState, '/hv_amplifier/command': Float64,
                      '/hv_amplifier/voltage': Float64, '/sim/actuator_state': ActuatorState,
                      '/diagnostics': DiagnosticArray}
             recs = {topic: observer.record(t, topic, qos) for topic, t in types.items()}
             bench = _Bench(observer)
-            procs = {name: start_node(group, name, profile_dir if name == profile else None)
-                     for name in NODE_SPECS}
+            procs = start_window(group, window, bag, profile, profile_dir)
 
             def alive() -> None:
                 check_alive(group)
             startup_s = observer.spin_until(
                 lambda: bench.armed and len(recs['/controller/state']) > 0
-                and bench.setpoint_pub.get_subscription_count() >= 1, 90.0,
-                'the HV driver armed and the controller running', alive=alive)
+                and bench.setpoint_pub.get_subscription_count() >= 1
+                and _recording_by(observer, '/load_cell/wrench', 'recorder'), 90.0,
+                'the HV driver armed, the controller running and the recorder recording', alive=alive)
+            # the bridge wire in the type the plant publishes (only arrivals are used)
+            recs[BRIDGE] = observer.record(_published_type(observer, BRIDGE), BRIDGE, qos)
             disarmed_before = bench.disarmed
             bench.setpoint(approach_n)
             observer.spin_for(approach_s)
@@ -308,7 +451,8 @@ def run_loop(duration_s: float, *, approach_n: float, hold_n: float, approach_s:
             t_end_ns = time.time_ns()
             observer.spin_for(0.3)  # what was in flight at the end of the window
             alive()
-            data = {'t_start_ns': t_start_ns, 't_end_ns': t_end_ns, 'cpu': cpu_result,
+            data = {'window': window, 'processes': list(procs),
+                    't_start_ns': t_start_ns, 't_end_ns': t_end_ns, 'cpu': cpu_result,
                     'startup_s': startup_s, 'load_average_1min_at_start': load_at_start,
                     'load_average_1min_at_end': os.getloadavg()[0],
                     'hv_disarmed_during_run': bench.disarmed - disarmed_before,
@@ -316,6 +460,15 @@ def run_loop(duration_s: float, *, approach_n: float, hold_n: float, approach_s:
                     'log_dir': str(group.log_dir)}
         finally:
             observer.close()
+        # newest first, as the group would, but with time for the recorder to close its bag on a busy machine
+        data['exit_codes'] = group.stop_all(timeout=STOP_TIMEOUT_S)
+    data['recorder'] = recorder_counts(bag)  # the recorder has stopped: its bag is closed
+    if data['recorder'] is None:
+        print(f"  (no counts in the recorder's bag {bag}; exit codes {data['exit_codes']})")
+    if keep_bag:
+        data['recorder_bag'] = str(bag)
+    else:
+        shutil.rmtree(bag, ignore_errors=True)
     return data
 
 
@@ -362,7 +515,7 @@ def run_stages(stage_s: float, *, hold_n: float, log_dir: Path | None = None,
             bench.setpoint(hold_n)
             measure(f'+ force_controller (holding {hold_n:g} N)')
             qos = _record_qos()
-            for topic, t in {'/sim/load_cell_bridge_v': Float64, '/load_cell/wrench': WrenchStamped,
+            for topic, t in {BRIDGE: _published_type(observer, BRIDGE), '/load_cell/wrench': WrenchStamped,
                              '/controller/state': ControllerState, '/hv_amplifier/command': Float64,
                              '/hv_amplifier/voltage': Float64, '/sim/actuator_state': ActuatorState}.items():
                 observer.record(t, topic, qos)
@@ -432,24 +585,41 @@ def _load_cell_counters(diag: tuple[list[int], list[Any]], window: list[int], wr
             'lost_load_cell_to_observer': (n1 - n0) - seen}
 
 
-def pair_commands(states: list[Any], commands: list[Any], search: int = 50) -> tuple[list[tuple[int, int]], int]:
+def pair_commands(states: list[Any], commands: list[Any], search: int = 50, *,
+                  state_arrivals_ns: list[int] | None = None, command_arrivals_ns: list[int] | None = None,
+                  resync_slack_ns: int = 1_000_000_000) -> tuple[list[tuple[int, int]], int]:
     """Pair state i with the command the controller published just before it.
 
     In order, each pair checked by value (``state.command_v == command.data``,
     NaN equal to NaN); a state whose command is not among the next ``search``
     unpaired commands stays unpaired. Returns ``(pairs, unpaired_states)``.
+
+    With the arrival times of both (in order), a state not paired so is looked
+    for further on among the commands that arrived no later than
+    ``resync_slack_ns`` after it: the first equal one. That re-synchronises
+    the pairing after a burst of more than ``search`` states that never
+    reached the observer while their commands did (a reliable publisher
+    keeping 100 samples drops the oldest while a stalled subscriber does not
+    acknowledge them), which would otherwise leave every later state unpaired.
     """
+    import bisect
+    resync = state_arrivals_ns is not None and command_arrivals_ns is not None
+
+    def equal(c: float, v: float) -> bool:
+        return c == v or (math.isnan(c) and math.isnan(v))
+
     pairs, unpaired, j = [], 0, 0
     for i, s in enumerate(states):
         v = s.command_v
-        for k in range(j, min(j + search, len(commands))):
-            c = commands[k].data
-            if c == v or (math.isnan(c) and math.isnan(v)):
-                pairs.append((i, k))
-                j = k + 1
-                break
-        else:
+        found = next((k for k in range(j, min(j + search, len(commands))) if equal(commands[k].data, v)), None)
+        if found is None and resync:
+            end = bisect.bisect_right(command_arrivals_ns, state_arrivals_ns[i] + resync_slack_ns)
+            found = next((k for k in range(j + search, end) if equal(commands[k].data, v)), None)
+        if found is None:
             unpaired += 1
+        else:
+            pairs.append((i, found))
+            j = found + 1
     return pairs, unpaired
 
 
@@ -482,7 +652,7 @@ def analyse(data: dict[str, Any], floor: dict[str, Any] | None) -> dict[str, Any
     states_not_from_wrench = sum(1 for i in states_in_window
                                  if _stamp_ns(s_msgs[i].header) not in all_wrench_stamps)
 
-    pairs, unpaired_states = pair_commands(s_msgs, c_msgs)
+    pairs, unpaired_states = pair_commands(s_msgs, c_msgs, state_arrivals_ns=s_arr, command_arrivals_ns=c_arr)
     latency_ms, state_after_command_ms = [], []
     paired_in_window = 0
     for i, k in pairs:
@@ -539,39 +709,155 @@ def analyse(data: dict[str, Any], floor: dict[str, Any] | None) -> dict[str, Any
         'cpu_pct': data['cpu'],
         'log_dir': data['log_dir'],
     }
-    # --- targets
-    lost = (max(0, chain['wrench_lost_vs_plant_steps'] - 1) + wrench_without_state + unpaired_in_window)
-    targets: dict[str, Any] = {
-        'no_sample_lost': {'lost_along_chain': lost,
-                           'wrench_missing_vs_rate': loss_vs_rate['/load_cell/wrench']['missing'],
-                           'met': lost == 0 and loss_vs_rate['/load_cell/wrench']['missing'] <= 1.0},
-        'node_cpu_under_30pct': {'met': all(data['cpu'][n]['mean_pct'] < MAX_NODE_CPU_PCT for n in NODES
-                                            if n in data['cpu']),
-                                 'mean_pct': {n: data['cpu'][n]['mean_pct'] for n in NODES if n in data['cpu']}},
-    }
+    out['window'] = data['window']
+    out['runs'] = WINDOWS[data['window']]
+    out['exit_codes'] = data.get('exit_codes')
+    out['largest_loop_gap_ms'] = _largest_gap(out['jitter'])
+    out['cpu_summary'] = _cpu_summary(data['window'], data['cpu'])
+    out['recorder'] = _recorder_view(data.get('recorder'))
+    if 'recorder_bag' in data:
+        out['recorder_bag'] = data['recorder_bag']
     if floor is not None:
         two_hop = floor['round_trip_ms']
         one_hop = floor['half_round_trip_ms']
         out['ratio_to_floor'] = {
             'p50_vs_round_trip': latency['p50'] / two_hop['p50'],
             'p99_vs_round_trip': latency['p99'] / two_hop['p99'],
+            'max_vs_round_trip': latency['max'] / two_hop['max'],
             'p50_vs_half_round_trip': latency['p50'] / one_hop['p50'],
             'p99_vs_half_round_trip': latency['p99'] / one_hop['p99'],
             'p99_vs_one_way_ping': latency['p99'] / floor['one_way_ping_ms']['p99'],
-            'note': 'the loop path has two hops (load_cell -> controller -> subscriber) like the '
-                    "floor's round trip; a one-hop floor puts any two-hop path at >= 2x",
+            'note': 'the loop path has the two hops of the floor\'s round trip (load_cell -> controller '
+                    '-> subscriber) plus the plant -> load_cell wire when the sample is stamped by the plant; '
+                    'a one-hop floor puts any two-hop path at >= 2x',
         }
-        targets['p99_latency_within_1_5x_floor'] = {
-            'ratio_vs_round_trip': out['ratio_to_floor']['p99_vs_round_trip'],
-            'ratio_vs_half_round_trip': out['ratio_to_floor']['p99_vs_half_round_trip'],
-            'met': out['ratio_to_floor']['p99_vs_round_trip'] <= MAX_LATENCY_RATIO}
-    out['targets'] = targets
+    out['targets'] = loop_targets(out)
     return out
+
+
+def _largest_gap(jitter: dict[str, Any]) -> dict[str, float]:
+    """The largest interval between consecutive /load_cell/wrench stamps, and arrivals, in the window [ms]."""
+    stamps = jitter['wrench_stamps']['intervals_ms']['max']
+    arrivals = jitter['wrench_arrivals']['intervals_ms']['max']
+    return {'wrench_stamps': stamps, 'wrench_arrivals': arrivals,
+            'max': max(stamps, arrivals) if math.isfinite(stamps) and math.isfinite(arrivals) else math.nan}
+
+
+def _cpu_summary(window: str, cpu: dict[str, dict[str, float]]) -> dict[str, Any]:
+    """The whole graph's CPU (every process but the observer) and the simulated bench's, in % of a core.
+
+    Simulated bench: the sum of plant, load_cell and hv_amplifier processes, or
+    the ``bench`` process when it runs only those (``composed_sim``); for
+    ``composed`` it comes from the ``composed_sim`` window
+    (:func:`attach_simulated_bench`).
+    """
+    graph = [n for n in cpu if n != 'observer']
+    out: dict[str, Any] = {'graph_processes': graph,
+                           'graph_total_pct': sum(cpu[n]['mean_pct'] for n in graph),
+                           'simulated_bench_pct': None, 'simulated_bench_from': None}
+    if all(n in cpu for n in SIM_BENCH_NODES):
+        out['simulated_bench_pct'] = sum(cpu[n]['mean_pct'] for n in SIM_BENCH_NODES)
+        out['simulated_bench_from'] = 'the sum of the plant, load_cell and hv_amplifier processes'
+    elif window == 'composed_sim' and 'bench' in cpu:
+        out['simulated_bench_pct'] = cpu['bench']['mean_pct']
+        out['simulated_bench_from'] = 'the `bench` process (plant, load_cell, hv_amplifier)'
+    return out
+
+
+def _recorder_view(stats: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The recorder's own counts (its whole run): received and lost per topic, and the totals."""
+    if not stats:
+        return None
+    return {'duration_s': stats.get('duration_s'), 'received_total': stats.get('received_total'),
+            'lost_total': stats.get('lost_total'),
+            'topics': {t: {'received': v.get('received'), 'lost': v.get('lost'),
+                           'incompatible': v.get('incompatible')}
+                       for t, v in (stats.get('topics') or {}).items()},
+            'topics_not_found': stats.get('topics_not_found', []),
+            'note': "the recorder's whole run (start to stop), not only the window; lost = DDS SAMPLE_LOST"}
+
+
+def attach_simulated_bench(composed: dict[str, Any], sim_window: dict[str, Any]) -> None:
+    """Give ``composed`` the simulated bench's CPU measured in the ``composed_sim`` window; redo its targets."""
+    c = sim_window['cpu_summary']
+    composed['cpu_summary']['simulated_bench_pct'] = c['simulated_bench_pct']
+    composed['cpu_summary']['simulated_bench_from'] = (
+        f"the `bench` process of the composed_sim window ({sim_window['window_s']:.1f} s): "
+        '`bench` without --controller/--recorder, force_controller and recorder as processes')
+    composed['targets'] = loop_targets(composed)
+
+
+def _target(figure: str, value: float | None, fmt: str, target: str, met: bool | None,
+            **detail: Any) -> dict[str, Any]:
+    """One target as the JSON holds it and ``bench/common.py targets`` prints it (``met`` None: a figure)."""
+    if value is not None and not math.isfinite(value):
+        met = None if met is None else False
+    return {'figure': figure, 'value': value, 'fmt': fmt, 'target': target, 'met': met, **detail}
+
+
+def loop_targets(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The targets of bench/README.md for one window's figures (:func:`analyse`)."""
+    chain, window = r['chain'], r['window']
+    lost = (max(0, chain['wrench_lost_vs_plant_steps'] - 1) + chain['wrench_without_controller_state']
+            + chain['states_without_command'])
+    missing = r['loss_vs_rate']['/load_cell/wrench']['missing']
+    targets = {
+        'no_sample_lost': _target('samples lost along the chain', lost, '{:.0f}', '0', lost == 0,
+                                  note='plant steps -> wrenches (+-1) -> states -> commands'),
+        'wrench_at_full_rate': _target('/load_cell/wrench missing vs 1 kHz', missing, '{:.0f}', '0 (+-1)',
+                                       missing <= 1.0),
+    }
+    rec = r.get('recorder')
+    if rec is not None and rec.get('lost_total') is not None:
+        targets['recorder_lost_nothing'] = _target("samples lost by the recorder (its run)",
+                                                   float(rec['lost_total']), '{:.0f}', '0',
+                                                   rec['lost_total'] == 0)
+    lat = r['sensor_to_command_latency_ms']
+    targets['p99_latency'] = _target('p99 sensor-to-command latency', lat['p99'], '{:.3f} ms', '(figure)', None)
+    ratio = _get(r, 'ratio_to_floor', 'p99_vs_round_trip')
+    targets['p99_latency_within_1_5x_floor'] = _target(
+        'p99 latency / floor (two-hop round trip)', ratio, '{:.2f}x', f'<= {MAX_LATENCY_RATIO:g}x',
+        None if ratio is None else ratio <= MAX_LATENCY_RATIO,
+        ratio_vs_half_round_trip=_get(r, 'ratio_to_floor', 'p99_vs_half_round_trip'))
+    gap = r['largest_loop_gap_ms']
+    targets['largest_loop_gap_under_20ms'] = _target(
+        'largest loop gap (/load_cell/wrench stamps, arrivals)', gap['max'], '{:.1f} ms',
+        f'< {MAX_LOOP_GAP_MS:g} ms', gap['max'] < MAX_LOOP_GAP_MS,
+        wrench_stamps_ms=gap['wrench_stamps'], wrench_arrivals_ms=gap['wrench_arrivals'])
+    cpu = r['cpu_summary']
+    total = cpu['graph_total_pct']
+    targets['whole_graph_cpu_within_120pct'] = _target(
+        f"CPU of the whole graph ({len(cpu['graph_processes'])} process"
+        f"{'es' if len(cpu['graph_processes']) != 1 else ''})", total, '{:.0f} % of a core',
+        f'<= {MAX_GRAPH_CPU_PCT:g} %', total <= MAX_GRAPH_CPU_PCT)
+    sim = cpu['simulated_bench_pct']
+    targets['simulated_bench_cpu_within_60pct'] = _target(
+        'CPU of the simulated bench (plant, load_cell, hv_amplifier)', sim, '{:.0f} % of a core',
+        f'<= {MAX_SIM_BENCH_CPU_PCT:g} %' if window == 'composed' else f'(composed: <= {MAX_SIM_BENCH_CPU_PCT:g} %)',
+        (None if sim is None else sim <= MAX_SIM_BENCH_CPU_PCT) if window == 'composed' else None,
+        measured_as=cpu['simulated_bench_from'])
+    if window == 'processes':
+        per_node = {n: r['cpu_pct'][n]['mean_pct'] for n in NODES if n in r['cpu_pct']}
+        busiest = max(per_node, key=per_node.get) if per_node else None
+        targets['node_cpu_under_30pct'] = _target(
+            f'CPU of the busiest node process ({busiest})', per_node.get(busiest) if busiest else None,
+            '{:.1f} % of a core', f'< {MAX_NODE_CPU_PCT:g} %',
+            all(v < MAX_NODE_CPU_PCT for v in per_node.values()), mean_pct=per_node)
+    return targets
+
+
+def _get(doc: Any, *keys: str) -> Any:
+    for key in keys:
+        if not isinstance(doc, dict) or key not in doc:
+            return None
+        doc = doc[key]
+    return doc
 
 
 def print_loop(r: dict[str, Any]) -> None:
     la = r['load_average_1min']
-    print(f"closed loop over {r['window_s']:.1f} s (load average {la['start']:.2f} -> {la['end']:.2f}), "
+    print(f"closed loop [{r['window']}: {r['runs']}]")
+    print(f"  over {r['window_s']:.1f} s (load average {la['start']:.2f} -> {la['end']:.2f}), "
           f"holding {r['hold']['measured_force_mean_n']:.4f} N "
           f"(std {r['hold']['measured_force_std_n'] * 1e3:.2f} mN; controller faults "
           f"{r['hold']['controller_fault_episodes']}x, {r['hold']['controller_fault_states']} states in fault; "
@@ -582,15 +868,18 @@ def print_loop(r: dict[str, Any]) -> None:
     print(f"  state after its command      {fmt_ms(r['state_after_command_ms'])}")
     if 'ratio_to_floor' in r:
         f = r['ratio_to_floor']
-        print(f"  ratio to the floor           p99 {f['p99_vs_round_trip']:.2f}x the round trip "
-              f"(p50 {f['p50_vs_round_trip']:.2f}x); p99 {f['p99_vs_half_round_trip']:.2f}x half of it")
+        print(f"  ratio to the floor           p50 {f['p50_vs_round_trip']:.2f}x / p99 {f['p99_vs_round_trip']:.2f}x"
+              f" / max {f['max_vs_round_trip']:.2f}x the round trip; p99 {f['p99_vs_half_round_trip']:.2f}x half of it")
     for name, j in r['jitter'].items():
         d = j['abs_deviation_ms']
         print(f"  jitter {name:22s} |interval - 1 ms| {fmt_ms(d)}; "
               f"{j.get('intervals_over_1_5_ms', 0)} intervals > 1.5 ms, {j.get('intervals_over_5_ms', 0)} > 5 ms")
+    g = r['largest_loop_gap_ms']
+    print(f"  largest loop gap             {g['wrench_stamps']:.2f} ms between wrench stamps, "
+          f"{g['wrench_arrivals']:.2f} ms between their arrivals here")
     c = r['chain']
-    print(f"  plant steps {c['plant_steps']} of {c['plant_steps_expected']:.0f} "
-          f"({100 * c['plant_real_time_ratio']:.2f} % of real time); lost: wrench vs steps "
+    print(f"  plant ticks (bridge samples) {c['plant_steps']} of {c['plant_steps_expected']:.0f} "
+          f"({100 * c['plant_real_time_ratio']:.2f} % of the rate); lost: wrench vs ticks "
           f"{c['wrench_lost_vs_plant_steps']}, wrench without state {c['wrench_without_controller_state']}, "
           f"state without command {c['states_without_command']}")
     lc = c['load_cell_diagnostics']
@@ -599,11 +888,92 @@ def print_loop(r: dict[str, Any]) -> None:
               f"received ({lc['bridge_seen_by_observer']} bridge samples arrived here: loss or backlog), "
               f"{lc['published']} published, {lc['wrenches_seen_by_observer']} of them seen here")
     for topic, v in r['loss_vs_rate'].items():
-        print(f"  {topic:26s} {v['received']:6d} received, {v['expected']:8.0f} expected at the rate")
+        print(f"  {topic:26s} {v['received']:6d} received, {v['expected']:8.0f} expected at the rate, "
+              f"{v['missing']:5.0f} missing")
+    rec = r.get('recorder')
+    if rec:
+        print(f"  recorder's own counts over its {rec['duration_s'] or 0:.1f} s: {rec['received_total']} received, "
+              f"{rec['lost_total']} lost" + ''.join(f"; {t} {v['lost']}" for t, v in rec['topics'].items()
+                                                     if v.get('lost')))
     print('  CPU % of one core (mean / busiest second): ' + ', '.join(
         f"{n} {c['mean_pct']:.1f}/{c['peak_pct']:.0f}" for n, c in r['cpu_pct'].items()))
-    for name, t in r['targets'].items():
-        print(f"  target {name}: {'met' if t['met'] else 'MISSED'}")
+    cs = r['cpu_summary']
+    sim = cs['simulated_bench_pct']
+    print(f"  CPU of the whole graph {cs['graph_total_pct']:.1f} %; simulated bench "
+          + (f"{sim:.1f} % ({cs['simulated_bench_from']})" if sim is not None else 'not measured here'))
+    print_window_targets(r)
+
+
+def print_window_targets(r: dict[str, Any]) -> None:
+    """``target <figure>: <value> (<target>) met|MISSED`` for each target of one window."""
+    for t in r['targets'].values():
+        value = 'not measured' if t['value'] is None else t['fmt'].format(t['value'])
+        verdict = '-' if t['met'] is None else ('met' if t['met'] else 'MISSED')
+        print(f"  target {t['figure']}: {value} ({t['target']}) {verdict}")
+
+
+def print_comparison(arrangements: dict[str, dict[str, Any]]) -> None:
+    """The arrangements side by side: loss, latency (and its ratio to the floor), loop gap, CPU."""
+    names = list(arrangements)
+
+    def cell(r: dict[str, Any], key: str) -> str:
+        t = r['targets'].get(key)
+        if t is None:
+            return ''
+        value = 'n/a' if t['value'] is None else t['fmt'].format(t['value'])
+        return value + ('' if t['met'] is None else (' met' if t['met'] else ' MISSED'))
+
+    def lat(r: dict[str, Any], k: str) -> str:
+        v = r['sensor_to_command_latency_ms'][k]
+        f = _get(r, 'ratio_to_floor', f'{k}_vs_round_trip')
+        return f'{v:.3f} ms' + ('' if f is None else f' ({f:.2f}x)')
+
+    rows = [('samples lost along the chain', lambda r: cell(r, 'no_sample_lost')),
+            ('/load_cell/wrench missing', lambda r: cell(r, 'wrench_at_full_rate')),
+            ('lost by the recorder (its run)', lambda r: cell(r, 'recorder_lost_nothing')),
+            ('latency p50 (x floor)', lambda r: lat(r, 'p50')),
+            ('latency p99 (x floor)', lambda r: lat(r, 'p99')),
+            ('latency max (x floor)', lambda r: lat(r, 'max')),
+            ('p99 target (<= 1.5x)', lambda r: cell(r, 'p99_latency_within_1_5x_floor')),
+            ('largest gap, stamps', lambda r: f"{r['largest_loop_gap_ms']['wrench_stamps']:.1f} ms"),
+            ('largest gap, arrivals', lambda r: f"{r['largest_loop_gap_ms']['wrench_arrivals']:.1f} ms"),
+            ('gap target (< 20 ms)', lambda r: cell(r, 'largest_loop_gap_under_20ms')),
+            ('CPU per process [%]', lambda r: ', '.join(f"{n} {c['mean_pct']:.0f}" for n, c in r['cpu_pct'].items()
+                                                       if n != 'observer')),
+            ('CPU observer [%]', lambda r: f"{r['cpu_pct'].get('observer', {}).get('mean_pct', math.nan):.0f}"),
+            ('CPU whole graph (<= 120 %)', lambda r: cell(r, 'whole_graph_cpu_within_120pct')),
+            ('CPU simulated bench (<= 60 %)', lambda r: cell(r, 'simulated_bench_cpu_within_60pct'))]
+    table = [('', *names)] + [(label, *(fn(arrangements[n]) for n in names)) for label, fn in rows]
+    widths = [max(len(row[i]) for row in table) for i in range(len(table[0]))]
+    print('arrangements side by side (latency ratios to the floor\'s round trip):')
+    for row in table:
+        print('  ' + '  '.join(c.ljust(w) for c, w in zip(row, widths)).rstrip())
+
+
+def run_arrangements(chosen: list[str], args: argparse.Namespace, floor: dict[str, Any] | None,
+                     sim_s: float, profile_dir: Path | None) -> dict[str, dict[str, Any]]:
+    """Measure each arrangement in ``chosen`` (and ``composed_sim`` after ``composed``); the analyses."""
+    def window(name: str, duration_s: float) -> dict[str, Any]:
+        print(f'[{name}] {WINDOWS[name]}: {duration_s:g} s (load average {os.getloadavg()[0]:.2f})', flush=True)
+        data = run_loop(duration_s, approach_n=args.approach_n, hold_n=args.setpoint_n,
+                        approach_s=args.approach_s, settle_s=args.settle_s, window=name,
+                        log_dir=args.log_dir / name if args.log_dir else None,
+                        profile=args.profile if name == 'processes' else None, profile_dir=profile_dir,
+                        keep_bag=args.keep_bags)
+        r = analyse(data, floor)
+        r['setpoints_n'] = {'approach': args.approach_n, 'hold': args.setpoint_n}
+        return r
+
+    out: dict[str, dict[str, Any]] = {}
+    for name in chosen:
+        out[name] = window(name, args.duration)
+        if name == 'composed' and sim_s > 0:
+            sim = window('composed_sim', sim_s)
+            print_loop(sim)
+            attach_simulated_bench(out[name], sim)
+            out[name]['simulated_bench_window'] = sim
+        print_loop(out[name])
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -618,14 +988,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--no-batch', action='store_true', help='skip the batch staircase')
     p.add_argument('--no-floor', action='store_true', help='skip the ping-pong floor')
     p.add_argument('--no-loop', action='store_true', help='skip the ROS graph')
+    p.add_argument('--arrangement', choices=(*ARRANGEMENTS, 'both'), default='both',
+                   help='the graph as one process per node, as the composed bench, or both, one after '
+                        'the other (default both)')
+    p.add_argument('--sim-bench-duration', type=float, default=None, metavar='SECONDS',
+                   help="seconds of the composed_sim window that measures the composed simulated bench's "
+                        'CPU (default: --duration, at most 20; 0 = skip)')
+    p.add_argument('--keep-bags', action='store_true', help="keep the recorder's bags (in the log folder)")
     p.add_argument('--wait-load', type=float, default=None, metavar='LOAD',
                    help='first wait (up to --wait-max-s) until the 1-minute load average is below LOAD')
     p.add_argument('--wait-max-s', type=float, default=2400.0)
     p.add_argument('--stages', type=float, default=None, metavar='SECONDS',
                    help='instead: CPU of each node as the graph grows, SECONDS per stage')
     p.add_argument('--profile', choices=sorted(NODE_SPECS), default=None,
-                   help='run this node under cProfile (the figures of such a run are not for reporting); '
-                        'the profile goes to bench/results/profile_<node>.prof')
+                   help='run this node under cProfile, in the processes arrangement only (the figures '
+                        'of such a run are not for reporting); the profile goes to '
+                        'bench/results/profiles/<node>.prof')
     p.add_argument('--log-dir', type=Path, default=None, help="the nodes' logs (default a folder in /tmp)")
     p.add_argument('--out', type=Path, default=None, help='JSON output (default bench/results/closed_loop_latency.json)')
     argv = sys.argv[1:] if argv is None else argv
@@ -634,10 +1012,15 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.duration <= 0 or args.floor_duration <= 0:
         p.error('--duration and --floor-duration must be > 0')
+    if args.sim_bench_duration is not None and args.sim_bench_duration < 0:
+        p.error('--sim-bench-duration must be >= 0')
 
     result: dict[str, Any] = {'rate_hz': RATE_HZ,
                               'targets_spec': {'lost_samples': 0, 'p99_latency_ratio_max': MAX_LATENCY_RATIO,
-                                               'node_cpu_pct_max': MAX_NODE_CPU_PCT}}
+                                               'largest_loop_gap_ms_max': MAX_LOOP_GAP_MS,
+                                               'composed_simulated_bench_cpu_pct_max': MAX_SIM_BENCH_CPU_PCT,
+                                               'whole_graph_cpu_pct_max': MAX_GRAPH_CPU_PCT,
+                                               'node_cpu_pct_max (processes)': MAX_NODE_CPU_PCT}}
     if not args.no_batch:
         result['batch_staircase'] = batch_staircase()
         print_batch(result['batch_staircase'])
@@ -658,13 +1041,12 @@ def main(argv: list[str] | None = None) -> int:
         name = 'closed_loop_cpu_stages'
     elif not args.no_loop:
         profile_dir = RESULTS_DIR / 'profiles' if args.profile else None
-        data = run_loop(args.duration, approach_n=args.approach_n, hold_n=args.setpoint_n,
-                        approach_s=args.approach_s, settle_s=args.settle_s,
-                        log_dir=args.log_dir / 'loop' if args.log_dir else None,
-                        profile=args.profile, profile_dir=profile_dir)
-        result['loop'] = analyse(data, floor)
-        result['loop']['setpoints_n'] = {'approach': args.approach_n, 'hold': args.setpoint_n}
-        print_loop(result['loop'])
+        chosen = ['processes'] if args.profile else (
+            list(ARRANGEMENTS) if args.arrangement == 'both' else [args.arrangement])
+        sim_s = min(args.duration, 20.0) if args.sim_bench_duration is None else args.sim_bench_duration
+        result['arrangements'] = run_arrangements(chosen, args, floor, sim_s, profile_dir)
+        if len(result['arrangements']) > 1:
+            print_comparison(result['arrangements'])
         if args.profile:
             name = f'closed_loop_profile_{args.profile}'
             prof = profile_dir / f'{args.profile}.prof'

@@ -51,7 +51,7 @@ except ImportError:  # a source checkout without the workspace sourced
     for _pkg in ('deap_bench', 'deap_sim', 'deap_control', 'deap_driver'):
         sys.path.insert(0, str(REPO / 'src' / _pkg))
 
-from deap_bench.processes import DomainLease, ProcessGroup, ros_env  # noqa: E402
+from deap_bench.processes import DomainLease, ProcessGroup, dds_env, ros_env  # noqa: E402
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 
@@ -236,7 +236,7 @@ class Observer:
         from rclpy.context import Context
         from rclpy.experimental import EventsExecutor
         from rclpy.signals import SignalHandlerOptions
-        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        os.environ.update(dds_env(os.environ))
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -297,7 +297,7 @@ def bench_graph(log_dir: Path | None = None, *, domain_id: int | None = None
                 ) -> Iterator[tuple[ProcessGroup, int]]:
     """A :class:`ProcessGroup` on a private ``ROS_DOMAIN_ID`` (leased unless given).
 
-    Every process started through it gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``;
+    Every process started through it gets the project's DDS settings (``dds_env``);
     all are stopped (SIGINT first) when the block ends. Logs go to ``log_dir``
     (default a fresh folder under /tmp, printed when a node fails).
     """
@@ -349,7 +349,9 @@ def target_rows(results_dir: Path = RESULTS_DIR, since: float | None = None
     """``(figure, value, target, verdict)`` for every target of bench/README.md found in the results.
 
     A result file written before ``since`` (unix time) is left out: its row says
-    "not measured (stale file of <date>)".
+    "not measured (stale file of <date>)". The closed loop's targets are read as
+    written, ``arrangements.<processes|composed>.targets.<key>`` =
+    ``{figure, value, fmt, target, met}`` (``met`` None: a figure, no verdict).
     """
     stale: dict[str, str] = {}
 
@@ -393,20 +395,14 @@ def target_rows(results_dir: Path = RESULTS_DIR, since: float | None = None
     ana = load(source)
     row('analysis of a 10-minute bag (wall)', _get(ana, 'total_s'), '{:.1f} s', '(figure)', None)
     source = 'closed_loop_latency.json'
-    lp = _get(loop, 'loop')
-    lost = _get(lp, 'targets', 'no_sample_lost', 'lost_along_chain')
-    missing = _get(lp, 'targets', 'no_sample_lost', 'wrench_missing_vs_rate')
-    row('closed loop: samples lost along the chain', lost, '{:.0f}', '0', None if lost is None else lost == 0)
-    row('closed loop: /load_cell/wrench missing vs 1 kHz', missing, '{:.0f}', '0 (+-1)',
-        None if missing is None else missing <= 1)
-    ratio = _get(lp, 'ratio_to_floor', 'p99_vs_round_trip')
-    p99 = _get(lp, 'sensor_to_command_latency_ms', 'p99')
-    row('closed loop: p99 sensor-to-command latency', p99, '{:.3f} ms', '(figure)', None)
-    row('closed loop: p99 latency / floor (two-hop round trip)', ratio, '{:.2f}x', '<= 1.5x',
-        None if ratio is None else ratio <= 1.5)
-    for node, c in (_get(lp, 'cpu_pct') or {}).items():
-        if node != 'observer':
-            row(f'closed loop: CPU of {node}', c['mean_pct'], '{:.1f} % of a core', '< 30 %', c['mean_pct'] < 30.0)
+    arrangements = _get(loop, 'arrangements') or {}
+    for arrangement in ('processes', 'composed'):
+        targets = _get(arrangements, arrangement, 'targets')
+        if targets is None:
+            row(f'closed loop [{arrangement}]', None, '', '(every target)', None)
+        for t in (targets or {}).values():  # each {figure, value, fmt, target, met}; met None: a figure
+            row(f"closed loop [{arrangement}]: {t['figure']}", t.get('value'), t.get('fmt', '{}'),
+                t.get('target', ''), t.get('met'))
     return rows
 
 

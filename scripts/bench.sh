@@ -4,7 +4,12 @@
 # table of targets (bench/README.md) with met / MISSED. `make bench` runs this.
 #
 # Environment:
-#   BENCH_DURATION     seconds of the closed-loop measurement (default 60)
+#   BENCH_DURATION     seconds of the closed-loop measurement, per arrangement
+#                      (default 60)
+#   BENCH_ARRANGEMENT  the closed loop's arrangements: processes (one process
+#                      per node), composed (`ros2 run deap_bench bench
+#                      --controller --recorder`) or both, one after the other
+#                      (default both)
 #   BENCH_FLOOR_S      seconds of the ping-pong floor (default 20)
 #   BENCH_MAX_LOAD     wait until the 1-minute load average is below this
 #                      before measuring (default 1.5; the machine's other work
@@ -19,6 +24,7 @@ cd "$here/.."
 
 duration=${BENCH_DURATION:-60}
 floor_s=${BENCH_FLOOR_S:-20}
+arrangement=${BENCH_ARRANGEMENT:-both}
 max_load=${BENCH_MAX_LOAD:-1.5}
 max_wait_s=${BENCH_MAX_WAIT_S:-600}
 
@@ -43,7 +49,8 @@ run() {  # run NAME SCRIPT ARGS...: one benchmark; a failure is reported at the 
 run plant_speed bench/plant_speed.py
 run recorder_throughput bench/recorder_throughput.py
 run analysis_speed bench/analysis_speed.py
-run closed_loop_latency bench/closed_loop_latency.py --duration "$duration" --floor-duration "$floor_s" "$@"
+run closed_loop_latency bench/closed_loop_latency.py --duration "$duration" --floor-duration "$floor_s" \
+  --arrangement "$arrangement" "$@"
 
 say "targets (bench/README.md), from bench/results/*.json:"
 "$here/in-env" python bench/common.py targets --since "$started" || true

@@ -29,7 +29,30 @@ _deap_prepend PATH "$_deap_venv/bin"
 _deap_prepend PATH "$_deap_root/bin"
 _deap_prepend AMENT_PREFIX_PATH "$_deap_venv"
 _deap_prepend CMAKE_PREFIX_PATH "$_deap_venv"
-export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
+# DDS: the project's Fast DDS profile for the mode DEAP_DDS (default localhost:
+# UDP on 127.0.0.1 only, shared memory off; network: UDP on every interface for
+# a bench over several hosts; user: the user's own settings). A profile of the
+# user's own in FASTRTPS_DEFAULT_PROFILES_FILE, with DEAP_DDS unset, is kept.
+# deap_bench.processes.dds_env applies the same rules to every process the
+# project starts.
+_deap_dds=${DEAP_DDS:-localhost}
+case $_deap_dds in
+  localhost) _deap_profile=fastdds_localhost.xml _deap_range=SYSTEM_DEFAULT ;;
+  network) _deap_profile=fastdds_network.xml _deap_range=SUBNET ;;
+  user) _deap_profile= ;;
+  *) echo "deap-bench: DEAP_DDS=$_deap_dds: expected localhost, network or user" >&2
+     unset _deap_dds; return 1 2>/dev/null || exit 1 ;;
+esac
+case ${FASTRTPS_DEFAULT_PROFILES_FILE-} in
+  ""|"$_deap_root"/src/deap_bench/config/dds/*|*/share/deap_bench/config/dds/*) _deap_own= ;;
+  *) _deap_own=${DEAP_DDS:+no}; _deap_own=${_deap_own:-yes} ;;
+esac
+if [ -n "$_deap_profile" ] && [ "$_deap_own" != yes ]; then
+  export DEAP_DDS=$_deap_dds
+  export FASTRTPS_DEFAULT_PROFILES_FILE="$_deap_root/src/deap_bench/config/dds/$_deap_profile"
+  export ROS_AUTOMATIC_DISCOVERY_RANGE=$_deap_range
+fi
+unset _deap_dds _deap_profile _deap_range _deap_own
 export RMW_IMPLEMENTATION=${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
 export PYTHONUNBUFFERED=1
 

@@ -92,18 +92,40 @@ CONTROLLER_TEST_DEFAULTS = {'sensor_timeout_s': 1.0}
 
 def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
                     plant_params: dict | None = None, load_cell_params: dict | None = None,
-                    auto_activate: bool = True, wait_armed: bool = True) -> SimBench:
+                    auto_activate: bool = True, wait_armed: bool = True,
+                    composed: bool = False, controller_params: dict | None = None,
+                    wrench_qos=rosutil.SENSOR_PUB_QOS, watch_dac: bool = True) -> SimBench:
+    """The sim bench, each node its own process -- or, ``composed``, ``ros2 run deap_bench
+    bench`` (one process; with ``controller_params`` not None, ``--controller`` too).
+
+    In the composed bench every node gets its parameters by name (``-p node:name:=value``),
+    so ``SimBench.plant``, ``load_cell`` and ``hv`` are the same process.
+
+    ``watch_dac=False`` leaves the 1 kHz DAC wire unwatched (``output_v`` then
+    reads 0): a test of the loop's timing keeps its own observer light, since
+    on two cores every 1 kHz subscription of the test process takes CPU from
+    the graph it measures.
+    """
     probe = graph.probe
-    wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
-    dac = probe.subscribe(Float64, wires.AMPLIFIER_INPUT, rosutil.RELIABLE_QOS)
+    wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', wrench_qos)
+    dac = (probe.subscribe(Float64, wires.AMPLIFIER_INPUT, rosutil.RELIABLE_QOS) if watch_dac
+           else Inbox(wires.AMPLIFIER_INPUT))
     enable = probe.subscribe(Float64, wires.AMPLIFIER_ENABLE, rosutil.RELIABLE_QOS)
     hv_voltage = probe.subscribe(Float64, '/hv_amplifier/voltage', rosutil.SENSOR_PUB_QOS)
     actuator = probe.subscribe(ActuatorState, '/sim/actuator_state', rosutil.RELIABLE_QOS)
     diagnostics = probe.subscribe(DiagnosticArray, '/diagnostics', 10)
-    plant = graph.launch('deap_sim', 'plant', params=plant_params)
-    load_cell = graph.launch('deap_driver', 'load_cell', params=load_cell_params)
-    hv = graph.launch('deap_driver', 'hv_amplifier',
-                      params={'auto_activate': auto_activate, **HV_TEST_DEFAULTS, **(hv_params or {})})
+    hv_all = {'auto_activate': auto_activate, **HV_TEST_DEFAULTS, **(hv_params or {})}
+    if composed:
+        sections = {'plant': plant_params, 'load_cell': load_cell_params, 'hv_amplifier': hv_all,
+                    'force_controller': controller_params}
+        params = {f'{node}:{name}': value for node, values in sections.items()
+                  for name, value in (values or {}).items()}
+        args = ('--controller',) if controller_params is not None else ()
+        plant = load_cell = hv = graph.launch('deap_bench', 'bench', *args, params=params)
+    else:
+        plant = graph.launch('deap_sim', 'plant', params=plant_params)
+        load_cell = graph.launch('deap_driver', 'load_cell', params=load_cell_params)
+        hv = graph.launch('deap_driver', 'hv_amplifier', params=hv_all)
     bench = SimBench(graph, plant, load_cell, hv, wrench, dac, enable, hv_voltage, actuator,
                      diagnostics)
     wrench.wait_count(50, timeout=60.0)

@@ -16,7 +16,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+from deap_bench.processes import dds_env  # noqa: E402
+
+# the test process's own participants (probes) use the project's DDS settings too
+os.environ.update(dds_env(os.environ))
 
 from rosgraph import RosGraph  # noqa: E402
 

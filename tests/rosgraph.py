@@ -236,7 +236,7 @@ class RosGraph:
 
     @property
     def env(self) -> dict[str, str]:
-        return ros_env(self.domain_id, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        return ros_env(self.domain_id)
 
     def launch(self, package: str, executable: str, *args: str,
                params: Mapping[str, Any] | None = None, params_file: str | Path | None = None,

@@ -135,6 +135,29 @@ def test_stale_load_cell_zeroes_output(ros_graph):
     assert zero_at - killed < backlog_s + 0.1 + 0.1
 
 
+def test_a_stalled_driver_reports_its_own_stall(ros_graph):
+    """The HV driver's process stopped for 0.5 s (SIGSTOP) while the load cell and the commands
+    go on: it latches DRIVER_STALL, not SENSOR_STALE or COMMAND_TIMEOUT, whatever it takes in
+    first after the stall (the backlog of forces and commands, or its update)."""
+    bench = start_sim_bench(ros_graph, hv_params={'sensor_timeout_s': 0.3,
+                                                  'command_timeout_s': 5.0})
+    pub = bench.command_publisher()
+    _ramp_up(bench, pub)
+    bench.hv.signal(signal.SIGSTOP)
+    _drive(bench, pub, HOLD_V, 0.5)
+    bench.hv.signal(signal.SIGCONT)
+    resumed = time.monotonic()
+    zero_at = bench.wait_output(lambda v: v == 0.0, 5.0, '0 after the stall')
+    bench.wait_fault('DRIVER_STALL')
+    bench.hv.wait_output('FAULT DRIVER_STALL')
+    stall_s = float(re.search(r'FAULT DRIVER_STALL: driver not run for (\d+\.\d+) s',
+                              bench.hv.output()).group(1))
+    print(f'driver stopped 0.5 s: DRIVER_STALL after a gap of {stall_s:.3f} s between updates, '
+          f'output 0 {(zero_at - resumed) * 1e3:.0f} ms after it was resumed')
+    assert 0.45 < stall_s < 0.5 + 0.5
+    assert zero_at - resumed < 0.2
+
+
 def test_sigint_and_sigterm_ramp_to_zero_before_exit(ros_graph):
     for sig in (signal.SIGINT, signal.SIGTERM):
         bench = start_sim_bench(ros_graph, hv_params={'slew_rate_v_per_s': 10.0,

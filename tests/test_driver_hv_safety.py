@@ -33,6 +33,17 @@ def drive(core, t0, t1, dt, v_sig_v, force_n=1.0):
     return out
 
 
+def hold(core, t0, t1, dt, force_n=1.0):
+    """Feed a force and run the update every dt from t0 (exclusive) to t1, no command."""
+    n = round((t1 - t0) / dt)
+    out = core.output_v
+    for k in range(1, n + 1):
+        t = t0 + k * dt
+        core.force_sample(force_n, t)
+        out = core.update(t)
+    return out
+
+
 # ----------------------------------------------------------------- settings
 def test_settings_defaults_and_limit_from_eq12():
     s = HvSafetySettings(slew_rate_v_per_s=10.0, v_kv_max_v=7000.0)
@@ -98,6 +109,8 @@ def test_slew_limit_up_and_down():
     core.force_sample(1.0, 0.3)
     core.command(5.0, 0.3)
     assert core.update(0.3) == pytest.approx(3.0)
+    core.force_sample(1.0, 0.45)
+    assert core.update(0.45) == pytest.approx(4.5)
     core.force_sample(1.0, 0.6)
     core.command(5.0, 0.6)
     assert core.update(0.6) == pytest.approx(5.0)       # would be 6 V: target reached
@@ -149,8 +162,7 @@ def test_command_timeout_latches_and_zeroes_in_the_same_update():
     core = armed_core()
     drive(core, 0.0, 0.5, 0.01, 3.0)                  # output 3 V after 0.3 s
     assert core.output_v == pytest.approx(3.0)
-    core.force_sample(1.0, 1.0)
-    assert core.update(1.0) == pytest.approx(3.0)       # 0.5 s since the last command: not yet
+    assert hold(core, 0.5, 1.0, 0.01) == pytest.approx(3.0)  # 0.5 s since the last command: not yet
     core.force_sample(1.0, 1.01)
     assert core.update(1.01) == 0.0                     # 0.51 s > 0.5 s
     assert core.fault.code is FaultCode.COMMAND_TIMEOUT
@@ -163,13 +175,11 @@ def test_command_watchdog_starts_with_the_first_command():
     # Armed before any command came: the output is 0 and stays so, no fault
     # (a bench armed before its controller starts must not trip) ...
     core = armed_core(t=2.0)
-    core.force_sample(1.0, 4.0)
-    assert core.update(4.0) == 0.0
+    assert hold(core, 2.0, 4.0, 0.01) == 0.0
     assert core.fault is None
     # ... and the watchdog runs from the first command on.
     core.command(1.0, 4.0)
-    core.force_sample(1.0, 4.5)
-    core.update(4.5)
+    hold(core, 4.0, 4.5, 0.01)
     assert core.fault is None
     core.force_sample(1.0, 4.51)
     core.update(4.51)
@@ -231,6 +241,80 @@ def test_sensor_stale_latches_while_armed():
     core.update(0.31)                          # 0.21 s > 0.2 s
     assert core.fault.code is FaultCode.SENSOR_STALE
     assert core.output_v == 0.0 and core.zero_time_s == 0.31
+
+
+# A stall of the driver's own process: its 1 ms update runs 0.33 s (or 0.6 s, past the
+# command timeout too) late, and the backlog of force samples (stamped 1 ms apart) and
+# commands is delivered at once, in any order around the update.
+@pytest.mark.parametrize('stall_s', [0.33, 0.6])
+@pytest.mark.parametrize('first', [(), ('force',), ('command',), ('force', 'command'),
+                                   ('command', 'force')])
+def test_driver_stall_latches_whatever_callback_runs_first(first, stall_s):
+    core = armed_core()
+    drive(core, 0.0, 0.3, 0.001, 2.0)
+    assert core.output_v == pytest.approx(2.0) and core.fault is None
+    t = 0.3 + stall_s
+    for callback in first:
+        if callback == 'force':
+            for k in range(1, round(stall_s / 0.001) + 1):
+                assert core.force_sample(1.0, t, stamp_s=0.3 + k * 0.001) is None
+        else:
+            assert core.command(2.0, t) is None
+    assert core.update(t) == 0.0
+    fault = core.fault
+    assert fault.code is FaultCode.DRIVER_STALL, fault
+    assert f'not run for {stall_s:.3f} s' in fault.reason
+    assert 'sensor_timeout_s 0.2 s' in fault.reason
+    assert core.zero_time_s == core.fault_time_s == t and not core.amplifier_enabled
+    # a reset restarts the clock of the rule: the next update on time is fine
+    assert core.reset(t)[0]
+    core.force_sample(1.0, t + 0.001)
+    core.update(t + 0.001)
+    assert core.fault is None
+
+
+def test_late_update_just_under_the_sensor_timeout_does_not_latch():
+    core = armed_core()
+    drive(core, 0.0, 0.3, 0.001, 2.0)
+    t = 0.3 + 0.199                             # the update 199 ms late, before its inputs
+    assert core.update(t) == pytest.approx(2.0)
+    core.force_sample(1.0, t)
+    core.command(2.0, t)
+    assert drive(core, t, t + 0.1, 0.001, 2.0) == pytest.approx(2.0)
+    assert core.fault is None
+
+
+def test_update_gap_while_disarmed_is_no_stall():
+    core = HvSafety(now_s=0.0)
+    core.update(0.0)
+    core.force_sample(1.0, 5.0)
+    core.update(5.0)                            # 5 s without an update, disarmed
+    assert core.fault is None
+    assert core.arm(5.0)[0]
+    core.force_sample(1.0, 5.001)
+    core.update(5.001)                          # arming starts the rule's clock
+    assert core.fault is None
+
+
+@pytest.mark.parametrize('silent, code, reason', [
+    ('sensor', FaultCode.SENSOR_STALE, 'load cell stale'),
+    ('controller', FaultCode.COMMAND_TIMEOUT, 'no command'),
+])
+def test_silent_input_with_a_running_update_is_not_a_stall(silent, code, reason):
+    core = armed_core()
+    core.command(2.0, 0.0)
+    t = 0.0
+    while core.fault is None and t < 2.0:      # the update runs every 1 ms
+        t = round(t + 0.001, 9)
+        if silent != 'sensor':
+            core.force_sample(1.0, t)
+        if silent != 'controller':
+            core.command(2.0, t)
+        core.update(t)
+    assert core.fault.code is code and reason in core.fault.reason
+    settings = core.settings
+    timeout_s = settings.sensor_timeout_s if silent == 'sensor' else settings.command_timeout_s
+    assert core.fault_time_s == pytest.approx(timeout_s + 0.001)
 
 
 def test_breakdown_force_jump_latches_at_the_sample():
@@ -314,7 +398,8 @@ def test_raise_fault_from_node_and_none_code_refused():
 
 
 def test_fault_codes_are_stable_integers():
-    assert [c.value for c in FaultCode] == [0, 1, 2, 3, 4, 5, 6, 7]
+    assert [c.value for c in FaultCode] == [0, 1, 2, 3, 4, 5, 6, 7, 8]
+    assert FaultCode.DRIVER_STALL == 8
 
 
 # ---------------------------------------------------------------------- reset
@@ -342,12 +427,10 @@ def test_reset_restarts_the_command_watchdog():
     core = armed_core()
     core.raise_fault(FaultCode.EXTERNAL, 'test', 0.0)
     core.reset(10.0)
-    core.force_sample(1.0, 11.0)
-    core.update(11.0)
+    hold(core, 10.0, 11.0, 0.01)
     assert core.fault is None                          # no command since the reset yet
     core.command(1.0, 11.0)
-    core.force_sample(1.0, 11.5)
-    core.update(11.5)
+    hold(core, 11.0, 11.5, 0.01)
     assert core.fault is None
     core.force_sample(1.0, 11.51)
     core.update(11.51)

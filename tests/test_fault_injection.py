@@ -112,7 +112,9 @@ def test_two_benches_on_different_domains_do_not_see_each_other(ros_graph, tmp_p
             for process in (bench.plant, bench.load_cell, bench.hv):
                 env = _environ(process.pid)
                 assert env['ROS_DOMAIN_ID'] == str(bench.graph.domain_id)
-                assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+                # the project's DDS profile (UDP on 127.0.0.1, no shared memory), as it is
+                assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
+                assert env['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith('fastdds_localhost.xml')
         # A is driven to 2 V; B, commanded nothing, stays at 0
         pub = a.command_publisher()
         while a.output_v() < 2.0 - 1e-6:

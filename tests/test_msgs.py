@@ -2,7 +2,7 @@
 
 import math
 
-from deap_msgs.msg import ActuatorState, ControllerState
+from deap_msgs.msg import ActuatorState, ControllerState, WireSample
 
 PUBLISHER = r'''
 import rclpy
@@ -43,6 +43,8 @@ def test_fields_have_si_defaults():
     assert state.setpoint_n == 0.0 and state.command_v == 0.0
     assert ControllerState.CONTROLLER_PID == 'pid'
     assert ActuatorState().breakdown is False
+    wire = WireSample()
+    assert wire.value_v == 0.0 and (wire.stamp.sec, wire.stamp.nanosec) == (0, 0)
 
 
 def test_both_messages_cross_processes(ros_graph):

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from deap_bench.processes import (SETPRIV, DomainLease, NodeProcess, ProcessGroup, resolve_executable,
-                                  ros_args, ros_env, yaml_scalar)
+from deap_bench.processes import (DDS_MODES, DDS_PROFILE_VAR, SETPRIV, DomainLease, NodeProcess,
+                                  ProcessGroup, dds_env, dds_profile_dir, resolve_executable, ros_args,
+                                  ros_env, yaml_scalar)
 
 
 
@@ -72,10 +73,44 @@ def test_ros_args_and_scalars():
 def test_ros_env():
     env = ros_env(7, base={'PATH': '/bin'}, EXTRA='1')
     assert env['ROS_DOMAIN_ID'] == '7' and env['PATH'] == '/bin' and env['EXTRA'] == '1'
-    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     assert env['PYTHONUNBUFFERED'] == '1'
-    kept = ros_env(None, base={'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_DOMAIN_ID': '3'})
-    assert kept['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET' and kept['ROS_DOMAIN_ID'] == '3'
+    # the project's profile: UDP on localhost, applied as it is (not LOCALHOST, which adds SHM)
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
+    assert Path(env[DDS_PROFILE_VAR]).name == 'fastdds_localhost.xml'
+    assert Path(env[DDS_PROFILE_VAR]).is_file()
+    kept = ros_env(None, base={'ROS_DOMAIN_ID': '3', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    assert kept['ROS_DOMAIN_ID'] == '3' and kept['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
+
+
+def test_dds_modes(tmp_path):
+    network = dds_env({'DEAP_DDS': 'network'})
+    assert network['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert Path(network[DDS_PROFILE_VAR]).name == 'fastdds_network.xml'
+    assert dds_env({'DEAP_DDS': 'user', DDS_PROFILE_VAR: '/x.xml'}) == {}
+    own = tmp_path / 'mine.xml'
+    own.write_text('<profiles/>')
+    # a profile of the user's own is kept, unless a mode is asked for
+    assert dds_env({DDS_PROFILE_VAR: str(own)}) == {}
+    assert Path(dds_env({DDS_PROFILE_VAR: str(own), 'DEAP_DDS': 'localhost'})[DDS_PROFILE_VAR]
+                ).name == 'fastdds_localhost.xml'
+    with pytest.raises(ValueError, match='DEAP_DDS'):
+        dds_env({'DEAP_DDS': 'shm'})
+
+
+@pytest.mark.parametrize('name', sorted(name for name, _ in DDS_MODES.values()))
+def test_dds_profiles_turn_shared_memory_off(name):
+    """Each profile replaces the builtin transports (UDPv4 and SHM) with one UDPv4 transport."""
+    import xml.etree.ElementTree as ET
+    ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    root = ET.parse(dds_profile_dir() / name).getroot()
+    kinds = [t.findtext('p:type', namespaces=ns) for t in root.iterfind('.//p:transport_descriptor', ns)]
+    assert kinds == ['UDPv4']
+    participant = root.find('p:participant', ns)
+    assert participant.get('is_default_profile') == 'true'
+    assert participant.findtext('p:rtps/p:useBuiltinTransports', namespaces=ns) == 'false'
+    if name == 'fastdds_localhost.xml':
+        white = [a.text for a in root.iterfind('.//p:interfaceWhiteList/p:address', ns)]
+        assert white == ['127.0.0.1']
 
 
 def test_sigint_is_enough_for_a_well_behaved_node(tmp_path):

@@ -15,6 +15,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/experiments', glob('config/experiments/*.yaml')),
+        ('share/' + package_name + '/config/dds', glob('config/dds/*.xml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -29,6 +30,7 @@ setup(
             'experiment = deap_bench.experiment_node:main',
             'analyze = deap_bench.analysis.cli:main',
             'demo = deap_bench.demo:main',
+            'bench = deap_bench.composed:main',
         ],
     },
 )

@@ -3,13 +3,14 @@
 <package format="3">
   <name>deap_msgs</name>
   <version>0.1.0</version>
-  <description>Interfaces of the DEAP force-control bench: controller and actuator state.</description>
+  <description>Interfaces of the DEAP force-control bench: controller and actuator state, stamped wire samples.</description>
   <maintainer email="deap-bench@example.org">deap-bench maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
+  <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>

@@ -37,9 +37,9 @@ busy machine, not a breakdown) is run again, up to three times.
 One line per phase with the elapsed time goes to stdout; each process's log goes
 to ``RUNS/<date-time>/logs/``. Every process the demo started is stopped when it
 ends, on an error, or on Ctrl-C / SIGTERM (exit code 130). The demo uses
-``ROS_DOMAIN_ID`` from the environment if set, else a free one, and limits
-discovery to this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless
-set otherwise. ``--quick`` shortens every profile (``--time-scale 0.25``) for
+``ROS_DOMAIN_ID`` from the environment if set, else a free one, and the
+project's DDS settings (``deap_bench.processes.dds_env``: UDP on this machine
+only, shared memory off) unless ``DEAP_DDS`` says otherwise. ``--quick`` shortens every profile (``--time-scale 0.25``) for
 tests; the full demo takes about 2.5 minutes on two cores.
 """
 
@@ -63,7 +63,7 @@ from typing import Any
 from deap_bench.bench_client import BenchClient, BenchError
 from deap_bench.experiment_node import (BREAKDOWN_FAULTS, EXIT_ABORTED, EXIT_BENCH_NOT_UP, EXIT_DONE,
                                         resolve_profile)
-from deap_bench.processes import DomainLease, NodeProcess, ProcessGroup, ros_env
+from deap_bench.processes import DomainLease, NodeProcess, ProcessGroup, dds_env, ros_env
 from deap_bench.profiles import Profile, builtin_profile_names
 from deap_bench.report_writer import ReportInputs, RunRecord, write_report
 
@@ -139,6 +139,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--report-from', type=Path, metavar='RUN_DIR',
                    help='start nothing: write the report from the bags of an earlier run folder '
                         '(RUNS/<date-time>, with open_loop/, pid/, nonlinear/)')
+    p.add_argument('--arrangement', choices=('composed', 'processes'), default='composed',
+                   help='composed (default): plant, load_cell, hv_amplifier and force_controller in one '
+                        'process (ros2 run deap_bench bench --controller), the arrangement the benchmarks '
+                        'favour (README, Arrangements); processes: each node its own process')
     p.add_argument('--bench-timeout', type=float, default=60.0, metavar='S',
                    help='longest wait for a node or the bench to come up (default 60 s)')
     return p
@@ -215,6 +219,8 @@ class Demo:
         self.bench_procs: list[NodeProcess] = []
         self.controller: NodeProcess | None = None
         self.controller_type = ''
+        #: spurious (not breakdown) HV faults cleared outside a retried run, e.g. at arming
+        self.cleared_faults: list[str] = []
 
     # ------------------------------------------------------------ processes
     def _check_alive(self) -> None:
@@ -223,15 +229,36 @@ class Demo:
                 raise DemoError(f'{process.name} exited with code {process.returncode}; its log '
                                 f'({process.log_path}) ends with:\n{process.tail(15)}')
 
+    def _hv_params(self) -> dict[str, Any]:
+        return {'auto_activate': True, 'v_kv_max_v': HV_LIMIT_V}
+
+    def _load_cell_params(self) -> dict[str, Any]:
+        return ({} if self.args.load_cell_lowpass is None
+                else {'lowpass_cutoff_hz': float(self.args.load_cell_lowpass)})
+
+    def _controller_args(self) -> tuple[Path, dict[str, Any]]:
+        from ament_index_python.packages import get_package_share_directory
+        params_file = Path(get_package_share_directory('deap_control')) / 'config' / 'force_controller.yaml'
+        return params_file, {**self.args.controller_params, 'controller_type': 'pid'}
+
     def start_bench(self) -> None:
+        """Start the bench (composed: with the controller) and wait until the HV driver is armed."""
         self.phases.begin()
         run = self.group.run
-        self.bench_procs += [
-            run('deap_sim', 'plant'),
-            run('deap_driver', 'load_cell', params=None if self.args.load_cell_lowpass is None
-                else {'lowpass_cutoff_hz': float(self.args.load_cell_lowpass)}),
-            run('deap_driver', 'hv_amplifier', params={'auto_activate': True, 'v_kv_max_v': HV_LIMIT_V}),
-        ]
+        if self.args.arrangement == 'composed':
+            params_file, controller = self._controller_args()
+            sections = {'hv_amplifier': self._hv_params(), 'load_cell': self._load_cell_params(),
+                        'force_controller': controller}
+            self.controller = run('deap_bench', 'bench', '--controller', params_file=params_file,
+                                  params={f'{node}:{name}': value for node, values in sections.items()
+                                          for name, value in values.items()})
+            self.bench_procs.append(self.controller)
+        else:
+            self.bench_procs += [
+                run('deap_sim', 'plant'),
+                run('deap_driver', 'load_cell', params=self._load_cell_params() or None),
+                run('deap_driver', 'hv_amplifier', params=self._hv_params()),
+            ]
         try:
             self.bench.wait_armed(self.args.bench_timeout)
         except BenchError as exc:
@@ -242,16 +269,18 @@ class Demo:
                 raise DemoError(str(exc)) from None
             self._arm_again()
         lowpass = '' if self.args.load_cell_lowpass is None else f' (low-pass {self.args.load_cell_lowpass:g} Hz)'
-        self.phases.end('bench start', f'bench up: plant, load_cell{lowpass}, hv_amplifier (armed, HV limit '
+        what = ('one process (ros2 run deap_bench bench --controller): plant, load_cell'
+                if self.args.arrangement == 'composed' else 'plant, load_cell')
+        self.phases.end('bench start', f'bench up: {what}{lowpass}, hv_amplifier (armed, HV limit '
                         f'{HV_LIMIT_V:.0f} V)')
 
     def start_controller(self) -> None:
-        from ament_index_python.packages import get_package_share_directory
-        params_file = Path(get_package_share_directory('deap_control')) / 'config' / 'force_controller.yaml'
         self.phases.begin()
-        self.controller = self.group.run('deap_control', 'force_controller', params_file=params_file,
-                                         params={**self.args.controller_params, 'controller_type': 'pid'})
-        self.bench_procs.append(self.controller)
+        if self.controller is None:
+            params_file, params = self._controller_args()
+            self.controller = self.group.run('deap_control', 'force_controller', params_file=params_file,
+                                             params=params)
+            self.bench_procs.append(self.controller)
         self.controller_type = 'pid'
         self._wait(lambda: self.bench.wait_controller(self.args.bench_timeout))
         self.phases.end('controller start', 'controller up (force_controller, pid)')
@@ -280,6 +309,7 @@ class Demo:
         """Clear a latched HV fault other than a breakdown (e.g. a stale load cell on a busy machine)."""
         fault = self._spurious_fault()
         if fault:
+            self.cleared_faults.append(fault)
             self.phases.say(f'clearing a latched HV fault: {fault}')
             seq = self.bench.hv_seq
             self._wait(lambda: self.bench.call_trigger('/hv_amplifier/reset'))
@@ -306,7 +336,9 @@ class Demo:
         """
         for k in range(RETRIES + 1):
             try:
-                return attempt()
+                record = attempt()
+                record.retries = k
+                return record
             except SpuriousFault as exc:
                 if k == RETRIES:
                     raise
@@ -544,8 +576,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.report_from is not None:
         return _report_only(args)
     phases = Phases()
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     try:
+        os.environ.update(dds_env(os.environ))
         domain_id, lease = _domain()
     except (ValueError, RuntimeError) as exc:
         print(f'demo: error: {exc}', file=sys.stderr)
@@ -560,10 +592,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     phases.say(f'ROS_DOMAIN_ID {domain_id}, runs in {run_dir}, report in {args.out}'
                + (f', time scale {args.time_scale:g}' if args.time_scale != 1 else ''))
     records: dict[str, RunRecord] = {}
+    demo_cleared: list[str] = []
     code = 0
     try:
         with ProcessGroup(run_dir / 'logs', ros_env(domain_id)) as group, BenchClient(domain_id) as bench:
             demo = Demo(args, group, bench, run_dir, phases)
+            demo_cleared = demo.cleared_faults
             if not (args.skip_open_loop and args.skip_closed_loop):
                 demo.start_bench()
             if not args.skip_open_loop:
@@ -601,7 +635,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         'runs': str(run_dir),
         'time scale of the profiles': f'{args.time_scale:g}' + (' (--quick)' if args.quick else ''),
         'ROS_DOMAIN_ID': str(domain_id),
+        'arrangement': ('composed: plant, load_cell, hv_amplifier and force_controller in one process '
+                        '(`ros2 run deap_bench bench --controller`)' if args.arrangement == 'composed'
+                        else 'processes: each node its own process'),
+        'DDS': f'DEAP_DDS={os.environ.get("DEAP_DDS", "user")} (profile '
+               f'{Path(os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", "none")).name}, '
+               f'ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "unset")})',
     }
+    retried = {name: rec.retries for name, rec in records.items()}
+    meta['retries'] = (', '.join(f'{name} {n}' for name, n in retried.items()) or 'none run') + (
+        f'; spurious HV faults cleared outside the runs: {len(cleared)}' if (cleared := demo_cleared) else
+        '; no spurious HV fault cleared outside the runs')
     if args.controller_params:
         meta['controller parameters set'] = ', '.join(f'{k}={v}' for k, v in args.controller_params.items())
     if args.load_cell_lowpass is not None:

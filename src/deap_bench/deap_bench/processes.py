@@ -20,7 +20,24 @@ that the graph is the one a user gets with ``ros2 run`` in separate terminals:
   (a second Ctrl-C during the stop is deferred until every process has ended).
 * :class:`DomainLease` hands out a ``ROS_DOMAIN_ID`` no other cooperating run on
   this machine holds (a file lock per id); :func:`ros_env` is the environment of
-  a node process on a domain, discovery limited to localhost.
+  a node process on a domain, with the project's DDS settings (:func:`dds_env`).
+
+The DDS settings are the project's own, one Fast DDS profile per mode in
+``share/deap_bench/config/dds/`` (``DEAP_DDS``, default ``localhost``):
+
+* ``localhost``: ``fastdds_localhost.xml``, UDP on 127.0.0.1 only, shared memory
+  off, unicast discovery on this machine, with
+  ``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT`` so that rmw_fastrtps applies
+  the profile as it is (``LOCALHOST`` would add its own shared-memory transport,
+  the cause of the bench's 0.33 s stalls; README, "DDS transport").
+* ``network``: ``fastdds_network.xml``, UDP on every interface, shared memory off,
+  ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` (plus ``ROS_STATIC_PEERS`` if set), for a
+  bench spread over several hosts.
+* ``user``: nothing is set; the user's own ``FASTRTPS_DEFAULT_PROFILES_FILE`` and
+  ``ROS_AUTOMATIC_DISCOVERY_RANGE`` apply. A ``FASTRTPS_DEFAULT_PROFILES_FILE`` set
+  to a file that is not one of the project's means ``user`` too.
+
+``scripts/env.sh`` applies the same rules to a shell.
 """
 
 from __future__ import annotations
@@ -46,6 +63,14 @@ LOCK_DIR = Path(os.environ.get('DEAP_DOMAIN_LOCK_DIR')
 
 #: Default time each stop stage (SIGINT, SIGTERM) waits before escalating [s].
 STOP_TIMEOUT_S = 5.0
+
+#: DEAP_DDS mode -> (Fast DDS profile in share/deap_bench/config/dds, ROS_AUTOMATIC_DISCOVERY_RANGE).
+DDS_MODES = {
+    'localhost': ('fastdds_localhost.xml', 'SYSTEM_DEFAULT'),
+    'network': ('fastdds_network.xml', 'SUBNET'),
+}
+#: The environment variable Fast DDS 2.x reads its default profile from.
+DDS_PROFILE_VAR = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 #: util-linux ``setpriv``, which sets the parent-death signal of a child (Linux); None if absent.
 SETPRIV = shutil.which('setpriv')
 
@@ -100,17 +125,56 @@ def ros_args(*, params: Mapping[str, Any] | None = None, params_file: str | Path
     return ['--ros-args', *out] if out else []
 
 
+def dds_profile_dir() -> Path:
+    """The folder of the project's Fast DDS profiles (installed share, else the source tree)."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        try:
+            folder = Path(get_package_share_directory('deap_bench')) / 'config' / 'dds'
+        except PackageNotFoundError:
+            folder = None
+    except ImportError:
+        folder = None
+    if folder is None or not folder.is_dir():
+        folder = Path(__file__).resolve().parent.parent / 'config' / 'dds'
+    return folder
+
+
+def dds_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The DDS variables of the project's mode ``DEAP_DDS`` (module docstring), over ``base``.
+
+    Returns only the variables to set (empty for ``user``).
+
+    Raises:
+        ValueError: ``DEAP_DDS`` names no mode.
+    """
+    env = os.environ if base is None else base
+    mode = env.get('DEAP_DDS', '').strip() or 'localhost'
+    if mode == 'user':
+        return {}
+    if mode not in DDS_MODES:
+        raise ValueError(f'DEAP_DDS={mode!r}: expected one of {", ".join([*DDS_MODES, "user"])}')
+    folder = dds_profile_dir()
+    own = env.get(DDS_PROFILE_VAR, '')
+    ours = {(folder / name).resolve() for name, _ in DDS_MODES.values()}
+    if own and Path(own).resolve() not in ours and 'DEAP_DDS' not in env:
+        return {}  # the user's own profile, and no mode asked for: theirs applies
+    profile, discovery_range = DDS_MODES[mode]
+    return {'DEAP_DDS': mode, DDS_PROFILE_VAR: str(folder / profile),
+            'ROS_AUTOMATIC_DISCOVERY_RANGE': discovery_range}
+
+
 def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None,
             **extra: str) -> dict[str, str]:
     """The environment of a node process: ``base`` (default ``os.environ``) on ``domain_id``.
 
-    Discovery is limited to this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
-    unless ``base`` says otherwise; output is unbuffered and uncoloured (log files).
+    With the project's DDS settings (:func:`dds_env`: by default UDP on this
+    machine only, shared memory off); output is unbuffered and uncoloured (log files).
     """
     env = dict(os.environ if base is None else base)
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(int(domain_id))
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.update(dds_env(env))
     env['PYTHONUNBUFFERED'] = '1'
     env['RCUTILS_COLORIZED_OUTPUT'] = '0'
     env.update(extra)
@@ -352,5 +416,5 @@ class ProcessGroup:
         return codes
 
 
-__all__ = ['DOMAIN_IDS', 'DomainLease', 'NodeProcess', 'ProcessGroup', 'STOP_TIMEOUT_S',
+__all__ = ['DDS_MODES', 'DDS_PROFILE_VAR', 'DOMAIN_IDS', 'dds_env', 'dds_profile_dir', 'DomainLease', 'NodeProcess', 'ProcessGroup', 'STOP_TIMEOUT_S',
            'resolve_executable', 'ros_args', 'ros_env', 'yaml_scalar']

@@ -62,6 +62,8 @@ class RunRecord:
     #: the report shows the run from ``LEAD_S`` before it to ``LEAD_S`` after the profile's end
     #: (the film's preparation and what follows are left out)
     t_start_unix_s: float = math.nan
+    #: how often the run was tried again after a spurious (not breakdown) HV fault
+    retries: int = 0
 
 
 @dataclass
@@ -266,7 +268,7 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
         else:
             open_err, breakdown_v = ol.error, ol.breakdown_v
             metrics['open_loop'] = {**ol.error.to_dict(), 'breakdown_v': ol.breakdown_v,
-                                    'bag': str(rec.bag)}
+                                    'bag': str(rec.bag), 'retries': rec.retries}
             p_time = save_png(figure_run(run, 'Open loop: force and voltage against time'),
                               figures_dir / 'open_loop_time.png')
             p_fv = save_png(figure_force_vs_voltage(ol.voltage_v, ol.force_n, ol.model,
@@ -301,7 +303,7 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
         path = save_png(figure_run(run, f'{label}: force, set point and voltage against time'),
                         figures_dir / f'{key}.png')
         figures.append(path)
-        metrics[key] = {'bag': str(rec.bag), 'exit_code': rec.exit_code, 'note': rec.note,
+        metrics[key] = {'bag': str(rec.bag), 'exit_code': rec.exit_code, 'note': rec.note, 'retries': rec.retries,
                         'force_used': force_used, 'breakdown_s': t_bd, 'steps': [s.to_dict() for s in report.steps],
                         'consistency': consistency(report.steps).to_dict()}
         lines = [f'### {label}', '']
@@ -369,7 +371,7 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                 'PlotJuggler open; analyse one again with `ros2 run deap_bench analyze BAG` '
                 '(`--compare BAG2` for two).', '']
         doc += [f'- {r.name}: `{r.bag}`' + (f' (experiment exit code {r.exit_code})' if r.exit_code is not None
-                                           else '') for r in bags]
+                                           else '') + f', {r.retries} retries' for r in bags]
         doc += ['']
     readme = out / 'README.md'
     readme.write_text('\n'.join(doc), encoding='utf-8')

@@ -205,10 +205,29 @@ class HvAmplifierNode(LifecycleNode):
             self._backend = None
 
     def shutdown_hook(self, spin_for: Callable[[float], None]) -> None:
-        """SIGINT/SIGTERM: ramp to 0 and close while the node can still publish."""
+        """SIGINT/SIGTERM: ramp to 0 and close while the node can still publish.
+
+        The ramp runs on the update timer while ``spin_for`` keeps every node
+        of the process running -- in the composed bench the plant steps
+        through it, as the real film does -- for at most the ramp's time and a
+        margin; what is left (a stalled timer) is ramped down blocking.
+        """
         if self._state_id() == State.PRIMARY_STATE_ACTIVE:
+            now = time.monotonic()
+            self.safety.update(now)
+            self.safety.disarm(now)
+            deadline = now + self.safety.ramp_down_time_s + 0.2
+            while (self.safety.output_v > 0.0 and self._update_timer is not None
+                   and time.monotonic() < deadline):
+                spin_for(0.005)
+            if self.safety.output_v == 0.0:
+                self.get_logger().info(
+                    f'signal: output ramped to 0 V in {time.monotonic() - now:.3f} s')
             self.trigger_deactivate()
-        self._ramp_down('signal')
+        if self.safety.output_v > 0.0:
+            self._ramp_down('signal')
+        else:
+            self._apply_output(force=True)
         self._close_backend()
         spin_for(0.05)  # let the last messages go out
 

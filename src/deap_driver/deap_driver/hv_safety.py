@@ -25,7 +25,13 @@ Rules
 * **Faults** (latched, each with a :class:`FaultCode` and a reason):
   a command that is NaN, infinite, negative or above the amplifier's input
   range ``AMPLIFIER_INPUT_RANGE_V`` -- no controller sends one, so it is a
-  fault, not a value to clamp (``INVALID_COMMAND``); no
+  fault, not a value to clamp (``INVALID_COMMAND``); while armed, no
+  :meth:`HvSafety.update` for longer than ``sensor_timeout_s`` -- the
+  driver's own process did not run, and the output was unsupervised for
+  longer than the load-cell watchdog allows (``DRIVER_STALL``; checked
+  before the two watchdogs below, so a stall of the driver is not reported
+  as a silent sensor or controller, whichever of its callbacks runs first
+  after the stall: the gap is between updates); no
   command for longer than ``command_timeout_s`` while armed, counted from the
   first command after arming or reset -- before it the output is 0 anyway,
   so a bench armed before its controller starts does not trip
@@ -43,7 +49,8 @@ Rules
   :attr:`HvSafety.fault_time_s` and :attr:`HvSafety.zero_time_s` are set.
   Event faults (invalid command, force jump, over-current) are detected in
   the event call itself; timeouts are detected by the next ``update`` after
-  the deadline, so their latency is at most one update period.
+  the deadline, so their latency is at most one update period; a driver
+  stall by the update that ends it.
 * **Reset.** Only :meth:`HvSafety.reset` clears a latched fault. It keeps
   the arm state, clears the target to 0 and restarts the watchdogs, so the
   output stays at 0 and then ramps from 0 under the slew limit following
@@ -145,6 +152,7 @@ class FaultCode(IntEnum):
     OVER_CURRENT = 5
     BACKEND = 6
     EXTERNAL = 7
+    DRIVER_STALL = 8
 
 
 @dataclass(frozen=True)
@@ -412,7 +420,7 @@ class HvSafety:
         return True, f'cleared {previous.code.name}: {previous.reason}'
 
     def update(self, now_s: float) -> float:
-        """Advance to ``now_s``: check the watchdogs, slew the output; return :attr:`output_v`."""
+        """Advance to ``now_s``: stall rule, watchdogs, slew; return :attr:`output_v`."""
         now_s = _check_time(now_s)
         dt = now_s - self._last_update_s
         if dt < 0.0:
@@ -421,7 +429,12 @@ class HvSafety:
         s = self._settings
         if self._armed and self._fault is None:
             since = self._last_command_s
-            if since is not None and now_s - since > s.command_timeout_s:
+            if dt > s.sensor_timeout_s:
+                self._latch(FaultCode.DRIVER_STALL,
+                            f'driver not run for {dt:.3f} s (no update for longer than '
+                            f'sensor_timeout_s {s.sensor_timeout_s} s: the output was '
+                            'unsupervised for longer than the load-cell watchdog allows)', now_s)
+            elif since is not None and now_s - since > s.command_timeout_s:
                 self._latch(FaultCode.COMMAND_TIMEOUT,
                             f'no command for {now_s - since:.3f} s '
                             f'(timeout {s.command_timeout_s} s)', now_s)

@@ -6,7 +6,9 @@ board, see ``deap_driver.protocol``), applies Eq. 14's calibration, the
 offset and an optional low-pass (``deap_driver.load_cell_logic``) and
 publishes ``geometry_msgs/WrenchStamped`` on ``/load_cell/wrench`` with the
 force in ``force.y`` (the paper's y axis), one message per accepted sample,
-stamped from the node clock. It never publishes a NaN.
+stamped with when the sample was taken (the backend's monotonic stamp: the
+board's ``t_us``, or the plant's stamp of the bridge wire), moved onto the
+node clock by its age. It never publishes a NaN.
 
 Services: ``~/tare`` (std_srvs/Trigger) zeroes the offset from the last
 samples. Diagnostics on ``/diagnostics``: counters, stale and out-of-range
@@ -28,6 +30,7 @@ from deap_driver import diagnostics
 from deap_driver.backends.base import LoadCellBackend, Sample
 from deap_driver.load_cell_logic import LOAD_CELL_PARAMS, LoadCellLogic, LoadCellSettings
 from deap_sim import rosutil
+from deap_sim.clocks import read_clock_pair
 from deap_sim.params import ParamSpec, settings_from_mapping, with_prefix
 
 NODE_PARAMS = (
@@ -58,6 +61,9 @@ class LoadCellNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self._frame_id = self.params['frame_id']
+        clock = self.get_clock()
+        self._clock_ns = lambda: clock.now().nanoseconds
+        self._clock_type = clock.clock_type
         self._was_stale = True
         self._backend = self._make_backend()
         self._diag_timer = self.create_timer(self.params['diagnostics_period_s'], self._diagnose)
@@ -105,16 +111,15 @@ class LoadCellNode(Node):
             self._on_sample(sample)
 
     def _on_sample(self, sample: Sample) -> None:
-        received_s = time.monotonic()
+        received_s, now_ns = read_clock_pair(self._clock_ns)
         reading = self.logic.process(sample.stamp_s, sample.signal_v, received_s)
         if reading is None:
             return
         msg = WrenchStamped()
         # the sample's age on the monotonic clock, moved onto the ROS clock
-        now = self.get_clock().now()
         age_ns = int((received_s - sample.stamp_s) * 1e9)
-        msg.header.stamp = (Time(nanoseconds=now.nanoseconds - max(age_ns, 0),
-                                 clock_type=now.clock_type)).to_msg()
+        msg.header.stamp = (Time(nanoseconds=now_ns - max(age_ns, 0),
+                                 clock_type=self._clock_type)).to_msg()
         msg.header.frame_id = self._frame_id
         msg.wrench.force.y = reading.force_n
         self._pub.publish(msg)

@@ -5,13 +5,19 @@ Eq. 12 with its dynamics, film Eqs. 1-9 with Ogden pre-stress Eq. 20 and
 viscoelastic relaxation, breakdown, load cell Eq. 14 with noise and
 quantisation) at a fixed rate from the amplifier input it receives on its
 wire topic to the bridge signal it publishes (``deap_sim.wires``), and
-publishes the ground truth on ``/sim/actuator_state``.
+publishes the ground truth on ``/sim/actuator_state``. Each bridge sample
+(deap_msgs/WireSample) is stamped with when it was taken: the end of the
+physics step it is the output of, on the node's ROS clock; the ground truth
+of that step carries the same stamp.
 
 The physics keeps wall-clock time, as a real film does while the host is busy:
 when timer ticks come late or are skipped (a busy machine), the next tick runs
 the steps that are due (:class:`deap_sim.stepping.WallClockStepper`, up to
 ``catch_up_max_s`` of them) and publishes one bridge sample, the latest -- a
-gap in the load-cell stream, not a pause of the world.
+gap in the load-cell stream, not a pause of the world. That sample is stamped
+with the time of the last step (:attr:`WallClockStepper.last_step_s`), not
+with the time of the tick; with ``catch_up_max_s`` 0 (one step per tick) it
+is the time of the tick.
 
 The model parameters are read-only ROS parameters (defaults in
 ``config/plant.yaml``): another film or geometry is another YAML file. After
@@ -21,14 +27,15 @@ a breakdown the film stays destroyed until ``~/reset`` (std_srvs/Trigger).
 from __future__ import annotations
 
 import math
-import time
 
-from deap_msgs.msg import ActuatorState
+from builtin_interfaces.msg import Time
+from deap_msgs.msg import ActuatorState, WireSample
 from rclpy.node import Node
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from deap_sim import rosutil, wires
+from deap_sim.clocks import clock_stamp_ns, read_clock_pair
 from deap_sim.stepping import WallClockStepper
 from deap_sim.model import Parameters, Plant, parameter_specs
 from deap_sim.params import ParamSpec
@@ -76,8 +83,10 @@ class PlantNode(Node):
         self._stepper = (WallClockStepper(dt_s, max(1, int(round(catch_up_s / dt_s))))
                          if catch_up_s > 0.0 else None)
         self._lagged_steps = 0
+        clock = self.get_clock()
+        self._clock_ns = lambda: clock.now().nanoseconds
 
-        self._bridge_pub = self.create_publisher(Float64, wires.LOAD_CELL_BRIDGE,
+        self._bridge_pub = self.create_publisher(WireSample, wires.LOAD_CELL_BRIDGE,
                                                  rosutil.SENSOR_PUB_QOS)
         self._hv_monitor_pub = self.create_publisher(Float64, wires.HV_MONITOR,
                                                      rosutil.SENSOR_PUB_QOS)
@@ -119,11 +128,11 @@ class PlantNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    def _steps_due(self) -> int:
+    def _steps_due(self, now_s: float) -> int:
         """How many physics steps this tick runs: those due by wall-clock time (module docstring)."""
         if self._stepper is None:
             return 1
-        due = self._stepper.due(time.monotonic())
+        due = self._stepper.due(now_s)
         if self._stepper.lagged_steps != self._lagged_steps:
             self._lagged_steps = self._stepper.lagged_steps
             self.get_logger().warning(
@@ -133,12 +142,18 @@ class PlantNode(Node):
         return due
 
     def _step(self) -> None:
+        now_s, clock_now_ns = read_clock_pair(self._clock_ns)
         was_broken = self._plant.breakdown
         before = self._steps
-        for _ in range(self._steps_due()):
+        for _ in range(self._steps_due(now_s)):
             bridge_v = self._plant.step(self._v_sig_v, self._enabled)
             self._steps += 1
-        self._bridge_pub.publish(Float64(data=bridge_v))
+        # stamped with the end of the last step run (module docstring)
+        sample_s = now_s if self._stepper is None else self._stepper.last_step_s
+        bridge = WireSample(value_v=bridge_v)
+        bridge.stamp.sec, bridge.stamp.nanosec = divmod(
+            clock_stamp_ns(sample_s, now_s, clock_now_ns), 1_000_000_000)
+        self._bridge_pub.publish(bridge)
         if self._plant.breakdown and not was_broken:
             self.get_logger().error(
                 f'dielectric breakdown at {self._plant.breakdown_event_voltage_v:.0f} V; '
@@ -151,12 +166,12 @@ class PlantNode(Node):
             self._hv_monitor_pub.publish(Float64(data=state.voltage_v * wires.HV_MONITOR_V_PER_V))
             self._current_pub.publish(Float64(data=current_a * wires.CURRENT_MONITOR_V_PER_A))
         if self._steps // state_every != before // state_every:
-            self._publish_state()
+            self._publish_state(bridge.stamp)
 
-    def _publish_state(self) -> None:
+    def _publish_state(self, stamp: Time) -> None:
         s = self._plant.state
         msg = ActuatorState()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = stamp
         msg.header.frame_id = 'actuator'
         msg.voltage_v = s.voltage_v
         msg.force_n = s.force_n

@@ -10,10 +10,11 @@ driver logic): only node modules import this.
   values with a reason that ``ros2 param set`` prints. Accepted changes reach
   the node through one callback after they are set.
 * QoS profiles, named for what they carry (the README lists them per topic).
-* :func:`spin` runs a node with the EventsExecutor, spun with timeouts (its
-  ``spin()`` ignores SIGINT), handles SIGINT/SIGTERM itself so that a node
-  can still publish while it shuts down (the HV driver ramps to 0), and
-  always destroys the node and the context.
+* :func:`spin` runs a node -- or several, the composed bench -- with one
+  EventsExecutor, spun with timeouts (its ``spin()`` ignores SIGINT), handles
+  SIGINT/SIGTERM itself so that a node can still publish while it shuts down
+  (the HV driver ramps to 0), and always destroys the nodes and the context.
+  :func:`run` and :func:`run_nodes` are a node process's whole life.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import math
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import rclpy
@@ -138,34 +139,48 @@ class ParameterBinding:
             self._on_change(changed)
 
 
-def spin(node: Node, *, on_shutdown: Callable[[Callable[[float], None]], None] | None = None,
-         period_s: float = 0.1) -> None:
-    """Spin ``node`` until SIGINT/SIGTERM or context shutdown, then clean up.
+#: What a node does on SIGINT/SIGTERM before it is destroyed: ``hook(node, spin_for)``;
+#: ``spin_for(seconds)`` keeps every node of the process running meanwhile.
+ShutdownHook = Callable[[Node, Callable[[float], None]], None]
 
-    ``on_shutdown(spin_for)`` runs before anything is destroyed; it may call
-    ``spin_for(seconds)`` to keep callbacks (timers, publishers) working
-    while it brings hardware to a safe state.
+
+def spin(nodes: Node | Sequence[Node], *,
+         on_shutdown: Callable[[Callable[[float], None]], None] | None = None,
+         period_s: float = 0.1) -> None:
+    """Spin ``nodes`` on one executor until SIGINT/SIGTERM or context shutdown, then clean up.
+
+    ``nodes`` is one node or several of one context (the composed bench:
+    one process, one EventsExecutor, each node with its own name, parameters
+    and services). ``on_shutdown(spin_for)`` runs before anything is
+    destroyed; it may call ``spin_for(seconds)`` to keep callbacks (timers,
+    publishers) of every node working while it brings hardware to a safe state.
     """
     from rclpy.experimental import EventsExecutor
-    executor = EventsExecutor(context=node.context)
-    executor.add_node(node)
+    nodes = [nodes] if isinstance(nodes, Node) else list(nodes)
+    if not nodes:
+        raise ValueError('nothing to spin: no nodes')
+    context = nodes[0].context
+    executor = EventsExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
     stop = threading.Event()
+    logger = nodes[0].get_logger()
 
     def request_stop(signum: int, _frame: Any) -> None:
-        node.get_logger().info(f'{signal.Signals(signum).name} received, shutting down')
+        logger.info(f'{signal.Signals(signum).name} received, shutting down')
         stop.set()
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
 
     def spin_for(seconds: float) -> None:
         end = time.monotonic() + seconds
-        while node.context.ok() and (left := end - time.monotonic()) > 0:
+        while context.ok() and (left := end - time.monotonic()) > 0:
             executor.spin_once(timeout_sec=min(period_s, left))
 
     try:
-        while not stop.is_set() and node.context.ok():
+        while not stop.is_set() and context.ok():
             executor.spin_once(timeout_sec=period_s)
-        if on_shutdown is not None and node.context.ok():
+        if on_shutdown is not None and context.ok():
             on_shutdown(spin_for)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -173,8 +188,9 @@ def spin(node: Node, *, on_shutdown: Callable[[Callable[[float], None]], None] |
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        node.context.try_shutdown()
+        for node in reversed(nodes):
+            node.destroy_node()
+        context.try_shutdown()
 
 
 def init(args: list[str] | None = None) -> None:
@@ -183,27 +199,48 @@ def init(args: list[str] | None = None) -> None:
 
 
 def run(node_factory: Callable[[], Node], args: list[str] | None = None, *,
-        on_shutdown: Callable[[Node, Callable[[float], None]], None] | None = None) -> int:
+        on_shutdown: ShutdownHook | None = None) -> int:
     """The whole life of a node process: init, build, spin, clean up; return an exit code.
 
     A node that cannot start (a parameter refused at declaration, a serial
     port that does not exist) prints why and exits with 1 instead of a
     traceback.
     """
+    return run_nodes([(node_factory, on_shutdown)], args)
+
+
+def run_nodes(factories: Sequence[tuple[Callable[[], Node], ShutdownHook | None]],
+              args: list[str] | None = None) -> int:
+    """:func:`run` for several nodes in one process, on one executor (the composed bench).
+
+    The nodes are built in order; at SIGINT/SIGTERM their shutdown hooks run in
+    that order too, each while every node still spins (the HV driver ramps to 0
+    while the plant still steps, then the recorder closes its bag). When one
+    cannot be built, those already built are destroyed and the process exits 1.
+    """
     from rclpy.exceptions import ParameterException
     init(args)
+    nodes: list[Node] = []
+    hooks: list[tuple[Node, ShutdownHook]] = []
     try:
-        node = node_factory()
+        for factory, hook in factories:
+            node = factory()
+            nodes.append(node)
+            if hook is not None:
+                hooks.append((node, hook))
     except (ValueError, ParameterException, OSError) as exc:
         import sys
         print(f'error: {exc}', file=sys.stderr)
+        for node in reversed(nodes):
+            node.destroy_node()
         rclpy.try_shutdown()
         return 1
-    hook = None
-    if on_shutdown is not None:
-        def hook(spin_for: Callable[[float], None]) -> None:
-            on_shutdown(node, spin_for)
-    spin(node, on_shutdown=hook)
+
+    def shutdown(spin_for: Callable[[float], None]) -> None:
+        for node, hook in hooks:
+            hook(node, spin_for)
+
+    spin(nodes, on_shutdown=shutdown if hooks else None)
     return 0
 
 
@@ -213,4 +250,4 @@ def parameter_overrides(values: Mapping[str, Any]) -> list[Parameter]:
 
 
 __all__ = ['LATCHED_QOS', 'ParameterBinding', 'RELIABLE_QOS', 'SENSOR_PUB_QOS', 'SENSOR_SUB_QOS',
-           'ParameterType', 'init', 'parameter_overrides', 'run', 'spin']
+           'ParameterType', 'ShutdownHook', 'init', 'parameter_overrides', 'run', 'run_nodes', 'spin']

@@ -1,9 +1,18 @@
-"""Names and scales of the simulated bench's "wire" topics (std_msgs/Float64, volts).
+"""Names and scales of the simulated bench's "wire" topics (volts).
 
 The wires stand for the electrical signals between the acquisition board and
 the world: the DAC output into the HV amplifier, its enable line, its monitor
 outputs, and the load-cell bridge. Only the ``sim`` backends of the drivers
 and the plant node use them; everything else sees the drivers' topics.
+
+Each wire is a std_msgs/Float64 except the load-cell bridge, a
+deap_msgs/WireSample: its value and when the plant sampled it (the end of the
+physics step it is the output of, on the plant's ROS clock), as the serial
+board stamps its samples with its own clock. A process that stalls delivers
+a backlog of samples at once; their stamps still say when each was taken, so
+a load cell stamping its forces from them does not compress a stall into a
+force jump (the plant puts its monotonic step time on its ROS clock, the
+``sim`` load cell takes it back: :mod:`deap_sim.clocks`).
 """
 
 #: DAC output into the amplifier input, V_sig of Eq. 12 [V], 0-10 V.
@@ -14,7 +23,8 @@ AMPLIFIER_ENABLE = '/sim/amplifier_enable_v'
 HV_MONITOR = '/sim/hv_monitor_v'
 #: Amplifier current monitor output [V]: CURRENT_MONITOR_V_PER_A volts per ampere.
 CURRENT_MONITOR = '/sim/hv_current_monitor_v'
-#: Load-cell bridge output, V_f of Eq. 14 [V] (noise and ADC quantisation included).
+#: Load-cell bridge output, V_f of Eq. 14 [V] (noise and ADC quantisation included), a
+#: deap_msgs/WireSample stamped with when the plant sampled it.
 LOAD_CELL_BRIDGE = '/sim/load_cell_bridge_v'
 
 ENABLE_ON_V = 5.0

@@ -10,8 +10,9 @@ the calls never block for long. A backend may run its own reader thread
 (the serial ones do) and hand data over through a queue.
 
 All times are seconds on the host's monotonic clock (``time.monotonic()``)
-unless a backend documents another clock (the ``sim`` backends may use the
-ROS clock of the plant).
+unless a backend documents another clock. A load-cell sample's time is when
+it was taken, not when it arrived: the board's ``t_us`` on the serial
+backend, the plant's stamp on the ``sim`` one.
 """
 
 from __future__ import annotations

@@ -5,7 +5,12 @@ cell's bridge signal arrives on a wire (``deap_sim.wires.LOAD_CELL_BRIDGE``),
 the amplifier's input, enable line and monitor outputs are wires too. The
 drivers above them are the same as with the ``serial`` backends.
 
-Times are the host's monotonic clock, as for the serial backends.
+Times are the host's monotonic clock, as for the serial backends. A bridge
+sample's time is when the plant took it, as the serial backend's is the
+board's ``t_us``: the wire's stamp (the plant's ROS clock) moved onto the
+monotonic clock by its age at arrival (:mod:`deap_sim.clocks`), so that a
+backlog delivered at once (a stalled process) keeps the 1 ms spacing of its
+samples. The monitor readings are stamped on arrival.
 """
 
 from __future__ import annotations
@@ -15,27 +20,33 @@ import time
 from collections import deque
 from collections.abc import Callable
 
+from deap_msgs.msg import WireSample
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from deap_driver.backends.base import AmplifierBackend, AmplifierMonitor, LoadCellBackend, Sample
 from deap_sim import rosutil, wires
+from deap_sim.clocks import monotonic_stamp_s, read_clock_pair
 
 
 class SimLoadCell(LoadCellBackend):
-    """Bridge samples from the plant; ``listener`` (if set) gets each one at once."""
+    """Bridge samples from the plant, as taken; ``listener`` (if set) gets each one at once."""
 
     def __init__(self, node: Node, *, queue_size: int = 10000,
                  listener: Callable[[Sample], None] | None = None) -> None:
         self._queue: deque[Sample] = deque(maxlen=queue_size)
         self.listener = listener
         self._received = 0
-        self._sub = node.create_subscription(Float64, wires.LOAD_CELL_BRIDGE, self._on_bridge,
+        self._sub = node.create_subscription(WireSample, wires.LOAD_CELL_BRIDGE, self._on_bridge,
                                              rosutil.SENSOR_PUB_QOS)
         self._node = node
+        clock = node.get_clock()
+        self._clock_ns = lambda: clock.now().nanoseconds
 
-    def _on_bridge(self, msg: Float64) -> None:
-        sample = Sample(time.monotonic(), msg.data)
+    def _on_bridge(self, msg: WireSample) -> None:
+        now_s, clock_now_ns = read_clock_pair(self._clock_ns)
+        stamp_ns = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+        sample = Sample(monotonic_stamp_s(stamp_ns, clock_now_ns, now_s), msg.value_v)
         self._received += 1
         if self.listener is not None:
             self.listener(sample)

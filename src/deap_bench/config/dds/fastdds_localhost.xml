@@ -1,0 +1,56 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  deap-bench's Fast DDS profile: every participant on this machine only, over
+  UDP on the loopback interface, with Fast DDS's shared-memory transport off.
+
+  Why: with shared memory on, a 1 kHz publisher's publish() blocks for about
+  0.33 s one participant-announcement period after another process joins
+  (Fast DDS 2.14: the metatraffic thread holds the writer's lock while
+  SharedMemGlobal::open_port_internal waits on a named mutex). Over UDP on
+  loopback the stall is gone at the same CPU cost (README, "DDS transport").
+
+  Used with ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT, so that
+  rmw_fastrtps applies this profile as it is (LOCALHOST makes rmw_fastrtps
+  add its own shared-memory transport, whatever this file says).
+  scripts/env.sh and every process the project starts set both, unless the
+  user has set FASTRTPS_DEFAULT_PROFILES_FILE already.
+
+  Discovery: unicast only (no multicast is sent or listened to), to the
+  well-known ports of up to 32 participants per domain on 127.0.0.1.
+-->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>deap_udp_loopback</transport_id>
+      <type>UDPv4</type>
+      <interfaceWhiteList>
+        <address>127.0.0.1</address>
+      </interfaceWhiteList>
+      <maxInitialPeersRange>32</maxInitialPeersRange>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="deap_bench_localhost" is_default_profile="true">
+    <rtps>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <userTransports>
+        <transport_id>deap_udp_loopback</transport_id>
+      </userTransports>
+      <builtin>
+        <metatrafficUnicastLocatorList>
+          <locator>
+            <udpv4>
+              <address>127.0.0.1</address>
+            </udpv4>
+          </locator>
+        </metatrafficUnicastLocatorList>
+        <initialPeersList>
+          <locator>
+            <udpv4>
+              <address>127.0.0.1</address>
+            </udpv4>
+          </locator>
+        </initialPeersList>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>

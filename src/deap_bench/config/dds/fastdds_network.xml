@@ -1,0 +1,30 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  deap-bench's Fast DDS profile for a bench spread over two or more hosts
+  (for example the drivers on the bench PC, the controller and the recorder
+  on another): UDP on every interface, shared memory off as in
+  fastdds_localhost.xml (the same 0.33 s stall would hit processes on one
+  host), discovery by multicast on the subnet and, when ROS_STATIC_PEERS
+  names the other hosts, by unicast to them too.
+
+  Selected with DEAP_DDS=network (scripts/env.sh, deap_bench.processes),
+  which also sets ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET. Every host of the
+  bench must use the same ROS_DOMAIN_ID and this profile.
+-->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>deap_udp_network</transport_id>
+      <type>UDPv4</type>
+      <maxInitialPeersRange>32</maxInitialPeersRange>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="deap_bench_network" is_default_profile="true">
+    <rtps>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <userTransports>
+        <transport_id>deap_udp_network</transport_id>
+      </userTransports>
+    </rtps>
+  </participant>
+</profiles>

@@ -1,0 +1,80 @@
+"""Load-cell stamps through the real graph: when the plant took each sample, not when it arrived.
+
+The plant stamps each bridge sample (deap_msgs/WireSample) with the end of the
+physics step it is the output of; the load cell publishes the force of each
+with that time, through a stall of its own process too (SIGSTOP): the backlog
+it then takes in at once keeps the plant's 1 ms spacing, so that a stall
+cannot look like a force jump to the HV driver's breakdown detector.
+"""
+
+import signal
+import time
+
+import numpy as np
+
+from deap_msgs.msg import WireSample
+
+from benchgraph import start_sim_bench
+from deap_driver.load_cell_logic import PAPER_C2_V_PER_N
+from deap_sim import rosutil, wires
+
+STEP_NS = 1_000_000      # the plant's step at its default 1 kHz
+#: a stamp is moved through two pairs of clock readings (sim backend, load cell node), each
+#: good to tens of microseconds (deap_sim.clocks): far less than a step
+MATCH_NS = 250_000
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def test_wrench_stamps_are_the_plant_sample_times_through_a_stall(ros_graph):
+    bridge = ros_graph.probe.subscribe(WireSample, wires.LOAD_CELL_BRIDGE, rosutil.SENSOR_PUB_QOS)
+    bench = start_sim_bench(ros_graph, auto_activate=False)
+    bridge.wait_count(100, timeout=30.0)                          # the probe hears the wire too
+    start = len(bench.wrench)
+    bench.wrench.wait_count(start + 1000, timeout=30.0)          # a second of streaming
+    # the load cell's process stalls for 0.3 s: the samples queued meanwhile come at once
+    bench.load_cell.signal(signal.SIGSTOP)
+    time.sleep(0.3)  # the stall itself, not a synchronisation
+    resumed = time.monotonic()
+    bench.load_cell.signal(signal.SIGCONT)
+    bench.wrench.wait_for(lambda m: bench.wrench.times[-1] > resumed + 0.5, 30.0,
+                          'the stream after the stall')
+    wrenches, arrivals = bench.wrench.snapshot()
+    wrenches, arrivals = wrenches[start:], np.array(arrivals[start:])
+    stamps_ns = np.array([_ns(w.header.stamp) for w in wrenches])
+
+    # each force is stamped with the plant's stamp of its bridge sample, found by value: by
+    # the values of two samples in a row (24-bit samples with noise repeat now and then, two
+    # in a row do not; the force is value / C2, with no offset or filter)
+    wire = bridge.snapshot()[0]
+    wire_ns = {(a.value_v / PAPER_C2_V_PER_N, b.value_v / PAPER_C2_V_PER_N): _ns(a.stamp)
+               for a, b in zip(wire, wire[1:])}
+    forces_n = [w.wrench.force.y for w in wrenches]
+    pairs = zip(forces_n, forces_n[1:])
+    offsets_ns = np.abs(np.array([t - wire_ns[p] for t, p in zip(stamps_ns, pairs)
+                                  if p in wire_ns]))
+    print(f'{len(wrenches)} wrenches, {len(offsets_ns)} matched to the bridge samples the probe '
+          f'heard; stamp - wire stamp: median {np.median(offsets_ns) / 1e3:.1f} us, '
+          f'max {offsets_ns.max() / 1e3:.1f} us')
+    assert len(offsets_ns) > 0.6 * len(wrenches)   # (the probe, a busy reader, misses some)
+    assert np.median(offsets_ns) < 10_000
+    assert np.all(offsets_ns < MATCH_NS), np.sort(offsets_ns)[-5:]
+
+    # the stamps advance by whole plant steps (one, or several when a late tick of the plant
+    # ran catch-up steps), whenever the samples arrived
+    steps = np.diff(stamps_ns) / STEP_NS
+    whole = (np.abs(steps - np.round(steps)) < 0.02) & (steps > 0.5)
+    print(f'stamp steps: {np.mean(np.abs(steps - 1.0) < 0.02) * 100:.1f} % one step, '
+          f'{whole.mean() * 100:.1f} % whole steps, max {steps.max():.0f}')
+    assert whole.mean() > 0.95
+    # the backlog after the stall came faster than the plant made it, stamped as it was made
+    burst = (arrivals > resumed) & (arrivals < resumed + 0.2)
+    arrival_span_s = arrivals[burst][-1] - arrivals[burst][0]
+    stamp_span_s = (stamps_ns[burst][-1] - stamps_ns[burst][0]) * 1e-9
+    print(f'after the stall: {burst.sum()} wrenches arrived within {arrival_span_s * 1e3:.0f} ms, '
+          f'stamped over {stamp_span_s * 1e3:.0f} ms')
+    assert burst.sum() >= 50
+    assert whole[burst[1:]].mean() > 0.9
+    assert stamp_span_s > arrival_span_s + 0.02

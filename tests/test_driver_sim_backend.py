@@ -1,0 +1,84 @@
+"""The sim load cell's sample times (deap_sim.clocks, deap_driver.backends.sim), no ROS graph.
+
+A bridge sample's time is when the plant took it (the wire's stamp), moved onto
+the monotonic clock by its age at arrival: a backlog delivered at once keeps
+the spacing of its samples instead of the arrival time of the batch.
+"""
+
+from types import SimpleNamespace
+
+import pytest
+
+from deap_msgs.msg import WireSample
+
+from deap_driver.backends import sim
+from deap_sim import clocks
+
+NS = 1_000_000_000
+
+
+def test_a_time_keeps_its_age_on_the_other_clock():
+    # monotonic 100.0 s read together with the ROS clock at 1.7e9 s
+    clock_now_ns = 1_700_000_000 * NS
+    stamp_ns = clocks.clock_stamp_ns(99.997, 100.0, clock_now_ns)
+    assert stamp_ns == clock_now_ns - 3_000_000         # 3 ms before now, on the ROS clock
+    # the receiver reads its two clocks later, together: the age is what it was then
+    assert clocks.monotonic_stamp_s(stamp_ns, clock_now_ns + 5_000_000, 100.005) == \
+        pytest.approx(99.997, abs=1e-9)
+
+
+def test_round_trip_through_a_stamp_is_exact_to_the_nanosecond():
+    clock_now_ns = 1_700_000_123_456_789_000
+    for time_s in (41.0, 40.9995, 40.123456789):
+        stamp_ns = clocks.clock_stamp_ns(time_s, 41.0, clock_now_ns)
+        assert clocks.monotonic_stamp_s(stamp_ns, clock_now_ns, 41.0) == \
+            pytest.approx(time_s, abs=2e-9)
+
+
+def test_unset_or_future_stamp_is_now():
+    assert clocks.monotonic_stamp_s(0, 1_700_000_000 * NS, 12.5) == 12.5
+    assert clocks.monotonic_stamp_s(1_700_000_000 * NS + 10, 1_700_000_000 * NS, 12.5) == 12.5
+
+
+def test_an_interrupted_clock_pair_is_read_again():
+    # monotonic readings around each read of the other clock: 2 ms apart (a preemption),
+    # then 10 us apart; the second pair is kept
+    mono = iter([1.000, 1.002, 1.003, 1.00301]).__next__
+    other = iter([7_000_000, 8_000_000]).__next__
+    assert clocks.read_clock_pair(other, mono) == (1.003, 8_000_000)
+    # a pair read at once is read once
+    mono = iter([2.0, 2.000001]).__next__
+    assert clocks.read_clock_pair(iter([5]).__next__, mono) == (2.0, 5)
+    # interrupted every time: the narrowest of CLOCK_PAIR_TRIES brackets
+    times = [0.0, 0.003, 1.0, 1.001, 2.0, 2.002]
+    assert clocks.CLOCK_PAIR_TRIES == 3
+    assert clocks.read_clock_pair(iter([10, 11, 12]).__next__, iter(times).__next__) == (1.0, 11)
+
+
+class _FakeNode:
+    """What SimLoadCell asks of its node: a subscription and a ROS clock."""
+
+    def __init__(self, clock_ns: int) -> None:
+        self.clock_ns = clock_ns
+
+    def create_subscription(self, *_args):
+        return object()
+
+    def get_clock(self):
+        return SimpleNamespace(now=lambda: SimpleNamespace(nanoseconds=self.clock_ns))
+
+
+def test_a_backlog_delivered_at_once_keeps_the_plant_step_spacing(monkeypatch):
+    """Five samples of consecutive 1 ms steps, all received at one instant (a stalled process)."""
+    node = _FakeNode(1_700_000_000 * NS)
+    monkeypatch.setattr(sim, 'read_clock_pair', lambda clock_ns: (500.0, clock_ns()))
+    backend = sim.SimLoadCell(node)
+    for k in range(5):                                   # taken 334 ms ... 330 ms ago
+        msg = WireSample(value_v=1.0e-3 + k * 1.0e-6)
+        msg.stamp.sec, msg.stamp.nanosec = divmod(node.clock_ns - 334_000_000 + k * 1_000_000, NS)
+        backend._on_bridge(msg)
+    samples = backend.read_available()
+    assert [s.signal_v for s in samples] == pytest.approx([1.0e-3 + k * 1.0e-6 for k in range(5)])
+    assert [s.stamp_s for s in samples] == pytest.approx(
+        [500.0 - 0.334 + k * 0.001 for k in range(5)], abs=1e-9)
+    assert backend.stats() == {'backend': 'sim', 'received': 5}

@@ -1,0 +1,163 @@
+"""The bench keeps its 1 kHz loop while processes come and go (the hand scenario, scripted).
+
+A user drives the bench by hand: the nodes run, 3.5 N is held, and every
+``ros2 topic``/``param``/``lifecycle`` call is a short-lived process that
+joins the graph, does one thing and leaves. With Fast DDS's shared-memory
+transport on, such a newcomer made a 1 kHz ``publish()`` block for ~0.33 s
+about one announcement period (3 s) after it joined, which latched the HV
+driver's 0.2 s load-cell watchdog. The project's DDS profile (UDP on
+localhost, shared memory off; ``deap_bench.processes.dds_env``) removes it.
+
+Run in both arrangements -- every node its own process, as ``ros2 run``
+starts them, and the composed bench (``ros2 run deap_bench bench
+--controller``) -- with the safety defaults (HV driver ``sensor_timeout_s``
+0.2 s, controller 0.15 s). It passes when no fault latches, the load-cell
+stamps seen by a reliable KEEP_ALL subscriber never jump by 50 ms or more,
+and the true force holds 3.5 N within 20 mN throughout.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+
+from benchgraph import start_sim_bench
+from deap_control.settings import CONTROLLER_PARAMS
+from deap_driver.hv_safety import HvSafetySettings
+from deap_sim import rosutil
+
+SETPOINT_N = 3.5
+FORCE_BAND_N = 0.020
+MAX_STAMP_GAP_S = 0.050
+#: Short-lived processes, and the time between their starts [s] (one announcement period).
+CHURN_PROCESSES = 12
+CHURN_PERIOD_S = 3.0
+#: The safety defaults: the test must pass with them, not with looser ones.
+HV_DEFAULTS = {'sensor_timeout_s': HvSafetySettings().sensor_timeout_s}
+CONTROLLER_DEFAULTS = {'sensor_timeout_s': next(s.default for s in CONTROLLER_PARAMS
+                                                 if s.name == 'sensor_timeout_s')}
+
+#: What one CLI call does: join, discover the bench, ask a node for parameters, send the
+#: set point already held (as ``ros2 topic pub -1`` would), leave.
+CLI_CALL = f'''
+import rclpy, time
+from rcl_interfaces.srv import GetParameters
+from std_msgs.msg import Float64
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+rclpy.init()
+node = rclpy.create_node('cli_call')
+client = node.create_client(GetParameters, '/hv_amplifier/get_parameters')
+assert client.wait_for_service(timeout_sec=20.0), 'no /hv_amplifier/get_parameters'
+future = client.call_async(GetParameters.Request(names=['sensor_timeout_s']))
+rclpy.spin_until_future_complete(node, future, timeout_sec=10.0)
+print('sensor_timeout_s', future.result().values[0].double_value, flush=True)
+pub = node.create_publisher(Float64, '/force_setpoint', QoSProfile(depth=100,
+                            reliability=ReliabilityPolicy.RELIABLE))
+end = time.monotonic() + 10.0
+while pub.get_subscription_count() < 1 and time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.05)
+pub.publish(Float64(data={SETPOINT_N!r}))
+end = time.monotonic() + 0.5
+while time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print('done', flush=True)
+node.destroy_node()
+rclpy.shutdown()
+'''
+
+KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _start(ros_graph, composed: bool):
+    probe = ros_graph.probe
+    # the observer: the load-cell stream reliable and KEEP_ALL (every sample), the 100 Hz
+    # ground truth and the diagnostics -- nothing else at 1 kHz
+    light = {'wrench_qos': KEEP_ALL, 'watch_dac': False}
+    if composed:
+        bench = start_sim_bench(ros_graph, hv_params=HV_DEFAULTS, composed=True,
+                                controller_params=CONTROLLER_DEFAULTS, **light)
+        controller = bench.hv
+    else:
+        # the controller first: its start-up must not land on the armed bench
+        controller = ros_graph.launch('deap_control', 'force_controller', params=CONTROLLER_DEFAULTS)
+        bench = start_sim_bench(ros_graph, hv_params=HV_DEFAULTS, **light)
+    setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
+    probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
+    return bench, controller, setpoint
+
+
+def _hold(bench, setpoint) -> None:
+    """Send the set point and wait until the true force is within the band for 1 s."""
+    setpoint.publish(Float64(data=SETPOINT_N))
+    held_since = [None]
+
+    def settled(messages) -> bool:
+        if not messages or abs(messages[-1].force_n - SETPOINT_N) > FORCE_BAND_N:
+            held_since[0] = None
+            return False
+        held_since[0] = held_since[0] or time.monotonic()
+        return time.monotonic() - held_since[0] >= 1.0
+
+    bench.actuator.wait_for(settled, 30.0, f'the force held at {SETPOINT_N} N')
+
+
+def _largest_stamp_gap_s(inbox, since_s: float) -> tuple[float, int]:
+    messages, times = inbox.snapshot()
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+              for m, t in zip(messages, times) if t >= since_s]
+    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+    return max(gaps), len(stamps)
+
+
+@pytest.mark.parametrize('composed', [False, True], ids=['processes', 'composed'])
+def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
+    bench, controller, setpoint = _start(ros_graph, composed)
+    stream = bench.wrench
+    _hold(bench, setpoint)
+    start = time.monotonic()
+    calls, first_fault = [], None
+    for k in range(CHURN_PROCESSES):
+        calls.append(ros_graph.launch_python(CLI_CALL, name=f'cli-{k:02d}'))
+        deadline = start + (k + 1) * CHURN_PERIOD_S
+        bench.actuator.wait_for(lambda _m: time.monotonic() >= deadline, CHURN_PERIOD_S + 5.0,
+                                'the next call')  # woken by the 100 Hz ground truth
+        if first_fault is None and bench.hv_fault() is not None:
+            first_fault = f'{bench.hv_fault()} after {k + 1} calls'
+    for call in calls:
+        assert call.wait(30.0) == 0, call.output()
+        assert 'sensor_timeout_s 0.2' in call.output()
+    gap_s, count = _largest_stamp_gap_s(stream, start)
+    messages, times = bench.actuator.snapshot()
+    forces = [m.force_n for m, t in zip(messages, times) if t >= start]
+    worst_n = max(abs(f - SETPOINT_N) for f in forces)
+    # one line per run, the figures the README quotes (pytest -s shows it)
+    print(f'\nloop robustness [{"composed" if composed else "processes"}, '
+          f'{os.environ.get("DEAP_DDS", "user")}]: {count} load-cell samples, largest stamp gap '
+          f'{gap_s * 1e3:.1f} ms, worst force error {worst_n * 1e3:.1f} mN, HV fault: {first_fault}')
+    assert first_fault is None and bench.hv_fault() is None, bench.hv.tail(5)
+    assert 'FAULT' not in bench.hv.output()
+    assert 'silent' not in controller.output()
+    assert gap_s < MAX_STAMP_GAP_S
+    assert worst_n < FORCE_BAND_N
+
+
+@pytest.mark.parametrize('composed', [False, True], ids=['processes', 'composed-drivers'])
+def test_controller_sigkill_latches_command_timeout_first(ros_graph, composed):
+    """With the safety defaults, a killed controller is a command timeout -- nothing else first."""
+    probe = ros_graph.probe
+    controller = ros_graph.launch('deap_control', 'force_controller', params=CONTROLLER_DEFAULTS)
+    bench = start_sim_bench(ros_graph, hv_params=HV_DEFAULTS, composed=composed)
+    setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
+    probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
+    _hold(bench, setpoint)
+    controller.signal(signal.SIGKILL)
+    killed = time.monotonic()
+    bench.wait_fault('COMMAND_TIMEOUT', timeout=5.0)
+    faults = [line for line in bench.hv.output().splitlines() if 'FAULT' in line]
+    assert len(faults) == 1 and 'COMMAND_TIMEOUT' in faults[0], faults
+    print(f'controller SIGKILL: COMMAND_TIMEOUT reported {time.monotonic() - killed:.3f} s later')

@@ -66,6 +66,8 @@ class ForceControllerNode(Node):
                                                   rosutil.RELIABLE_QOS)
         self._state_pub = self.create_publisher(ControllerState, '/controller/state',
                                                 rosutil.RELIABLE_QOS)
+        self._command, self._state = Float64(), ControllerState()  # re-used by _publish
+        self._clock_ns = rosutil.clock_ns(self)
         self.create_subscription(WrenchStamped, '/load_cell/wrench', self._on_wrench,
                                  rosutil.SENSOR_SUB_QOS)
         self.create_subscription(Float64, '/force_setpoint', self._on_setpoint,
@@ -170,12 +172,16 @@ class ForceControllerNode(Node):
     def _publish(self, command_v: float, out: ControlOutput | None, wrench: WrenchStamped | None,
                  force_n: float) -> None:
         self._last_command_v = command_v
-        self._command_pub.publish(Float64(data=command_v))
-        state = ControllerState()
+        self._command.data = command_v
+        self._command_pub.publish(self._command)
+        # re-used (publish() copies it): a new ControllerState costs ~16 us at 1 kHz
+        state = self._state
         if wrench is not None:
-            state.header = wrench.header
+            state.header.stamp.sec = wrench.header.stamp.sec
+            state.header.stamp.nanosec = wrench.header.stamp.nanosec
+            state.header.frame_id = wrench.header.frame_id
         else:
-            state.header.stamp = self.get_clock().now().to_msg()
+            state.header.stamp.sec, state.header.stamp.nanosec = divmod(self._clock_ns(), 1_000_000_000)
         state.controller_type = self._law.controller_type
         state.command_v = command_v
         state.measured_force_n = force_n
@@ -188,6 +194,8 @@ class ForceControllerNode(Node):
             state.raw_gain_factor = math.nan
             state.thickness_estimate_m = math.nan
             state.electrostatic_force_estimate_n = math.nan
+            state.p_term_v = state.i_term_v = state.d_term_v = 0.0
+            state.saturated = False
         else:
             state.setpoint_n = out.setpoint_n
             state.error_n = out.error_n

@@ -15,7 +15,7 @@ hv_amplifier:
     # Start-up only.
     auto_activate_settle_s: 1.0
     # Rate of the safety update, slew limiting and output [Hz]. Start-up only.
-    update_rate_hz: 1000.0
+    update_rate_hz: 200.0
     # Period of /diagnostics reports [s].
     diagnostics_period_s: 1.0
     # --- safety core (deap_driver.hv_safety.HvSafetySettings)

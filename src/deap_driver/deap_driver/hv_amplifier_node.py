@@ -43,7 +43,8 @@ NODE_PARAMS = (
               '(sim backend only; refused with serial)', read_only=True),
     ParamSpec('auto_activate_settle_s', 1.0, 'auto_activate waits for the load cell to stream '
               'this long without a gap', 's', min=0.0, max=60.0, read_only=True),
-    ParamSpec('update_rate_hz', 1000.0, 'Rate of the safety update, slew limiting and output',
+    ParamSpec('update_rate_hz', 200.0, 'Rate of the safety update, slew limiting and output '
+              'between commands (watchdogs, ramps); every command is also applied when it arrives',
               'Hz', min=10.0, max=10000.0, read_only=True),
     diagnostics.DIAGNOSTICS_PERIOD_PARAM,
 )
@@ -236,6 +237,11 @@ class HvAmplifierNode(LifecycleNode):
         fault = self.safety.command(msg.data, time.monotonic())
         if fault is not None:
             self._on_fault()
+        else:
+            # applied at once (slew-limited), not at the next timer tick: the loop's delay and
+            # the process's load (a 1 kHz timer costs as much as a 1 kHz subscription) are
+            # both lower; the timer keeps the watchdogs and ramps going between commands
+            self._update()
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         now = time.monotonic()

@@ -23,7 +23,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
-from rclpy.time import Time
 from std_srvs.srv import Trigger
 
 from deap_driver import diagnostics
@@ -61,9 +60,11 @@ class LoadCellNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self._frame_id = self.params['frame_id']
-        clock = self.get_clock()
-        self._clock_ns = lambda: clock.now().nanoseconds
-        self._clock_type = clock.clock_type
+        self._clock_ns = rosutil.clock_ns(self)
+        # re-used for every sample: publish() copies it (a new WrenchStamped costs ~20 us at 1 kHz)
+        self._msg = WrenchStamped()
+        self._msg.header.frame_id = self._frame_id
+        self._stamp, self._force = self._msg.header.stamp, self._msg.wrench.force
         self._was_stale = True
         self._backend = self._make_backend()
         self._diag_timer = self.create_timer(self.params['diagnostics_period_s'], self._diagnose)
@@ -115,14 +116,11 @@ class LoadCellNode(Node):
         reading = self.logic.process(sample.stamp_s, sample.signal_v, received_s)
         if reading is None:
             return
-        msg = WrenchStamped()
         # the sample's age on the monotonic clock, moved onto the ROS clock
         age_ns = int((received_s - sample.stamp_s) * 1e9)
-        msg.header.stamp = (Time(nanoseconds=now_ns - max(age_ns, 0),
-                                 clock_type=self._clock_type)).to_msg()
-        msg.header.frame_id = self._frame_id
-        msg.wrench.force.y = reading.force_n
-        self._pub.publish(msg)
+        self._stamp.sec, self._stamp.nanosec = divmod(now_ns - max(age_ns, 0), 1_000_000_000)
+        self._force.y = reading.force_n
+        self._pub.publish(self._msg)
 
     def _check_stale(self) -> None:
         stale = self.logic.is_stale(time.monotonic())

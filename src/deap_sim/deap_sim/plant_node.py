@@ -83,8 +83,8 @@ class PlantNode(Node):
         self._stepper = (WallClockStepper(dt_s, max(1, int(round(catch_up_s / dt_s))))
                          if catch_up_s > 0.0 else None)
         self._lagged_steps = 0
-        clock = self.get_clock()
-        self._clock_ns = lambda: clock.now().nanoseconds
+        self._clock_ns = rosutil.clock_ns(self)
+        self._bridge = WireSample()  # re-used: publish() copies it (a new one costs ~20 us at 1 kHz)
 
         self._bridge_pub = self.create_publisher(WireSample, wires.LOAD_CELL_BRIDGE,
                                                  rosutil.SENSOR_PUB_QOS)
@@ -150,7 +150,8 @@ class PlantNode(Node):
             self._steps += 1
         # stamped with the end of the last step run (module docstring)
         sample_s = now_s if self._stepper is None else self._stepper.last_step_s
-        bridge = WireSample(value_v=bridge_v)
+        bridge = self._bridge
+        bridge.value_v = bridge_v
         bridge.stamp.sec, bridge.stamp.nanosec = divmod(
             clock_stamp_ns(sample_s, now_s, clock_now_ns), 1_000_000_000)
         self._bridge_pub.publish(bridge)

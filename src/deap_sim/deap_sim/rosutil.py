@@ -156,6 +156,7 @@ def spin(nodes: Node | Sequence[Node], *,
     publishers) of every node working while it brings hardware to a safe state.
     """
     from rclpy.experimental import EventsExecutor
+    from rclpy.task import Future
     nodes = [nodes] if isinstance(nodes, Node) else list(nodes)
     if not nodes:
         raise ValueError('nothing to spin: no nodes')
@@ -164,22 +165,28 @@ def spin(nodes: Node | Sequence[Node], *,
     for node in nodes:
         executor.add_node(node)
     stop = threading.Event()
+    # spun until this completes, period_s at a time: the executor then runs its event loop
+    # in C++ between checks, instead of returning to Python after every event
+    stopped = Future()
     logger = nodes[0].get_logger()
 
     def request_stop(signum: int, _frame: Any) -> None:
         logger.info(f'{signal.Signals(signum).name} received, shutting down')
         stop.set()
+        if not stopped.done():
+            stopped.set_result(signum)
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
 
     def spin_for(seconds: float) -> None:
         end = time.monotonic() + seconds
+        never = Future()
         while context.ok() and (left := end - time.monotonic()) > 0:
-            executor.spin_once(timeout_sec=min(period_s, left))
+            executor.spin_until_future_complete(never, timeout_sec=min(period_s, left))
 
     try:
         while not stop.is_set() and context.ok():
-            executor.spin_once(timeout_sec=period_s)
+            executor.spin_until_future_complete(stopped, timeout_sec=period_s)
         if on_shutdown is not None and context.ok():
             on_shutdown(spin_for)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -244,10 +251,35 @@ def run_nodes(factories: Sequence[tuple[Callable[[], Node], ShutdownHook | None]
     return 0
 
 
+def clock_ns(node: Node, *, recheck_s: float = 1.0) -> Callable[[], int]:
+    """A function reading ``node``'s clock [ns], cheaply.
+
+    A ROS clock with no ``/clock`` time source active (``use_sim_time`` false,
+    as on this bench) reads the system clock: then ``time.time_ns()`` gives the
+    same reading at a small part of ``Clock.now()``'s cost (0.4 against 10 us
+    here, on paths that run at 1 kHz). Whether the time source is active is
+    asked again every ``recheck_s``; while it is, ``Clock.now()`` is read.
+    """
+    from rclpy.clock import ClockType
+    clock = node.get_clock()
+    if clock.clock_type == ClockType.STEADY_TIME:
+        return time.monotonic_ns
+    state = {'system': True, 'until_s': 0.0}
+
+    def now_ns() -> int:
+        t_s = time.monotonic()
+        if t_s >= state['until_s']:
+            state['system'] = clock.clock_type == ClockType.SYSTEM_TIME or not clock.ros_time_is_active
+            state['until_s'] = t_s + recheck_s
+        return time.time_ns() if state['system'] else clock.now().nanoseconds
+
+    return now_ns
+
+
 def parameter_overrides(values: Mapping[str, Any]) -> list[Parameter]:
     """Turn ``{name: value}`` into rclpy Parameters (for tests and launchers)."""
     return [Parameter(name, value=value) for name, value in values.items()]
 
 
 __all__ = ['LATCHED_QOS', 'ParameterBinding', 'RELIABLE_QOS', 'SENSOR_PUB_QOS', 'SENSOR_SUB_QOS',
-           'ParameterType', 'ShutdownHook', 'init', 'parameter_overrides', 'run', 'run_nodes', 'spin']
+           'ParameterType', 'ShutdownHook', 'clock_ns', 'init', 'parameter_overrides', 'run', 'run_nodes', 'spin']

@@ -40,8 +40,7 @@ class SimLoadCell(LoadCellBackend):
         self._sub = node.create_subscription(WireSample, wires.LOAD_CELL_BRIDGE, self._on_bridge,
                                              rosutil.SENSOR_PUB_QOS)
         self._node = node
-        clock = node.get_clock()
-        self._clock_ns = lambda: clock.now().nanoseconds
+        self._clock_ns = rosutil.clock_ns(node)
 
     def _on_bridge(self, msg: WireSample) -> None:
         now_s, clock_now_ns = read_clock_pair(self._clock_ns)

@@ -47,10 +47,17 @@ def test_wrench_stamps_are_the_plant_sample_times_through_a_stall(ros_graph):
 
     # each force is stamped with the plant's stamp of its bridge sample, found by value: by
     # the values of two samples in a row (24-bit samples with noise repeat now and then, two
-    # in a row do not; the force is value / C2, with no offset or filter)
+    # in a row hardly ever, and those that do are left out; the force is value / C2, with no
+    # offset or filter)
     wire = bridge.snapshot()[0]
-    wire_ns = {(a.value_v / PAPER_C2_V_PER_N, b.value_v / PAPER_C2_V_PER_N): _ns(a.stamp)
-               for a, b in zip(wire, wire[1:])}
+    wire_ns, seen = {}, set()
+    for a, b in zip(wire, wire[1:]):
+        key = (a.value_v / PAPER_C2_V_PER_N, b.value_v / PAPER_C2_V_PER_N)
+        if key in seen:
+            wire_ns.pop(key, None)  # a pair that repeats (rarely, at a constant force) says nothing
+        else:
+            seen.add(key)
+            wire_ns[key] = _ns(a.stamp)
     forces_n = [w.wrench.force.y for w in wrenches]
     pairs = zip(forces_n, forces_n[1:])
     offsets_ns = np.abs(np.array([t - wire_ns[p] for t, p in zip(stamps_ns, pairs)

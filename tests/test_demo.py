@@ -247,7 +247,7 @@ def test_demo_interrupted_stops_every_process(ros_graph, tmp_path):
     while 'bench up' not in demo.output():
         assert demo.alive() and time.monotonic() < deadline, demo.output()
         time.sleep(0.05)
-    assert len(processes_on_domain(ros_graph.domain_id)) >= 4  # the demo and its nodes
+    assert len(processes_on_domain(ros_graph.domain_id)) >= 2  # the demo and its bench (composed)
     demo.signal(signal.SIGINT)
     assert demo.wait(60.0) == 130, demo.output()
     assert 'interrupted: every process the demo started has been stopped' in demo.output()

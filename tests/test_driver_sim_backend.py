@@ -8,6 +8,7 @@ the spacing of its samples instead of the arrival time of the batch.
 from types import SimpleNamespace
 
 import pytest
+from rclpy.clock import ClockType
 
 from deap_msgs.msg import WireSample
 
@@ -65,7 +66,9 @@ class _FakeNode:
         return object()
 
     def get_clock(self):
-        return SimpleNamespace(now=lambda: SimpleNamespace(nanoseconds=self.clock_ns))
+        # a ROS clock with a time source active: read through now(), as rosutil.clock_ns does then
+        return SimpleNamespace(now=lambda: SimpleNamespace(nanoseconds=self.clock_ns),
+                               clock_type=ClockType.ROS_TIME, ros_time_is_active=True)
 
 
 def test_a_backlog_delivered_at_once_keeps_the_plant_step_spacing(monkeypatch):

@@ -112,8 +112,8 @@ class Phases:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='demo', formatter_class=argparse.RawDescriptionHelpFormatter,
-        description='Run the paper\'s experiments on the simulated DEAP bench (every node its own '
-                    'process) and write a Markdown report with figures and the paper\'s numbers beside ours.',
+        description='Run the paper\'s experiments on the simulated DEAP bench (--arrangement) '
+                    'and write a Markdown report with figures and the paper\'s numbers beside ours.',
         epilog='Built-in profiles: ' + (', '.join(builtin_profile_names()) or 'none installed'))
     p.add_argument('--out', type=Path, default=Path('report'), metavar='DIR',
                    help='report folder (default: report)')
@@ -140,10 +140,10 @@ def _parser() -> argparse.ArgumentParser:
                    help='start nothing: write the report from the bags of an earlier run folder '
                         '(RUNS/<date-time>, with open_loop/, pid/, nonlinear/)')
     p.add_argument('--arrangement', choices=('composed', 'processes'), default='composed',
-                   help='composed (default): plant, load_cell and hv_amplifier in one process (ros2 run '
-                        'deap_bench bench), controller, recorder and experiment each their own, the '
-                        'arrangement the benchmarks favour (README, Performance); processes: each node '
-                        'its own process')
+                   help='composed (default): plant, load_cell, hv_amplifier and force_controller in one '
+                        'process (ros2 run deap_bench bench --controller), recorder and experiment each '
+                        'their own, the arrangement the benchmarks favour (README, Performance); '
+                        'processes: each node its own process')
     p.add_argument('--bench-timeout', type=float, default=60.0, metavar='S',
                    help='longest wait for a node or the bench to come up (default 60 s)')
     return p
@@ -247,12 +247,16 @@ class Demo:
         self.phases.begin()
         run = self.group.run
         if self.args.arrangement == 'composed':
-            # the controller stays a process of its own, started after the open-loop ramp: a
-            # running controller commands the amplifier (0 V while it has no set point), which
-            # the open-loop ramp's commands must not share the topic with
-            sections = {'hv_amplifier': self._hv_params(), 'load_cell': self._load_cell_params()}
-            self.bench_procs.append(run('deap_bench', 'bench', name='bench', params={
-                f'{node}:{name}': value for node, values in sections.items() for name, value in values.items()}))
+            # the controller too: it commands nothing before its first set point, which leaves
+            # the amplifier's input to the open-loop ramp
+            params_file, controller = self._controller_args()
+            sections = {'hv_amplifier': self._hv_params(), 'load_cell': self._load_cell_params(),
+                        'force_controller': controller}
+            self.controller = run('deap_bench', 'bench', '--controller', name='bench',
+                                  params_file=params_file, params={
+                                      f'{node}:{name}': value for node, values in sections.items()
+                                      for name, value in values.items()})
+            self.bench_procs.append(self.controller)
         else:
             self.bench_procs += [
                 run('deap_sim', 'plant'),
@@ -269,17 +273,18 @@ class Demo:
                 raise DemoError(str(exc)) from None
             self._arm_again()
         lowpass = '' if self.args.load_cell_lowpass is None else f' (low-pass {self.args.load_cell_lowpass:g} Hz)'
-        what = ('one process (ros2 run deap_bench bench): plant, load_cell'
+        what = ('one process (ros2 run deap_bench bench --controller): force_controller, plant, load_cell'
                 if self.args.arrangement == 'composed' else 'plant, load_cell')
         self.phases.end('bench start', f'bench up: {what}{lowpass}, hv_amplifier (armed, HV limit '
                         f'{HV_LIMIT_V:.0f} V)')
 
     def start_controller(self) -> None:
         self.phases.begin()
-        params_file, params = self._controller_args()
-        self.controller = self.group.run('deap_control', 'force_controller', params_file=params_file,
-                                         params=params)
-        self.bench_procs.append(self.controller)
+        if self.controller is None:
+            params_file, params = self._controller_args()
+            self.controller = self.group.run('deap_control', 'force_controller', params_file=params_file,
+                                             params=params)
+            self.bench_procs.append(self.controller)
         self.controller_type = 'pid'
         self._wait(lambda: self.bench.wait_controller(self.args.bench_timeout))
         self.phases.end('controller start', 'controller up (force_controller, pid)')
@@ -634,8 +639,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         'runs': str(run_dir),
         'time scale of the profiles': f'{args.time_scale:g}' + (' (--quick)' if args.quick else ''),
         'ROS_DOMAIN_ID': str(domain_id),
-        'arrangement': ('composed: plant, load_cell and hv_amplifier in one process (`ros2 run '
-                        'deap_bench bench`); force_controller, recorder and experiment each their own'
+        'arrangement': ('composed: plant, load_cell, hv_amplifier and force_controller in one process '
+                        '(`ros2 run deap_bench bench --controller`); recorder and experiment each their own'
                         if args.arrangement == 'composed' else 'processes: each node its own process'),
         'DDS': f'DEAP_DDS={os.environ.get("DEAP_DDS", "user")} (profile '
                f'{Path(os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", "none")).name}, '

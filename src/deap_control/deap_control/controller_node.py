@@ -13,7 +13,9 @@ Set points are refused (with a logged reason; the last accepted one stays)
 when not finite, outside ``[setpoint_min_n, setpoint_max_n]``, or when the
 film model says they cannot be held below breakdown. If the load cell is silent for ``sensor_timeout_s``
 the node commands 0 and reports a fault until data returns *and* a new set
-point arrives.
+point arrives. Until its first set point it commands nothing (it publishes its
+state only): the amplifier's input is free then, for an open-loop run beside
+a controller that waits (the HV driver's output is 0 without commands).
 """
 
 from __future__ import annotations
@@ -172,8 +174,9 @@ class ForceControllerNode(Node):
     def _publish(self, command_v: float, out: ControlOutput | None, wrench: WrenchStamped | None,
                  force_n: float) -> None:
         self._last_command_v = command_v
-        self._command.data = command_v
-        self._command_pub.publish(self._command)
+        if self._setpoint_n is not None:  # no command before the first set point (module docstring)
+            self._command.data = command_v
+            self._command_pub.publish(self._command)
         # re-used (publish() copies it): a new ControllerState costs ~16 us at 1 kHz
         state = self._state
         if wrench is not None:

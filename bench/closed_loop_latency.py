@@ -124,7 +124,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import (REPO, RESULTS_DIR, CpuMeter, Observer, bench_graph, check_alive, fmt_ms,  # noqa: E402
+from common import (REPO, RESULTS_DIR, CpuMeter, Observer, bench_graph, check_alive, fmt_ms, nested_get,  # noqa: E402
                     summary, wait_for_quiet_machine, write_result)
 
 RATE_HZ = 1000.0
@@ -814,11 +814,11 @@ def loop_targets(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
                                                    rec['lost_total'] == 0)
     lat = r['sensor_to_command_latency_ms']
     targets['p99_latency'] = _target('p99 sensor-to-command latency', lat['p99'], '{:.3f} ms', '(figure)', None)
-    ratio = _get(r, 'ratio_to_floor', 'p99_vs_round_trip')
+    ratio = nested_get(r, 'ratio_to_floor', 'p99_vs_round_trip')
     targets['p99_latency_within_1_5x_floor'] = _target(
         'p99 latency / floor (two-hop round trip)', ratio, '{:.2f}x', f'<= {MAX_LATENCY_RATIO:g}x',
         None if ratio is None else ratio <= MAX_LATENCY_RATIO,
-        ratio_vs_half_round_trip=_get(r, 'ratio_to_floor', 'p99_vs_half_round_trip'))
+        ratio_vs_half_round_trip=nested_get(r, 'ratio_to_floor', 'p99_vs_half_round_trip'))
     gap = r['largest_loop_gap_ms']
     targets['largest_loop_gap_under_20ms'] = _target(
         'largest loop gap (/load_cell/wrench stamps, arrivals)', gap['max'], '{:.1f} ms',
@@ -844,14 +844,6 @@ def loop_targets(r: dict[str, Any]) -> dict[str, dict[str, Any]]:
             '{:.1f} % of a core', f'< {MAX_NODE_CPU_PCT:g} %',
             all(v < MAX_NODE_CPU_PCT for v in per_node.values()), mean_pct=per_node)
     return targets
-
-
-def _get(doc: Any, *keys: str) -> Any:
-    for key in keys:
-        if not isinstance(doc, dict) or key not in doc:
-            return None
-        doc = doc[key]
-    return doc
 
 
 def print_loop(r: dict[str, Any]) -> None:
@@ -925,7 +917,7 @@ def print_comparison(arrangements: dict[str, dict[str, Any]]) -> None:
 
     def lat(r: dict[str, Any], k: str) -> str:
         v = r['sensor_to_command_latency_ms'][k]
-        f = _get(r, 'ratio_to_floor', f'{k}_vs_round_trip')
+        f = nested_get(r, 'ratio_to_floor', f'{k}_vs_round_trip')
         return f'{v:.3f} ms' + ('' if f is None else f' ({f:.2f}x)')
 
     rows = [('samples lost along the chain', lambda r: cell(r, 'no_sample_lost')),

@@ -336,7 +336,8 @@ def wait_for_quiet_machine(max_load: float, check_every_s: float = 60.0, max_wai
 
 
 # ---------------------------------------------------------------------- summary
-def _get(doc: Any, *keys: str) -> Any:
+def nested_get(doc: Any, *keys: str) -> Any:
+    """``doc[k1][k2]...`` of a JSON result, or None where a key is missing."""
     for key in keys:
         if not isinstance(doc, Mapping) or key not in doc:
             return None
@@ -378,26 +379,26 @@ def target_rows(results_dir: Path = RESULTS_DIR, since: float | None = None
 
     source = 'plant_speed.json'
     plant = load(source)
-    rtf = _get(plant, 'real_time_factor_at_1khz_median')
+    rtf = nested_get(plant, 'real_time_factor_at_1khz_median')
     row('Plant.step real-time factor at 1 kHz', rtf, '{:.0f}x', '>= 50x', None if rtf is None else rtf >= 50)
     source = 'closed_loop_latency.json'
     loop = load(source)
     for law in ('pid', 'nonlinear'):
-        v = _get(loop, 'batch_staircase', 'laws', law, 'real_time_factor')
+        v = nested_get(loop, 'batch_staircase', 'laws', law, 'real_time_factor')
         row(f'batch paper staircase ({law}) real-time factor', v, '{:.0f}x', '>= 50x', None if v is None else v >= 50)
     source = 'recorder.json'
     rec = load(source)
-    v = _get(rec, 'throughput', 'default_50ms_128KiB_fsync', 'bench_rate_multiple')
+    v = nested_get(rec, 'throughput', 'default_50ms_128KiB_fsync', 'bench_rate_multiple')
     row('recorder throughput (default flush policy)', v, '{:.1f}x the bench rate', '>= 10x', None if v is None else v >= 10)
-    v = _get(rec, 'sigkill_loss', 'paced_1kHz', 'max_loss_ms')
+    v = nested_get(rec, 'sigkill_loss', 'paced_1kHz', 'max_loss_ms')
     row('recorder bench time lost on SIGKILL (max)', v, '{:.0f} ms', '<= 100 ms', None if v is None else v <= 100)
     source = 'analysis.json'
     ana = load(source)
-    row('analysis of a 10-minute bag (wall)', _get(ana, 'total_s'), '{:.1f} s', '(figure)', None)
+    row('analysis of a 10-minute bag (wall)', nested_get(ana, 'total_s'), '{:.1f} s', '(figure)', None)
     source = 'closed_loop_latency.json'
-    arrangements = _get(loop, 'arrangements') or {}
+    arrangements = nested_get(loop, 'arrangements') or {}
     for arrangement in ('processes', 'composed'):
-        targets = _get(arrangements, arrangement, 'targets')
+        targets = nested_get(arrangements, arrangement, 'targets')
         if targets is None:
             row(f'closed loop [{arrangement}]', None, '', '(every target)', None)
         for t in (targets or {}).values():  # each {figure, value, fmt, target, met}; met None: a figure

@@ -11,7 +11,8 @@ bench's loop, and nothing else.
   publisher reliable (``SENSOR_PUB_QOS``), stamped with the system clock just
   before ``publish``, the sequence number in ``force.y``.
 * The **ponger** (a second process, started like a node) subscribes it
-  best-effort (``SENSOR_SUB_QOS``, as the controller subscribes the load cell),
+  best-effort (``SENSOR_SUB_QOS``) and raw (``rosutil.subscribe_decoded``), as the
+  controller subscribes the load cell,
   notes the one-way latency (arrival minus stamp, one clock on one host) and
   answers at once with ``std_msgs/Float64`` (the sequence number) on
   ``/bench/pong``, reliable both sides (``RELIABLE_QOS``, as the controller's
@@ -56,19 +57,24 @@ def ponger_main(out_path: Path) -> int:
     from std_msgs.msg import Float64
 
     from deap_sim import rosutil
+    from deap_sim.scheduling import THREAD_PRIORITY_PARAM
 
     class Ponger(Node):
         def __init__(self) -> None:
             super().__init__('bench_ponger')
+            # scheduled as the controller is (thread_priority, deap_sim.scheduling)
+            rosutil.ParameterBinding(self, (THREAD_PRIORITY_PARAM,))
             self.samples: list[tuple[int, int]] = []
             self._pub = self.create_publisher(Float64, PONG_TOPIC, rosutil.RELIABLE_QOS)
-            self.create_subscription(WrenchStamped, PING_TOPIC, self._on_ping, rosutil.SENSOR_SUB_QOS)
+            # taken raw and decoded, as the controller takes the load cell (deap_sim.cdr)
+            rosutil.subscribe_decoded(self, WrenchStamped, PING_TOPIC, self._on_ping,
+                                      rosutil.SENSOR_SUB_QOS)
 
-        def _on_ping(self, msg: WrenchStamped) -> None:
+        def _on_ping(self, msg) -> None:
             arrival_ns = time.time_ns()
-            self._pub.publish(Float64(data=msg.wrench.force.y))
-            stamp = msg.header.stamp
-            self.samples.append((int(msg.wrench.force.y), arrival_ns - (stamp.sec * 1_000_000_000 + stamp.nanosec)))
+            self._pub.publish(Float64(data=msg.force_y_n))
+            self.samples.append((int(msg.force_y_n),
+                                 arrival_ns - (msg.sec * 1_000_000_000 + msg.nanosec)))
 
         def destroy_node(self) -> None:
             out_path.write_text(json.dumps(self.samples), encoding='utf-8')
@@ -151,9 +157,11 @@ def run_floor(duration_s: float = 20.0, rate_hz: float = 1000.0, *, warmup_s: fl
         'duration_s': duration_s,
         'rate_hz': rate_hz,
         'executor': 'EventsExecutor, spin_once(timeout) loop',
-        'qos': {'ping': 'WrenchStamped, publisher reliable depth 100 -> subscriber best-effort '
-                        '(SENSOR_PUB_QOS -> SENSOR_SUB_QOS, as /load_cell/wrench -> controller)',
-                'pong': 'Float64, reliable depth 100 both sides (RELIABLE_QOS, as /hv_amplifier/command)'},
+        'qos': {'ping': f'WrenchStamped, publisher reliable depth {rosutil.STREAM_HISTORY_DEPTH} -> '
+                        'subscriber best-effort, taken raw (SENSOR_PUB_QOS -> SENSOR_SUB_QOS, as '
+                        '/load_cell/wrench -> controller)',
+                'pong': f'Float64, reliable depth {rosutil.STREAM_HISTORY_DEPTH} both sides '
+                        '(RELIABLE_QOS, as /hv_amplifier/command)'},
         'pings_sent': sent,
         'pings_received_by_ponger': len(ping_ms),
         'pongs_received': len(rtt_ms),

@@ -94,7 +94,8 @@ def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
                     plant_params: dict | None = None, load_cell_params: dict | None = None,
                     auto_activate: bool = True, wait_armed: bool = True,
                     composed: bool = False, controller_params: dict | None = None,
-                    wrench_qos=rosutil.SENSOR_PUB_QOS, watch_dac: bool = True) -> SimBench:
+                    wrench_qos=rosutil.SENSOR_PUB_QOS, watch_dac: bool = True,
+                    wrench_decoded: bool = False) -> SimBench:
     """The sim bench, each node its own process -- or, ``composed``, ``ros2 run deap_bench
     bench`` (one process; with ``controller_params`` not None, ``--controller`` too).
 
@@ -104,10 +105,12 @@ def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
     ``watch_dac=False`` leaves the 1 kHz DAC wire unwatched (``output_v`` then
     reads 0): a test of the loop's timing keeps its own observer light, since
     on two cores every 1 kHz subscription of the test process takes CPU from
-    the graph it measures.
+    the graph it measures. ``wrench_decoded=True`` takes the wrench raw too: its
+    inbox then holds :class:`deap_sim.cdr.Wrench` tuples (a tenth of the cost).
     """
     probe = graph.probe
-    wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', wrench_qos)
+    wrench = (probe.subscribe_decoded if wrench_decoded else probe.subscribe)(
+        WrenchStamped, '/load_cell/wrench', wrench_qos)
     dac = (probe.subscribe(Float64, wires.AMPLIFIER_INPUT, rosutil.RELIABLE_QOS) if watch_dac
            else Inbox(wires.AMPLIFIER_INPUT))
     enable = probe.subscribe(Float64, wires.AMPLIFIER_ENABLE, rosutil.RELIABLE_QOS)

@@ -153,6 +153,13 @@ class Probe:
         self.node.create_subscription(msg_type, topic, inbox._add, qos)
         return inbox
 
+    def subscribe_decoded(self, msg_type, topic: str, qos: Any = 10) -> Inbox:
+        """Like :meth:`subscribe`, taken raw and decoded (deap_sim.cdr tuples): a light observer."""
+        from deap_sim import rosutil
+        inbox = Inbox(topic)
+        rosutil.subscribe_decoded(self.node, msg_type, topic, inbox._add, qos)
+        return inbox
+
     def publisher(self, msg_type, topic: str, qos: Any = 10):
         return self.node.create_publisher(msg_type, topic, qos)
 

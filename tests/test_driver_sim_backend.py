@@ -9,6 +9,7 @@ from types import SimpleNamespace
 
 import pytest
 from rclpy.clock import ClockType
+from rclpy.serialization import serialize_message
 
 from deap_msgs.msg import WireSample
 
@@ -57,13 +58,18 @@ def test_an_interrupted_clock_pair_is_read_again():
 
 
 class _FakeNode:
-    """What SimLoadCell asks of its node: a subscription and a ROS clock."""
+    """What SimLoadCell asks of its node: a raw subscription, a logger and a ROS clock."""
 
     def __init__(self, clock_ns: int) -> None:
         self.clock_ns = clock_ns
 
-    def create_subscription(self, *_args):
+    def create_subscription(self, _msg_type, _topic, callback, _qos, *, raw=False):
+        assert raw, 'the bridge is a 1 kHz stream: taken raw (deap_sim.cdr)'
+        self.deliver = callback  # what the executor would call with the serialized bytes
         return object()
+
+    def get_logger(self):
+        return SimpleNamespace(error=lambda *_a, **_k: None)
 
     def get_clock(self):
         # a ROS clock with a time source active: read through now(), as rosutil.clock_ns does then
@@ -79,7 +85,7 @@ def test_a_backlog_delivered_at_once_keeps_the_plant_step_spacing(monkeypatch):
     for k in range(5):                                   # taken 334 ms ... 330 ms ago
         msg = WireSample(value_v=1.0e-3 + k * 1.0e-6)
         msg.stamp.sec, msg.stamp.nanosec = divmod(node.clock_ns - 334_000_000 + k * 1_000_000, NS)
-        backend._on_bridge(msg)
+        node.deliver(serialize_message(msg))
     samples = backend.read_available()
     assert [s.signal_v for s in samples] == pytest.approx([1.0e-3 + k * 1.0e-6 for k in range(5)])
     assert [s.stamp_s for s in samples] == pytest.approx(

@@ -40,7 +40,12 @@ CHURN_PERIOD_S = 3.0
 #: The safety defaults: the test must pass with them, not with looser ones.
 HV_DEFAULTS = {'sensor_timeout_s': HvSafetySettings().sensor_timeout_s}
 CONTROLLER_DEFAULTS = {'sensor_timeout_s': next(s.default for s in CONTROLLER_PARAMS
-                                                 if s.name == 'sensor_timeout_s')}
+                                                 if s.name == 'sensor_timeout_s'),
+                       # the paper's nonlinear law: damped at every level. The PID tuned at 4 N
+                       # is, by design, at the edge of Fig. 8's oscillation at 3.5 N, and where
+                       # that edge lies depends on the loop's delay (0 or 1 sample in the graph);
+                       # this test is about the transport, not about that edge.
+                       'controller_type': 'nonlinear'}
 
 #: What one CLI call does: join, discover the bench, ask a node for parameters, send the
 #: set point already held (as ``ros2 topic pub -1`` would), leave.
@@ -75,9 +80,9 @@ KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPol
 
 def _start(ros_graph, composed: bool):
     probe = ros_graph.probe
-    # the observer: the load-cell stream reliable and KEEP_ALL (every sample), the 100 Hz
-    # ground truth and the diagnostics -- nothing else at 1 kHz
-    light = {'wrench_qos': KEEP_ALL, 'watch_dac': False}
+    # the observer: the load-cell stream reliable and KEEP_ALL (every sample; decoded raw, the
+    # cheapest way), the 100 Hz ground truth and the diagnostics -- nothing else at 1 kHz
+    light = {'wrench_qos': KEEP_ALL, 'watch_dac': False, 'wrench_decoded': True}
     if composed:
         bench = start_sim_bench(ros_graph, hv_params=HV_DEFAULTS, composed=True,
                                 controller_params=CONTROLLER_DEFAULTS, **light)
@@ -108,8 +113,7 @@ def _hold(bench, setpoint) -> None:
 
 def _largest_stamp_gap_s(inbox, since_s: float) -> tuple[float, int]:
     messages, times = inbox.snapshot()
-    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-              for m, t in zip(messages, times) if t >= since_s]
+    stamps = [m.stamp_s for m, t in zip(messages, times) if t >= since_s]
     gaps = [b - a for a, b in zip(stamps, stamps[1:])]
     return max(gaps), len(stamps)
 

@@ -20,7 +20,7 @@ What counts as a drop. Per topic the recorder counts
 * ``lost``: the subscription's DDS SAMPLE_LOST total (the ``message_lost`` QoS event):
   samples the publisher's DDS writer sent -- it numbers every sample -- that this
   subscription will never receive. On a reliable topic that is a sample the publisher
-  dropped from its history (a publisher keeping the last 100 samples drops the oldest
+  dropped from its history (a publisher keeping the last 1000 samples drops the oldest
   one while the recorder has not acknowledged it) and announced as a GAP; on a
   best-effort topic a missing sequence number. Because the subscription keeps *all*
   samples, a slow recorder cannot lose a sample silently inside its own queue (with a

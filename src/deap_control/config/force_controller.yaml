@@ -110,3 +110,7 @@ force_controller:
     # Plant parameter file whose film model the nonlinear law and the set-point check use;
     # empty = the deap_sim defaults. Start-up only.
     film_params_file: ''
+    # SCHED_FIFO priority (1-99) of the process (executor and DDS threads), as ros2_control's
+    # thread_priority; 0 = the normal scheduler. Needs rtprio rights (ulimit -r); without
+    # them the node warns and runs at the normal priority. Start-up only.
+    thread_priority: 50

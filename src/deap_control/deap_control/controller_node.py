@@ -34,13 +34,16 @@ from deap_control.laws import ControlOutput, NonlinearController
 from deap_control.laws.film_model import thickness_table
 from deap_control.laws.filters import FirstOrderLowPass
 from deap_sim import rosutil
+from deap_sim.cdr import Wrench
 from deap_sim.model import DEFAULT_PARAMETERS, load_parameters_yaml
 from deap_sim.params import ParamSpec
+from deap_sim.scheduling import THREAD_PRIORITY_PARAM
 
 NODE_PARAMS = (
     ParamSpec('film_params_file', '', 'Plant parameter file (deap_sim config/plant.yaml format) '
               'whose film model the nonlinear law and the set-point check use; empty = defaults',
               read_only=True),
+    THREAD_PRIORITY_PARAM,
 )
 
 
@@ -70,8 +73,8 @@ class ForceControllerNode(Node):
                                                 rosutil.RELIABLE_QOS)
         self._command, self._state = Float64(), ControllerState()  # re-used by _publish
         self._clock_ns = rosutil.clock_ns(self)
-        self.create_subscription(WrenchStamped, '/load_cell/wrench', self._on_wrench,
-                                 rosutil.SENSOR_SUB_QOS)
+        rosutil.subscribe_decoded(self, WrenchStamped, '/load_cell/wrench', self._on_wrench,
+                                  rosutil.SENSOR_SUB_QOS)  # 1 kHz: taken raw (deap_sim.cdr)
         self.create_subscription(Float64, '/force_setpoint', self._on_setpoint,
                                  rosutil.RELIABLE_QOS)
         self.create_timer(0.01, self._watch_sensor)
@@ -143,10 +146,10 @@ class ForceControllerNode(Node):
         return (self._last_wrench_s is not None
                 and time.monotonic() - self._last_wrench_s <= self.params['sensor_timeout_s'])
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
+    def _on_wrench(self, msg: Wrench) -> None:
         self._last_wrench_s = time.monotonic()
-        force_n = msg.wrench.force.y
-        stamp_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        force_n = msg.force_y_n
+        stamp_s = msg.stamp_s
         if not math.isfinite(force_n):
             return  # the driver never sends one; refuse it anyway
         force_n = self._lowpass.update(force_n, stamp_s)
@@ -171,7 +174,7 @@ class ForceControllerNode(Node):
             self._publish(0.0, None, None, math.nan)
 
     # ------------------------------------------------------------ output
-    def _publish(self, command_v: float, out: ControlOutput | None, wrench: WrenchStamped | None,
+    def _publish(self, command_v: float, out: ControlOutput | None, wrench: Wrench | None,
                  force_n: float) -> None:
         self._last_command_v = command_v
         if self._setpoint_n is not None:  # no command before the first set point (module docstring)
@@ -180,9 +183,9 @@ class ForceControllerNode(Node):
         # re-used (publish() copies it): a new ControllerState costs ~16 us at 1 kHz
         state = self._state
         if wrench is not None:
-            state.header.stamp.sec = wrench.header.stamp.sec
-            state.header.stamp.nanosec = wrench.header.stamp.nanosec
-            state.header.frame_id = wrench.header.frame_id
+            state.header.stamp.sec = wrench.sec
+            state.header.stamp.nanosec = wrench.nanosec
+            state.header.frame_id = wrench.frame_id
         else:
             state.header.stamp.sec, state.header.stamp.nanosec = divmod(self._clock_ns(), 1_000_000_000)
         state.controller_type = self._law.controller_type

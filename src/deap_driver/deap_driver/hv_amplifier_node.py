@@ -35,7 +35,9 @@ from deap_driver import diagnostics
 from deap_driver.backends.base import AmplifierBackend
 from deap_driver.hv_safety import HV_SAFETY_PARAMS, FaultCode, HvSafety, HvSafetySettings
 from deap_sim import rosutil
+from deap_sim.cdr import Wrench
 from deap_sim.params import ParamSpec, settings_from_mapping, with_prefix
+from deap_sim.scheduling import THREAD_PRIORITY_PARAM
 
 NODE_PARAMS = (
     diagnostics.BACKEND_PARAM,
@@ -47,6 +49,7 @@ NODE_PARAMS = (
               'between commands (watchdogs, ramps); every command is also applied when it arrives',
               'Hz', min=10.0, max=10000.0, read_only=True),
     diagnostics.DIAGNOSTICS_PERIOD_PARAM,
+    THREAD_PRIORITY_PARAM,
 )
 
 
@@ -73,10 +76,11 @@ class HvAmplifierNode(LifecycleNode):
         self._hv_pub = self.create_publisher(Float64, '/hv_amplifier/voltage',
                                              rosutil.SENSOR_PUB_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Float64, '/hv_amplifier/command', self._on_command,
-                                 rosutil.RELIABLE_QOS)
-        self.create_subscription(WrenchStamped, '/load_cell/wrench', self._on_wrench,
-                                 rosutil.SENSOR_SUB_QOS)
+        # the two 1 kHz streams are taken raw and decoded (deap_sim.cdr)
+        rosutil.subscribe_decoded(self, Float64, '/hv_amplifier/command', self._on_command,
+                                  rosutil.RELIABLE_QOS)
+        rosutil.subscribe_decoded(self, WrenchStamped, '/load_cell/wrench', self._on_wrench,
+                                  rosutil.SENSOR_SUB_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._diag_timer = self.create_timer(self.params['diagnostics_period_s'], self._diagnose)
         self._auto_timer = None
@@ -233,8 +237,8 @@ class HvAmplifierNode(LifecycleNode):
         spin_for(0.05)  # let the last messages go out
 
     # ------------------------------------------------------------ inputs
-    def _on_command(self, msg: Float64) -> None:
-        fault = self.safety.command(msg.data, time.monotonic())
+    def _on_command(self, command_v: float) -> None:
+        fault = self.safety.command(command_v, time.monotonic())
         if fault is not None:
             self._on_fault()
         else:
@@ -243,14 +247,13 @@ class HvAmplifierNode(LifecycleNode):
             # both lower; the timer keeps the watchdogs and ramps going between commands
             self._update()
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
+    def _on_wrench(self, msg: Wrench) -> None:
         now = time.monotonic()
         gap_s = self.safety.settings.sensor_timeout_s / 2.0
         if self._last_wrench_s is None or now - self._last_wrench_s > gap_s:
             self._stream_since_s = now  # a new unbroken stream starts
         self._last_wrench_s = now
-        stamp_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        fault = self.safety.force_sample(msg.wrench.force.y, now, stamp_s)
+        fault = self.safety.force_sample(msg.force_y_n, now, msg.stamp_s)
         if fault is not None:
             self._on_fault()
 

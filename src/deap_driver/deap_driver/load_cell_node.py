@@ -30,6 +30,7 @@ from deap_driver.backends.base import LoadCellBackend, Sample
 from deap_driver.load_cell_logic import LOAD_CELL_PARAMS, LoadCellLogic, LoadCellSettings
 from deap_sim import rosutil
 from deap_sim.clocks import read_clock_pair
+from deap_sim.scheduling import THREAD_PRIORITY_PARAM
 from deap_sim.params import ParamSpec, settings_from_mapping, with_prefix
 
 NODE_PARAMS = (
@@ -38,6 +39,7 @@ NODE_PARAMS = (
     ParamSpec('poll_rate_hz', 1000.0, 'Rate at which the serial backend is polled', 'Hz',
               min=1.0, max=10000.0, read_only=True),
     diagnostics.DIAGNOSTICS_PERIOD_PARAM,
+    THREAD_PRIORITY_PARAM,
 )
 
 

@@ -39,6 +39,7 @@ from deap_sim.clocks import clock_stamp_ns, read_clock_pair
 from deap_sim.stepping import WallClockStepper
 from deap_sim.model import Parameters, Plant, parameter_specs
 from deap_sim.params import ParamSpec
+from deap_sim.scheduling import THREAD_PRIORITY_PARAM
 
 NODE_PARAMS = (
     ParamSpec('rate_hz', 1000.0, 'Rate at which the physics is stepped and the bridge published',
@@ -52,6 +53,7 @@ NODE_PARAMS = (
     ParamSpec('catch_up_max_s', 0.5, 'Late or skipped timer ticks are caught up (the physics '
               'keeps wall-clock time) up to this much at once; a longer stall leaves the simulated '
               'time behind; 0 = one step per tick', 's', min=0.0, max=10.0, read_only=True),
+    THREAD_PRIORITY_PARAM,
 )
 
 
@@ -94,8 +96,8 @@ class PlantNode(Node):
                                                   rosutil.SENSOR_PUB_QOS)
         self._state_pub = self.create_publisher(ActuatorState, '/sim/actuator_state',
                                                 rosutil.RELIABLE_QOS)
-        self.create_subscription(Float64, wires.AMPLIFIER_INPUT, self._on_input,
-                                 rosutil.RELIABLE_QOS)
+        rosutil.subscribe_decoded(self, Float64, wires.AMPLIFIER_INPUT, self._on_input,
+                                  rosutil.RELIABLE_QOS)  # 1 kHz: taken raw
         self.create_subscription(Float64, wires.AMPLIFIER_ENABLE, self._on_enable,
                                  rosutil.RELIABLE_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -112,10 +114,10 @@ class PlantNode(Node):
             return str(exc)
         return None
 
-    def _on_input(self, msg: Float64) -> None:
+    def _on_input(self, v_sig_v: float) -> None:
         # A NaN on the wire is an electrical impossibility; hold the last value.
-        if math.isfinite(msg.data):
-            self._v_sig_v = msg.data
+        if math.isfinite(v_sig_v):
+            self._v_sig_v = v_sig_v
 
     def _on_enable(self, msg: Float64) -> None:
         self._enabled = msg.data > wires.ENABLE_THRESHOLD_V

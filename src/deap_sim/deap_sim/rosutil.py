@@ -14,13 +14,19 @@ driver logic): only node modules import this.
   EventsExecutor, spun with timeouts (its ``spin()`` ignores SIGINT), handles
   SIGINT/SIGTERM itself so that a node can still publish while it shuts down
   (the HV driver ramps to 0), and always destroys the nodes and the context.
-  :func:`run` and :func:`run_nodes` are a node process's whole life.
+  :func:`run` and :func:`run_nodes` are a node process's whole life. The
+  process runs on SCHED_FIFO when a node asks for it (``thread_priority``,
+  :mod:`deap_sim.scheduling`).
+* :func:`subscribe_decoded` takes a 1 kHz stream raw and decodes the few
+  numbers a loop reads (:mod:`deap_sim.cdr`).
 """
 
 from __future__ import annotations
 
+import gc
 import math
 import signal
+import struct
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -38,15 +44,20 @@ from rclpy.signals import SignalHandlerOptions
 
 from deap_sim.params import ParamSpec
 
+#: History kept by the publishers of streams and commands: 1 s of a 1 kHz stream. A
+#: subscriber that takes every sample (the recorder, a test's observer) at the normal
+#: priority may fall that far behind on a busy machine before a sample is dropped; the
+#: publisher never waits for it (keep-last).
+STREAM_HISTORY_DEPTH = 1000
 #: What a sensor stream is published with: reliable, so that a recorder can
 #: ask for every sample, while best-effort subscribers still match.
-SENSOR_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+SENSOR_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY_DEPTH,
                             reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.VOLATILE)
 #: What a control loop subscribes to a sensor with: the newest sample matters.
 SENSOR_SUB_QOS = qos_profile_sensor_data
 #: Commands and states that must not be lost.
-RELIABLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+RELIABLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY_DEPTH,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
 #: Latched values a late subscriber must still get (run configuration).
@@ -169,6 +180,12 @@ def spin(nodes: Node | Sequence[Node], *,
     # in C++ between checks, instead of returning to Python after every event
     stopped = Future()
     logger = nodes[0].get_logger()
+    _schedule_process(nodes)
+    # What start-up built (modules, tables, the nodes) lives as long as the process. Frozen,
+    # the collector no longer walks it: a collection of the older generations over it took
+    # 30-120 ms here, a gap in a 1 kHz loop; the loop's own garbage is young and cheap.
+    gc.collect()
+    gc.freeze()
 
     def request_stop(signum: int, _frame: Any) -> None:
         logger.info(f'{signal.Signals(signum).name} received, shutting down')
@@ -198,6 +215,21 @@ def spin(nodes: Node | Sequence[Node], *,
         for node in reversed(nodes):
             node.destroy_node()
         context.try_shutdown()
+
+
+def _schedule_process(nodes: Sequence[Node]) -> None:
+    """SCHED_FIFO for this process at the highest ``thread_priority`` of ``nodes`` (deap_sim.scheduling)."""
+    from deap_sim import scheduling
+    name = scheduling.THREAD_PRIORITY_PARAM.name
+    wanted = [(node.get_parameter(name).value, node) for node in nodes if node.has_parameter(name)]
+    if not wanted:
+        return
+    priority, node = max(wanted, key=lambda pair: pair[0])
+    reason = scheduling.configure_sched_fifo(priority)
+    if reason is not None:
+        node.get_logger().warning(f'the callbacks run at the normal priority: {reason}')
+    elif priority > 0:
+        node.get_logger().info(f'process on SCHED_FIFO priority {priority} (thread_priority)')
 
 
 def init(args: list[str] | None = None) -> None:
@@ -276,10 +308,39 @@ def clock_ns(node: Node, *, recheck_s: float = 1.0) -> Callable[[], int]:
     return now_ns
 
 
+def subscribe_decoded(node: Node, msg_type: type, topic: str, callback: Callable[[Any], None],
+                      qos: QoSProfile) -> Any:
+    """Subscribe to ``topic`` taking its messages raw and decoding them with :mod:`deap_sim.cdr`.
+
+    For the loop's 1 kHz streams: ``callback`` gets the decoded tuple
+    (:class:`deap_sim.cdr.Wrench`, a float, ...) instead of a generated
+    message object, at a fraction of the cost. A message that does not decode
+    (a publisher with another definition under the same type name) is
+    dropped with an error in the log, as a lost one: a driver's watchdog then
+    sees the stream fall silent, where an exception would stop its node.
+    """
+    from deap_sim import cdr
+    decode = cdr.decoder_for(msg_type)
+    logger = node.get_logger()
+
+    def on_raw(data: bytes) -> None:
+        try:
+            value = decode(data)
+        except (ValueError, struct.error, UnicodeDecodeError) as exc:
+            logger.error(f'{topic}: message dropped, it does not decode as '
+                         f'{msg_type.__name__}: {exc}', throttle_duration_sec=5.0)
+            return
+        callback(value)
+
+    return node.create_subscription(msg_type, topic, on_raw, qos, raw=True)
+
+
 def parameter_overrides(values: Mapping[str, Any]) -> list[Parameter]:
     """Turn ``{name: value}`` into rclpy Parameters (for tests and launchers)."""
     return [Parameter(name, value=value) for name, value in values.items()]
 
 
 __all__ = ['LATCHED_QOS', 'ParameterBinding', 'RELIABLE_QOS', 'SENSOR_PUB_QOS', 'SENSOR_SUB_QOS',
-           'ParameterType', 'ShutdownHook', 'clock_ns', 'init', 'parameter_overrides', 'run', 'run_nodes', 'spin']
+           'STREAM_HISTORY_DEPTH',
+           'ParameterType', 'ShutdownHook', 'clock_ns', 'init', 'parameter_overrides', 'run', 'run_nodes', 'spin',
+           'subscribe_decoded']

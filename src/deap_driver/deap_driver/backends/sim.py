@@ -26,6 +26,7 @@ from std_msgs.msg import Float64
 
 from deap_driver.backends.base import AmplifierBackend, AmplifierMonitor, LoadCellBackend, Sample
 from deap_sim import rosutil, wires
+from deap_sim.cdr import WireValue
 from deap_sim.clocks import monotonic_stamp_s, read_clock_pair
 
 
@@ -37,15 +38,14 @@ class SimLoadCell(LoadCellBackend):
         self._queue: deque[Sample] = deque(maxlen=queue_size)
         self.listener = listener
         self._received = 0
-        self._sub = node.create_subscription(WireSample, wires.LOAD_CELL_BRIDGE, self._on_bridge,
-                                             rosutil.SENSOR_PUB_QOS)
+        self._sub = rosutil.subscribe_decoded(node, WireSample, wires.LOAD_CELL_BRIDGE,
+                                              self._on_bridge, rosutil.SENSOR_PUB_QOS)
         self._node = node
         self._clock_ns = rosutil.clock_ns(node)
 
-    def _on_bridge(self, msg: WireSample) -> None:
+    def _on_bridge(self, msg: WireValue) -> None:
         now_s, clock_now_ns = read_clock_pair(self._clock_ns)
-        stamp_ns = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
-        sample = Sample(monotonic_stamp_s(stamp_ns, clock_now_ns, now_s), msg.value_v)
+        sample = Sample(monotonic_stamp_s(msg.stamp_ns, clock_now_ns, now_s), msg.value_v)
         self._received += 1
         if self.listener is not None:
             self.listener(sample)
@@ -76,6 +76,7 @@ class SimAmplifier(AmplifierBackend):
     def __init__(self, node: Node) -> None:
         self._node = node
         self._input_pub = node.create_publisher(Float64, wires.AMPLIFIER_INPUT, rosutil.RELIABLE_QOS)
+        self._input = Float64()
         self._enable_pub = node.create_publisher(Float64, wires.AMPLIFIER_ENABLE,
                                                  rosutil.RELIABLE_QOS)
         self._subs = [
@@ -102,7 +103,8 @@ class SimAmplifier(AmplifierBackend):
     def write(self, v_sig_v: float) -> bool:
         if self._closed:
             return False
-        self._input_pub.publish(Float64(data=float(v_sig_v)))
+        self._input.data = float(v_sig_v)
+        self._input_pub.publish(self._input)  # re-used: publish() copies it
         return True
 
     def set_enabled(self, enabled: bool) -> bool:

@@ -1,0 +1,88 @@
+"""Real-time scheduling of a loop node's process (Linux ``SCHED_FIFO``).
+
+A lab PC is never idle. At the normal scheduler's priority, any busy process
+(a compile, a second ``ros2`` call, a test) can keep the 1 kHz loop off the
+CPU for tens of milliseconds, and 0.2 s of that trips the HV driver's
+watchdog. The drivers, the plant and the controller therefore ask for
+``SCHED_FIFO``, as ``ros2_control``'s controller manager does for its
+update loop (its ``thread_priority`` parameter, default 50, realtime_tools'
+``configure_sched_fifo``), for
+
+* every thread of the process, Fast DDS's included, not only the
+  executor's: a callback that publishes can wait on a writer's lock that a
+  DDS thread holds, and a DDS thread at the normal priority behind a busy
+  process would hold it for as long as that process runs (priority
+  inversion). Threads started later inherit the policy. A runaway thread
+  can take one core, never the machine: the kernel keeps 5 % of every
+  second for the rest (``/proc/sys/kernel/sched_rt_runtime_us``);
+* where the user may not (no ``rtprio`` in ``/etc/security/limits.conf``,
+  ``ulimit -r`` 0), the node says so once and runs at the normal priority.
+
+This module is pure (no rclpy): :func:`configure_sched_fifo` is called by
+:func:`deap_sim.rosutil.spin` with the highest ``thread_priority`` of the
+nodes it spins, before it spins them.
+"""
+
+from __future__ import annotations
+
+import os
+
+from deap_sim.params import ParamSpec
+
+#: The parameter each loop node declares; read once, when its executor starts.
+THREAD_PRIORITY_PARAM = ParamSpec(
+    'thread_priority', 50,
+    "SCHED_FIFO priority (1-99) of this node's process (its executor's and DDS's threads), as "
+    "ros2_control's thread_priority; 0 = the normal scheduler. Needs rtprio rights (ulimit -r); "
+    'without them the node warns and runs at the normal priority', '', min=0, max=99,
+    read_only=True)
+
+_HOW_TO_ALLOW = ('allow it with "@realtime - rtprio 99" in /etc/security/limits.conf and the user '
+                 'in group realtime (or run as root), or set thread_priority:=0 to silence this')
+
+
+def configure_sched_fifo(priority: int, *, whole_process: bool = True) -> str | None:
+    """Put this process's threads (or only the calling one) on ``SCHED_FIFO``; None, or why not.
+
+    ``priority`` 0 asks for nothing (None). Out-of-range priorities raise
+    ValueError: the parameter's range already refuses them. A thread that
+    ends while this runs is skipped.
+    """
+    if priority == 0:
+        return None
+    if not 1 <= priority <= 99:
+        raise ValueError(f'SCHED_FIFO priority {priority} outside 1-99')
+    if not hasattr(os, 'sched_setscheduler'):
+        return 'this system has no SCHED_FIFO (not Linux)'
+    param = os.sched_param(priority)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, param)  # first the caller: refused here, if at all
+        for tid in _thread_ids() if whole_process else ():
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+            except ProcessLookupError:
+                pass  # the thread has ended
+    except PermissionError:
+        limit = _rtprio_limit()
+        return (f'SCHED_FIFO priority {priority} not permitted (rtprio limit {limit}); '
+                + _HOW_TO_ALLOW)
+    except OSError as exc:
+        return f'SCHED_FIFO priority {priority} refused: {exc}'
+    return None
+
+
+def current_policy(tid: int = 0) -> tuple[str, int]:
+    """A thread's policy name and priority, e.g. ``('SCHED_FIFO', 50)``; 0 = the calling one."""
+    policy = os.sched_getscheduler(tid)
+    names = {os.SCHED_OTHER: 'SCHED_OTHER', os.SCHED_FIFO: 'SCHED_FIFO', os.SCHED_RR: 'SCHED_RR'}
+    return names.get(policy, str(policy)), os.sched_getparam(tid).sched_priority
+
+
+def _thread_ids() -> list[int]:
+    return [int(tid) for tid in os.listdir('/proc/self/task')]
+
+
+def _rtprio_limit() -> str:
+    import resource
+    soft, _hard = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    return 'unlimited' if soft == resource.RLIM_INFINITY else str(soft)

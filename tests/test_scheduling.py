@@ -1,0 +1,107 @@
+"""SCHED_FIFO for a loop node's executor thread (deap_sim.scheduling), no ROS graph.
+
+Each check runs in a thread of its own: the policy is per thread, and the
+test process's own threads must stay on the normal scheduler.
+"""
+
+import os
+import threading
+
+import pytest
+
+from deap_sim import scheduling
+
+
+def _in_thread(fn):
+    result = {}
+
+    def run():
+        try:
+            result['value'] = fn()
+        except BaseException as exc:  # noqa: BLE001 - handed back to the test
+            result['error'] = exc
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    thread.join(timeout=10)
+    if 'error' in result:
+        raise result['error']
+    return result['value']
+
+
+def test_zero_asks_for_nothing():
+    assert _in_thread(lambda: (scheduling.configure_sched_fifo(0), scheduling.current_policy())) \
+        == (None, scheduling.current_policy())
+
+
+@pytest.mark.parametrize('priority', [-1, 100])
+def test_out_of_range_is_refused(priority):
+    with pytest.raises(ValueError, match='outside 1-99'):
+        scheduling.configure_sched_fifo(priority)
+
+
+ROOT = pytest.mark.skipif(os.geteuid() != 0, reason='SCHED_FIFO needs rtprio rights')
+
+
+def _policy_of_a_new_thread():
+    return _in_thread(scheduling.current_policy)
+
+
+@ROOT
+def test_the_calling_thread_alone():
+    before = scheduling.current_policy()
+    reason, policy = _in_thread(lambda: (scheduling.configure_sched_fifo(50, whole_process=False),
+                                         scheduling.current_policy()))
+    assert reason is None
+    assert policy == ('SCHED_FIFO', 50)
+    assert scheduling.current_policy() == before == ('SCHED_OTHER', 0)
+
+
+@ROOT
+def test_the_whole_process_in_a_child():
+    """Every thread, those started before and after: run in a child process (this one stays)."""
+    import multiprocessing
+
+    def child(queue):
+        ready, stop = threading.Event(), threading.Event()
+        seen = {}
+
+        def earlier():
+            ready.set()
+            stop.wait(10)
+            seen['earlier'] = scheduling.current_policy()
+
+        thread = threading.Thread(target=earlier)
+        thread.start()
+        ready.wait(10)
+        reason = scheduling.configure_sched_fifo(30)
+        later = _policy_of_a_new_thread()
+        stop.set()
+        thread.join(10)
+        queue.put((reason, scheduling.current_policy(), seen['earlier'], later))
+
+    context = multiprocessing.get_context('fork')
+    queue = context.Queue()
+    process = context.Process(target=child, args=(queue,))
+    process.start()
+    result = queue.get(timeout=30)
+    process.join(30)
+    assert result == (None, ('SCHED_FIFO', 30), ('SCHED_FIFO', 30), ('SCHED_FIFO', 30))
+    assert scheduling.current_policy() == ('SCHED_OTHER', 0)
+
+
+def test_without_the_right_it_says_how_to_get_it(monkeypatch):
+    def refuse(*_args):
+        raise PermissionError(1, 'Operation not permitted')
+
+    monkeypatch.setattr(os, 'sched_setscheduler', refuse)
+    reason = scheduling.configure_sched_fifo(50)
+    assert reason.startswith('SCHED_FIFO priority 50 not permitted (rtprio limit ')
+    assert 'rtprio 99" in /etc/security/limits.conf' in reason
+    assert 'thread_priority:=0' in reason
+
+
+def test_the_parameter_matches_ros2_control():
+    spec = scheduling.THREAD_PRIORITY_PARAM
+    assert (spec.name, spec.default, spec.min, spec.max, spec.read_only) == \
+        ('thread_priority', 50, 0, 99, True)

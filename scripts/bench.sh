@@ -49,6 +49,7 @@ run() {  # run NAME SCRIPT ARGS...: one benchmark; a failure is reported at the 
 run plant_speed bench/plant_speed.py
 run recorder_throughput bench/recorder_throughput.py
 run analysis_speed bench/analysis_speed.py
+run subscription_cost bench/subscription_cost.py
 run closed_loop_latency bench/closed_loop_latency.py --duration "$duration" --floor-duration "$floor_s" \
   --arrangement "$arrangement" "$@"
 

@@ -227,7 +227,7 @@ def _schedule_process(nodes: Sequence[Node]) -> None:
     priority, node = max(wanted, key=lambda pair: pair[0])
     reason = scheduling.configure_sched_fifo(priority)
     if reason is not None:
-        node.get_logger().warning(f'the callbacks run at the normal priority: {reason}')
+        node.get_logger().warning(f'the process runs at the normal priority: {reason}')
     elif priority > 0:
         node.get_logger().info(f'process on SCHED_FIFO priority {priority} (thread_priority)')
 

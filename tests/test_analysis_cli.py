@@ -62,8 +62,9 @@ def test_analyze_run_finds_the_steps_and_their_overshoot(bags):
     # ζ = 0.25 overshoots by 44.4 %, ζ = 0.7 by 4.6 %; the first step has 2 s to settle
     assert a.steps[0].overshoot_pct == pytest.approx(overshoot(0.25), abs=0.05)
     assert b.steps[0].overshoot_pct == pytest.approx(overshoot(0.7), abs=0.05)
+    # a spectral peak's frequency (issue 11), within 1 % of the ring's ω_d
     assert a.steps[0].oscillation_frequency_hz == pytest.approx(15 * math.sqrt(1 - 0.25 ** 2) / (2 * math.pi),
-                                                               rel=1e-3)
+                                                               rel=1e-2)
     table = comparison_table_markdown(a, b)
     assert table.count('\n| 0 |') == 2 and 'pid (pid_run)' in table and 'nonlinear (nl_run)' in table
 

@@ -95,7 +95,8 @@ def test_second_order_step_metrics_by_hand():
     mp = math.exp(-ZETA * math.pi / math.sqrt(1 - ZETA ** 2))  # 0.3723
     assert m.overshoot_pct == pytest.approx(100 * mp, abs=1e-3)
     assert m.peak_n == pytest.approx(4.0 - 0.5 * second_order(np.array([math.pi / WD]))[0], abs=1e-6)
-    assert m.oscillation_frequency_hz == pytest.approx(WD / (2 * math.pi), rel=1e-4)  # 1.908 Hz
+    # the frequency is a spectral peak's (issue 11): within 1 % of ω_d for a ring that decays in 2 s
+    assert m.oscillation_frequency_hz == pytest.approx(WD / (2 * math.pi), rel=1e-2)  # 1.908 Hz
     assert m.oscillation_amplitude_n == pytest.approx(0.5 * (mp + mp ** 2) / 2, rel=1e-3)
 
     s = lambda x: float(second_order(np.array([x]))[0])  # noqa: E731

@@ -21,10 +21,21 @@ steps up and down alike. Definitions:
 * **IAE**: integral of ``|to - y|`` over the step (trapezoidal rule) [N·s].
 * **oscillation**: zero crossings of ``y - to``, counted with hysteresis (the signal must
   pass ``±hysteresis``, default the settling band, so noise does not count) and placed at
-  the interpolated crossing. With at least three crossings the response oscillates:
-  frequency = 1 / (2 × median time between consecutive crossings); amplitude = the
-  largest half peak-to-peak swing between consecutive extrema, each extremum being the
-  largest ``|y - to|`` between two crossings. Otherwise amplitude 0 and frequency NaN.
+  the interpolated crossing; amplitude = the largest half peak-to-peak swing between
+  consecutive extrema, each extremum being the largest ``|y - to|`` between two
+  crossings. The response oscillates when it crosses at least three times **and** the
+  spectrum of ``y - to`` after the rise (from the first time ``r`` reaches 0.9) has a peak
+  that stands clear of its noise floor (:func:`~.spectrum.dominant_peak`); the frequency
+  is that peak's. Otherwise amplitude 0 and frequency NaN.
+
+Noise (:mod:`.noise`, issue 11). Where the force carries white noise (the load cell's,
+about 6.7 mN rms at 1 kHz) every metric but the spectrum is computed on the force
+low-passed with zero phase at ``smoothing_hz`` (10 Hz); a noise-free force is used as it
+is. With ``noise_sigmas`` > 0 (default 3) the settling band is
+``max(settling_band × basis, noise_sigmas × σ)``, σ the standard deviation of the
+(smoothed) steady force over the last ``noise_window_s`` before the step about its trend.
+So the measured force of a real bench and the simulator's true force give the same
+verdicts: the noise can neither settle nor unsettle a step, nor make it oscillate.
 
 For a second-order step response (damping ζ < 1, natural frequency ω_n) these give the
 textbook values: overshoot ``exp(-ζπ/√(1-ζ²))``, oscillation frequency ``ω_n√(1-ζ²)/2π``.
@@ -38,6 +49,8 @@ from typing import Any
 
 import numpy as np
 
+from .noise import noise_aware_band_n, smoothed, steady_sigma_n
+from .spectrum import NO_PEAK, dominant_peak
 from .steps import Step
 
 BAND_BASES = ('step', 'setpoint')
@@ -177,6 +190,10 @@ class StepMetrics:
     #: step [s] (1 ms at 1 kHz when nothing was lost or late); NaN when not known. A step
     #: with a long gap was disturbed by the machine running the loop, not by the law.
     max_loop_gap_s: float = math.nan
+    #: σ of the steady force before the step (smoothed, trend removed) [N]; NaN if not measured.
+    noise_sigma_n: float = math.nan
+    #: The largest spectral peak after the rise over its local noise floor [-] (:mod:`.spectrum`).
+    oscillation_peak_to_floor: float = math.nan
 
     @property
     def size_n(self) -> float:
@@ -214,6 +231,10 @@ def step_metrics(
     band_basis: str = 'step',
     steady_state_fraction: float = 0.1,
     hysteresis_n: float | None = None,
+    noise_sigmas: float = 3.0,
+    noise_window_s: float = 0.5,
+    smoothing_hz: float = 10.0,
+    false_alarm: float = 1e-3,
 ) -> StepMetrics:
     """Metrics of the measured force's response to one step.
 
@@ -225,6 +246,11 @@ def step_metrics(
         band_basis: ``step`` (fraction of ``|to - from|``) or ``setpoint`` (of ``|to|``).
         steady_state_fraction: Last fraction of the step averaged for the error.
         hysteresis_n: Hysteresis of the zero-crossing count [N]; default the band.
+        noise_sigmas: The band is at least this many σ of the steady force before the
+            step; 0 = the fraction alone.
+        noise_window_s: Length of the steady window before the step for σ [s].
+        smoothing_hz: Cut-off of the zero-phase low-pass on a noisy force; 0 = none [Hz].
+        false_alarm: Probability that noise alone gives a clear spectral peak.
 
     Raises:
         ValueError: A zero-size step, bad options, or fewer than two samples in the step.
@@ -238,19 +264,23 @@ def step_metrics(
     size = step.size_n
     if size == 0:
         raise ValueError(f'step {step.index} has zero size')
-    t_s, y_all = _check_xy(t_s, force_n)
-    finite = np.isfinite(y_all)
-    sel = (t_s >= step.t_start_s) & (t_s < step.t_end_s) & finite
+    t_s, y_raw = _check_xy(t_s, force_n)
+    finite = np.isfinite(y_raw)
+    t_s, y_raw = t_s[finite], y_raw[finite]
+    y_all = smoothed(t_s, y_raw, smoothing_hz)
+    sel = (t_s >= step.t_start_s) & (t_s < step.t_end_s)
     t = t_s[sel]
     y = y_all[sel]
     if len(t) < 2:
         raise ValueError(f'step {step.index} at {step.t_start_s:.3f} s has {len(t)} force samples; need 2')
     if t[0] > step.t_start_s:
         # Start the window at the step itself with the force held from the last sample before it.
-        before = np.flatnonzero((t_s < step.t_start_s) & finite)
+        before = np.flatnonzero(t_s < step.t_start_s)
         t = np.concatenate(([step.t_start_s], t))
         y = np.concatenate(([y_all[before[-1]] if len(before) else y[0]], y))
-    band = settling_band * (abs(size) if band_basis == 'step' else abs(step.to_n))
+    sigma = steady_sigma_n(t_s, y_all, step.t_start_s, noise_window_s) if noise_sigmas > 0 else math.nan
+    basis = abs(size) if band_basis == 'step' else abs(step.to_n)
+    band = noise_aware_band_n(basis, sigma, fraction=settling_band, sigmas=noise_sigmas)
     if band == 0:
         raise ValueError(f'step {step.index}: a set-point-relative band is zero at a zero set point')
     r = (y - step.from_n) / size
@@ -260,7 +290,13 @@ def step_metrics(
     if tail.sum() == 0:
         tail = np.zeros_like(tail)
         tail[-1] = True
-    amp, freq, _ = oscillation(t_rel, e_meas, band if hysteresis_n is None else hysteresis_n)
+    amp, _, crossings = oscillation(t_rel, e_meas, band if hysteresis_n is None else hysteresis_n)
+    risen = np.flatnonzero(r >= 0.9)
+    t_risen = step.t_start_s + (t_rel[risen[0]] if len(risen) else 0.0)
+    after = (t_s >= t_risen) & (t_s < step.t_end_s)
+    peak = dominant_peak(t_s[after], y_raw[after] - step.to_n, false_alarm=false_alarm) if crossings >= 3 else NO_PEAK
+    oscillates = crossings >= 3 and peak.clear
+    amp, freq = (amp, peak.frequency_hz) if oscillates else (0.0, math.nan)
     peak_idx = int(np.argmax(r))
     return StepMetrics(
         index=step.index,
@@ -276,4 +312,6 @@ def step_metrics(
         oscillation_frequency_hz=freq,
         peak_n=float(y[peak_idx]),
         band_n=band,
+        noise_sigma_n=sigma,
+        oscillation_peak_to_floor=peak.peak_to_floor,
     )

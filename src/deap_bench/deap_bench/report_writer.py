@@ -167,16 +167,19 @@ def with_true_force(run: RunData) -> tuple[RunData, str]:
 
 
 def analyze_closed_loop(run: RunData, label: str) -> tuple[RunReport, str, float | None]:
-    """Per-step metrics (1 % of the step settling band) of a staircase run.
+    """Per-step metrics (the noise-aware band of ``deap_bench.analysis.metrics``) of a staircase run.
 
-    Returns the report, which force it used, and the breakdown time if the film
-    broke down: the data stop there (the step under way ends at the breakdown).
+    On the true force where the run has one, as ``analyze BAG --force true`` computes
+    them (same function, same numbers), else on the measured force. Returns the report,
+    which force it used, and the breakdown time if the film broke down: the data stop
+    there (the step under way ends at the breakdown).
     """
     t_bd = breakdown_time_s(run)
-    source, which = with_true_force(run if t_bd is None else truncated(run, t_bd))
-    report = analyze_run(source)
+    source = run if t_bd is None else truncated(run, t_bd)
+    force = 'true' if len(source.actuator) and 'force_n' in source.actuator.columns else 'measured'
+    report = analyze_run(source, force=force)
     report.label = label
-    return report, which, t_bd
+    return report, report.force_source, t_bd
 
 
 def _rel(path: Path, base: Path) -> str:

@@ -32,7 +32,7 @@ import itertools
 import math
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -147,6 +147,8 @@ class ClosedLoopRun:
         saturated: the law's command was limited.
         breakdown_time_s: when the film broke down; NaN if it did not. The
             run stops at breakdown.
+        raw_force_n: the force the load-cell driver publishes (V_f / C_2: noisy,
+            unfiltered; what ``/load_cell/wrench`` carries) [N]; empty when not kept.
     """
 
     time_s: NDArray[np.float64]
@@ -160,6 +162,7 @@ class ClosedLoopRun:
     gain_factor: NDArray[np.float64]
     saturated: NDArray[np.bool_]
     breakdown_time_s: float
+    raw_force_n: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
 
 
 def simulate(law: PidController, profile: Staircase, *, params: Parameters = DEFAULT_PARAMETERS,
@@ -181,8 +184,8 @@ def simulate(law: PidController, profile: Staircase, *, params: Parameters = DEF
     law.reset(command_v=0.0)
     pending = deque([0.0] * elements.delay_samples)
 
-    t_out, sp_out, meas_out, force_out, lc_out, cmd_out, sig_out, volt_out, gain_out, sat_out = \
-        [], [], [], [], [], [], [], [], [], []
+    t_out, sp_out, meas_out, force_out, lc_out, cmd_out, sig_out, volt_out, gain_out, sat_out, raw_out = \
+        [], [], [], [], [], [], [], [], [], [], []
     applied_v = 0.0
     breakdown_time_s = math.nan
     setpoint_of = profile.setpoint_n
@@ -196,7 +199,8 @@ def simulate(law: PidController, profile: Staircase, *, params: Parameters = DEF
         if state.breakdown:
             breakdown_time_s = t
             break
-        filtered = lowpass.update(bridge_v / c2, t)
+        raw = bridge_v / c2
+        filtered = lowpass.update(raw, t)
         setpoint = setpoint_of(t)
         out = law.update(setpoint, filtered, t)
         t_out.append(t)
@@ -209,11 +213,13 @@ def simulate(law: PidController, profile: Staircase, *, params: Parameters = DEF
         volt_out.append(state.voltage_v)
         gain_out.append(out.gain_factor)
         sat_out.append(out.saturated)
+        raw_out.append(raw)
     return ClosedLoopRun(
         time_s=np.array(t_out), setpoint_n=np.array(sp_out), measured_force_n=np.array(meas_out),
         force_n=np.array(force_out), load_cell_force_n=np.array(lc_out), command_v=np.array(cmd_out),
         v_sig_v=np.array(sig_out), voltage_v=np.array(volt_out), gain_factor=np.array(gain_out),
-        saturated=np.array(sat_out, dtype=bool), breakdown_time_s=breakdown_time_s)
+        saturated=np.array(sat_out, dtype=bool), breakdown_time_s=breakdown_time_s,
+        raw_force_n=np.array(raw_out))
 
 
 # ---------------------------------------------------------------------- step metrics

@@ -4,12 +4,15 @@ Usage::
 
     analyze BAG [--compare BAG2] [--out DIR] [--json FILE]
             [--band 0.01] [--band-basis step|setpoint] [--min-step 0.001]
-            [--model MODULE:CALLABLE] [--no-plots]
+            [--model MODULE:CALLABLE] [--force measured|true] [--no-plots]
 
 Prints a Markdown table of the step metrics of BAG (both runs in one table with
 ``--compare``), writes PNG figures to DIR (default ``./<bag name>_analysis``) and the
 metrics as JSON to FILE. ``--model`` names a callable ``F(V)`` [V -> N] for the
-open-loop comparison of a ramp run (e.g. one built on ``deap_sim.model``).
+open-loop comparison of a ramp run (e.g. one built on ``deap_sim.model``). ``--force``
+chooses the force of the step metrics: the load cell's ``/load_cell/wrench`` (default) or
+the simulator's ground truth ``/sim/actuator_state``; the table says which, and the band
+rule (:mod:`.metrics`).
 
 Exit status: 0 on success, 1 if a bag cannot be read or analysed, 2 on bad usage.
 """
@@ -53,6 +56,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--min-step', type=float, default=1e-3, metavar='N',
                    help='smallest set-point change counted as a step [N] (default 0.001)')
     p.add_argument('--model', metavar='MODULE:CALLABLE', help='force model F(V) for an open-loop run')
+    p.add_argument('--force', choices=('measured', 'true'), default='measured',
+                   help='force for the step metrics: the load cell\'s /load_cell/wrench (default, all a real '
+                        'bench has) or the simulator\'s /sim/actuator_state')
     p.add_argument('--no-plots', action='store_true', help='do not write figures')
     return p
 
@@ -137,7 +143,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 1
     try:
         reports = [analyze_run(r, settling_band=args.band, band_basis=args.band_basis,
-                               min_step_n=args.min_step, model=model) for r in runs]
+                               min_step_n=args.min_step, model=model,
+                               force=args.force) for r in runs]
     except ValueError as exc:
         print(f'analyze: error: {exc}', file=err)
         return 1

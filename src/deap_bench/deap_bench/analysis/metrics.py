@@ -30,8 +30,12 @@ steps up and down alike. Definitions:
 
 Noise (:mod:`.noise`, issue 11). Where the force carries white noise (the load cell's,
 about 6.7 mN rms at 1 kHz) every metric but the spectrum is computed on the force
-low-passed with zero phase at ``smoothing_hz`` (10 Hz); a noise-free force is used as it
-is. With ``noise_sigmas`` > 0 (default 3) the settling band is
+low-passed with zero phase at ``smoothing_hz`` (10 Hz for the rise, overshoot, peak and
+IAE: a PID's fast rise passes nearly unchanged); a noise-free force is used as it
+is (5 Hz for the settling band, its σ, the settling time, the steady-state error and the
+band crossings: the band is a statement about the force the loop holds, and at 5 Hz the
+noise leaves a ±3σ band seldom enough within a step of seconds). With ``noise_sigmas``
+> 0 (default 3) the settling band is
 ``max(settling_band × basis, noise_sigmas × σ)``, σ the standard deviation of the
 (smoothed) steady force over the last ``noise_window_s`` before the step about its trend.
 So the measured force of a real bench and the simulator's true force give the same
@@ -232,8 +236,9 @@ def step_metrics(
     steady_state_fraction: float = 0.1,
     hysteresis_n: float | None = None,
     noise_sigmas: float = 3.0,
-    noise_window_s: float = 0.5,
+    noise_window_s: float = 1.0,
     smoothing_hz: float = 10.0,
+    settling_smoothing_hz: float = 5.0,
     false_alarm: float = 1e-3,
 ) -> StepMetrics:
     """Metrics of the measured force's response to one step.
@@ -249,7 +254,10 @@ def step_metrics(
         noise_sigmas: The band is at least this many σ of the steady force before the
             step; 0 = the fraction alone.
         noise_window_s: Length of the steady window before the step for σ [s].
-        smoothing_hz: Cut-off of the zero-phase low-pass on a noisy force; 0 = none [Hz].
+        smoothing_hz: Cut-off of the zero-phase low-pass on a noisy force for the rise,
+            overshoot, peak and IAE; 0 = none [Hz].
+        settling_smoothing_hz: The same for σ, the band, settling, steady-state error and
+            the band crossings [Hz].
         false_alarm: Probability that noise alone gives a clear spectral peak.
 
     Raises:
@@ -267,30 +275,35 @@ def step_metrics(
     t_s, y_raw = _check_xy(t_s, force_n)
     finite = np.isfinite(y_raw)
     t_s, y_raw = t_s[finite], y_raw[finite]
-    y_all = smoothed(t_s, y_raw, smoothing_hz)
+    # The step and the steady window before it are smoothed each on its own, so that the
+    # zero-phase filter carries neither the next step nor this one across their edges.
     sel = (t_s >= step.t_start_s) & (t_s < step.t_end_s)
     t = t_s[sel]
-    y = y_all[sel]
+    y = smoothed(t, y_raw[sel], smoothing_hz)
+    y_slow = smoothed(t, y_raw[sel], settling_smoothing_hz)
     if len(t) < 2:
         raise ValueError(f'step {step.index} at {step.t_start_s:.3f} s has {len(t)} force samples; need 2')
+    pre = (t_s >= step.t_start_s - noise_window_s) & (t_s < step.t_start_s)
+    y_pre = smoothed(t_s[pre], y_raw[pre], settling_smoothing_hz)
     if t[0] > step.t_start_s:
         # Start the window at the step itself with the force held from the last sample before it.
-        before = np.flatnonzero(t_s < step.t_start_s)
         t = np.concatenate(([step.t_start_s], t))
-        y = np.concatenate(([y_all[before[-1]] if len(before) else y[0]], y))
-    sigma = steady_sigma_n(t_s, y_all, step.t_start_s, noise_window_s) if noise_sigmas > 0 else math.nan
+        held = y_pre[-1] if len(y_pre) else y[0]
+        y, y_slow = np.concatenate(([held], y)), np.concatenate(([held], y_slow))
+    sigma = steady_sigma_n(t_s[pre], y_pre, step.t_start_s, noise_window_s) if noise_sigmas > 0 else math.nan
     basis = abs(size) if band_basis == 'step' else abs(step.to_n)
     band = noise_aware_band_n(basis, sigma, fraction=settling_band, sigmas=noise_sigmas)
     if band == 0:
         raise ValueError(f'step {step.index}: a set-point-relative band is zero at a zero set point')
     r = (y - step.from_n) / size
     e_meas = y - step.to_n  # measured minus set point
+    e_slow = y_slow - step.to_n
     t_rel = t - step.t_start_s
     tail = t_rel >= (1 - steady_state_fraction) * (step.t_end_s - step.t_start_s)
     if tail.sum() == 0:
         tail = np.zeros_like(tail)
         tail[-1] = True
-    amp, _, crossings = oscillation(t_rel, e_meas, band if hysteresis_n is None else hysteresis_n)
+    amp, _, crossings = oscillation(t_rel, e_slow, band if hysteresis_n is None else hysteresis_n)
     risen = np.flatnonzero(r >= 0.9)
     t_risen = step.t_start_s + (t_rel[risen[0]] if len(risen) else 0.0)
     after = (t_s >= t_risen) & (t_s < step.t_end_s)
@@ -305,8 +318,8 @@ def step_metrics(
         to_n=step.to_n,
         rise_time_s=rise_time(t_rel, r),
         overshoot_pct=overshoot_pct(r),
-        settling_time_s=settling_time(t_rel, e_meas, band),
-        steady_state_error_n=float(np.mean(-e_meas[tail])),
+        settling_time_s=settling_time(t_rel, e_slow, band),
+        steady_state_error_n=float(np.mean(-e_slow[tail])),
         iae_n_s=integral_abs_error(t_rel, e_meas),
         oscillation_amplitude_n=amp,
         oscillation_frequency_hz=freq,

@@ -15,10 +15,37 @@ from typing import Any
 
 import numpy as np
 
-from .loader import RunData
+from .loader import RunData, Signal
 from .metrics import StepMetrics, largest_gap_s, step_metrics
 from .open_loop import ForceModel, OpenLoopError, open_loop_error, ramp_samples
 from .steps import detect_steps
+
+
+#: The forces a run can be analysed on: the load cell's (all a real bench has) or the simulator's truth.
+FORCE_SOURCES = {
+    'measured': 'measured force (/load_cell/wrench)',
+    'true': 'true force (/sim/actuator_state)',
+}
+
+#: How the settling band is chosen (:mod:`.metrics`, :mod:`.noise`), for tables and reports.
+BAND_RULE = ('settling band max({pct:g} % of the {basis}, 3 σ of the steady force before the step); '
+             'a noisy force is low-passed at 10 Hz (zero phase) for every metric but the spectrum; '
+             'oscillation only where a spectral peak stands clear of the noise floor')
+
+
+def force_signal(run: RunData, force: str) -> RunData:
+    """The run with ``force`` (``measured`` or ``true``) as its force signal.
+
+    Raises:
+        ValueError: an unknown choice, or ``true`` for a run without ``/sim/actuator_state`` forces.
+    """
+    if force not in FORCE_SOURCES:
+        raise ValueError(f'force must be one of {sorted(FORCE_SOURCES)}, got {force!r}')
+    if force == 'measured':
+        return run
+    if not len(run.actuator) or 'force_n' not in run.actuator.columns:
+        raise ValueError(f'{run.path} has no true force (/sim/actuator_state); analyse the measured force')
+    return dataclasses.replace(run, force=Signal(run.actuator.t_s, {'force_n': run.actuator['force_n']}))
 
 
 @dataclass
@@ -36,6 +63,8 @@ class RunReport:
     open_loop: OpenLoopError | None = None
     skipped_steps: list[str] = field(default_factory=list)
     config: dict[str, Any] | None = None
+    #: Which force the step metrics used (:data:`FORCE_SOURCES`).
+    force_source: str = FORCE_SOURCES['measured']
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (NaN as null)."""
@@ -52,6 +81,7 @@ class RunReport:
             'open_loop': self.open_loop.to_dict() if self.open_loop else None,
             'skipped_steps': self.skipped_steps,
             'config': self.config,
+            'force_source': self.force_source,
         }
 
 
@@ -82,6 +112,7 @@ def analyze_run(
     min_step_n: float = 1e-3,
     min_hold_s: float = 0.05,
     model: ForceModel | None = None,
+    force: str = 'measured',
 ) -> RunReport:
     """Per-step metrics of a closed-loop run; the model error of an open-loop one.
 
@@ -92,11 +123,14 @@ def analyze_run(
         min_step_n: Smallest set-point change that counts as a step [N].
         min_hold_s: Shortest hold of a new set point that counts [s].
         model: ``F(V)`` for the open-loop comparison (used when the run has no steps).
+        force: ``measured`` (``/load_cell/wrench``) or ``true`` (``/sim/actuator_state``)
+            for the step metrics (:func:`force_signal`).
     """
+    run = force_signal(run, force)
     report = RunReport(
         path=str(run.path), label=run.label, controller_type=run.controller_type,
         complete=run.complete, duration_s=run.duration_s, settling_band=settling_band,
-        band_basis=band_basis, config=run.config,
+        band_basis=band_basis, config=run.config, force_source=FORCE_SOURCES[force],
     )
     steps = []
     if len(run.setpoint) >= 2:
@@ -159,8 +193,8 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 def steps_table_markdown(report: RunReport) -> str:
     """One row per step of one run (Markdown)."""
     header = ['step', 't [s]', 'set point [N]'] + [c for c, _, _ in _COLUMNS]
-    band = f'{report.settling_band * 100:g} % of the {report.band_basis}'
-    title = f'**{report.label}**: {len(report.steps)} steps, settling band {band}'
+    band = BAND_RULE.format(pct=report.settling_band * 100, basis=report.band_basis)
+    title = f'**{report.label}**: {len(report.steps)} steps on the {report.force_source}; {band}'
     if not report.steps:
         return title + '\n\n(no set-point steps found)'
     return title + '\n\n' + _table(header, [_row(s) for s in report.steps])
@@ -186,6 +220,9 @@ def comparison_table_markdown(a: RunReport, b: RunReport) -> str:
             f'total IAE {_fmt(s["total_iae_n_s"])} N·s, '
             f'max oscillation {_fmt(s["max_oscillation_amplitude_n"], 1e3)} mN'
         )
+    sources = sorted({a.force_source, b.force_source})
+    summary.append(f'- force used: {" / ".join(sources)}; '
+                   + BAND_RULE.format(pct=a.settling_band * 100, basis=a.band_basis))
     return _table(header, rows) + '\n\n' + '\n'.join(summary)
 
 

@@ -31,9 +31,9 @@ steps up and down alike. Definitions:
 Noise (:mod:`.noise`, issue 11). Where the force carries white noise (the load cell's,
 about 6.7 mN rms at 1 kHz) every metric but the spectrum is computed on the force
 low-passed with zero phase at ``smoothing_hz`` (10 Hz for the rise, overshoot, peak and
-IAE: a PID's fast rise passes nearly unchanged); a noise-free force is used as it
-is (5 Hz for the settling band, its σ, the settling time, the steady-state error and the
-band crossings: the band is a statement about the force the loop holds, and at 5 Hz the
+IAE and the band crossings and swings of the oscillation: a PID's fast rise passes nearly
+unchanged); a noise-free force is used as it
+is (5 Hz for the settling band, its σ, the settling time and the steady-state error: the band is a statement about the force the loop holds, and at 5 Hz the
 noise leaves a ±3σ band seldom enough within a step of seconds). With ``noise_sigmas``
 > 0 (default 3) the settling band is
 ``max(settling_band × basis, noise_sigmas × σ)``, σ the standard deviation of the
@@ -255,9 +255,8 @@ def step_metrics(
             step; 0 = the fraction alone.
         noise_window_s: Length of the steady window before the step for σ [s].
         smoothing_hz: Cut-off of the zero-phase low-pass on a noisy force for the rise,
-            overshoot, peak and IAE; 0 = none [Hz].
-        settling_smoothing_hz: The same for σ, the band, settling, steady-state error and
-            the band crossings [Hz].
+            overshoot, peak, IAE and the oscillation's crossings and swings; 0 = none [Hz].
+        settling_smoothing_hz: The same for σ, the band, settling and steady-state error [Hz].
         false_alarm: Probability that noise alone gives a clear spectral peak.
 
     Raises:
@@ -303,7 +302,7 @@ def step_metrics(
     if tail.sum() == 0:
         tail = np.zeros_like(tail)
         tail[-1] = True
-    amp, _, crossings = oscillation(t_rel, e_slow, band if hysteresis_n is None else hysteresis_n)
+    amp, _, crossings = oscillation(t_rel, e_meas, band if hysteresis_n is None else hysteresis_n)
     risen = np.flatnonzero(r >= 0.9)
     t_risen = step.t_start_s + (t_rel[risen[0]] if len(risen) else 0.0)
     after = (t_s >= t_risen) & (t_s < step.t_end_s)

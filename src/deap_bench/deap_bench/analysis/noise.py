@@ -70,7 +70,12 @@ def smoothed(t_s: np.ndarray, y: np.ndarray, cutoff_hz: float = 10.0, *, min_noi
     if not fs >= 4.0 * cutoff_hz or white_noise_sigma(y) < min_noise:
         return y
     sos = butter(2, cutoff_hz, fs=fs, output='sos')
-    return sosfiltfilt(sos, y)
+    # Pad each end with the mean of its last 1/cutoff seconds (a step window starts and ends
+    # steady): the default odd extension would pin the ends to their raw, noisy samples.
+    m = max(1, min(len(y), int(round(fs / cutoff_hz))))
+    pad = 3 * m
+    padded = np.concatenate((np.full(pad, y[:m].mean()), y, np.full(pad, y[-m:].mean())))
+    return sosfiltfilt(sos, padded, padlen=0)[pad:pad + len(y)]
 
 
 def steady_sigma_n(t_s: np.ndarray, y: np.ndarray, t_end_s: float, window_s: float) -> float:

@@ -188,3 +188,60 @@ def write_ramp_run(
     return write_run(path, t_s=t, setpoint_n=None, force_n=force, voltage_v=v,
                      controller_type='open_loop',
                      config={'experiment': 'open_loop_ramp', 'v_max_v': v_max_v})
+
+
+def write_bench_run(
+    path: Path | str,
+    *,
+    t_s: np.ndarray,
+    setpoint_n: np.ndarray,
+    measured_force_n: np.ndarray,
+    true_force_n: np.ndarray,
+    voltage_v: np.ndarray,
+    true_decimation: int = 10,
+    controller_type: str = 'pid',
+    start_ns: int = 1_700_000_000_000_000_000,
+) -> Path:
+    """A bag like the simulated bench's: the load cell's noisy force on ``/load_cell/wrench`` at
+    every sample, the plant's true force on ``/sim/actuator_state`` every ``true_decimation``
+    samples (the plant node's ``state_decimation``), set point and HV monitor.
+
+    For tests that analyse the same run on both forces (e.g. arrays from
+    ``deap_control.closed_loop.simulate``: ``raw_force_n`` and ``force_n``).
+    """
+    if isinstance(true_decimation, bool) or not isinstance(true_decimation, int) or true_decimation < 1:
+        raise ValueError(f'true_decimation must be an integer >= 1, got {true_decimation!r}')
+    store = bench_typestore()
+    T = store.types
+    Time, Header = T['builtin_interfaces/msg/Time'], T['std_msgs/msg/Header']
+    F64, Vec3, Wrench = T['std_msgs/msg/Float64'], T['geometry_msgs/msg/Vector3'], T['geometry_msgs/msg/Wrench']
+    WS, AS = T['geometry_msgs/msg/WrenchStamped'], T['deap_msgs/msg/ActuatorState']
+    ser = store.serialize_cdr
+    top = {role: spec.topic for role, spec in BENCH_TOPICS.items()}
+    zero = Vec3(x=0.0, y=0.0, z=0.0)
+    cfg = {'controller': {'type': controller_type}, 'source': 'synthetic bench'}
+    with BagWriter(path, config=cfg, flush_interval_s=0.5, fsync=False) as w:
+        for role, msgtype in (('wrench', 'geometry_msgs/msg/WrenchStamped'), ('setpoint', 'std_msgs/msg/Float64'),
+                              ('hv_voltage', 'std_msgs/msg/Float64'),
+                              ('actuator_state', 'deap_msgs/msg/ActuatorState')):
+            w.add_topic(top[role], msgtype)
+        last_sp = math.nan
+        for i, t in enumerate(np.asarray(t_s, dtype=float)):
+            ns = start_ns + int(round(t * 1e9))
+            stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+            sp = float(setpoint_n[i])
+            if sp != last_sp:
+                w.write(top['setpoint'], ser(F64(data=sp), F64.__msgtype__), ns)
+                last_sp = sp
+            w.write(top['wrench'], ser(WS(header=Header(stamp=stamp, frame_id='load_cell'),
+                                          wrench=Wrench(force=Vec3(x=0.0, y=float(measured_force_n[i]), z=0.0),
+                                                        torque=zero)), WS.__msgtype__), ns + 10_000)
+            if i % true_decimation == 0:
+                v, f = float(voltage_v[i]), float(true_force_n[i])
+                w.write(top['hv_voltage'], ser(F64(data=v), F64.__msgtype__), ns + 40_000)
+                w.write(top['actuator_state'], ser(AS(
+                    header=Header(stamp=stamp, frame_id='film'), voltage_v=v, force_n=f,
+                    electrostatic_force_n=math.nan, thickness_m=math.nan, stretch_x=math.nan,
+                    stretch_y=math.nan, electric_field_v_per_m=math.nan, maxwell_pressure_pa=math.nan,
+                    breakdown=False), AS.__msgtype__), ns + 50_000)
+    return Path(path)

@@ -29,6 +29,7 @@ setup(
             'player = deap_bench.player_node:main',
             'experiment = deap_bench.experiment_node:main',
             'analyze = deap_bench.analysis.cli:main',
+            'identify = deap_bench.analysis.identify_cli:main',
             'demo = deap_bench.demo:main',
             'bench = deap_bench.composed:main',
         ],

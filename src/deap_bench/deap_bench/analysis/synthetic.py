@@ -245,3 +245,80 @@ def write_bench_run(
                     stretch_y=math.nan, electric_field_v_per_m=math.nan, maxwell_pressure_pa=math.nan,
                     breakdown=False), AS.__msgtype__), ns + 50_000)
     return Path(path)
+
+
+def simulated_voltage_ramp(params: Any = None, *, v_sig_to_v: float = 8.0, duration_s: float = 47.0,
+                           lead_s: float = 1.0, seed: int = 0, dt_s: float = 1e-3) -> dict[str, np.ndarray]:
+    """The open-loop ramp of the demo (V_sig 0 -> ``v_sig_to_v`` over ``duration_s``) on the
+    simulated plant (``deap_sim.model.Plant``, offline, no ROS), stopped at breakdown.
+
+    Returns arrays at every step: ``t_s``, ``command_v`` (V_sig), ``voltage_v`` (the plant's
+    high voltage), ``measured_force_n`` (bridge / C2, what the load-cell driver publishes),
+    ``true_force_n`` (the film's force) and ``breakdown`` (bool). The amplifier is enabled
+    with V_sig = 0 for ``lead_s`` first.
+    """
+    from deap_sim.model import DEFAULT_PARAMETERS, Plant
+
+    params = DEFAULT_PARAMETERS if params is None else params
+    plant = Plant(params, seed=seed, dt_s=dt_s)
+    c2 = params.load_cell_sensitivity_v_per_n
+    n = int(round((lead_s + duration_s) / dt_s))
+    out = {k: np.empty(n) for k in ('t_s', 'command_v', 'voltage_v', 'measured_force_n', 'true_force_n')}
+    broken = np.zeros(n, dtype=bool)
+    for i in range(n):
+        t = (i + 1) * dt_s
+        u = v_sig_to_v * min(max(t - lead_s, 0.0) / duration_s, 1.0)
+        bridge = plant.step(u, True)
+        s = plant.state
+        out['t_s'][i], out['command_v'][i], out['voltage_v'][i] = t, u, s.voltage_v
+        out['measured_force_n'][i], out['true_force_n'][i] = bridge / c2, s.force_n
+        broken[i] = s.breakdown
+        if s.breakdown:  # a little after the breakdown, as a recording would
+            n = min(n, i + 200)
+        if i + 1 >= n:
+            break
+    out = {k: v[:n] for k, v in out.items()}
+    out['breakdown'] = broken[:n]
+    return out
+
+
+def write_voltage_ramp_run(path: Path | str, ramp: Mapping[str, np.ndarray], *, monitor_decimation: int = 10,
+                           include_command: bool = True, include_actuator: bool = True,
+                           start_ns: int = 1_700_000_000_000_000_000) -> Path:
+    """Write :func:`simulated_voltage_ramp` arrays as the bench would record them: the force on
+    ``/load_cell/wrench`` at every sample; the HV monitor, the command and ``/sim/actuator_state``
+    every ``monitor_decimation`` samples."""
+    store = bench_typestore()
+    T = store.types
+    Time, Header = T['builtin_interfaces/msg/Time'], T['std_msgs/msg/Header']
+    F64, Vec3, Wrench = T['std_msgs/msg/Float64'], T['geometry_msgs/msg/Vector3'], T['geometry_msgs/msg/Wrench']
+    WS, AS = T['geometry_msgs/msg/WrenchStamped'], T['deap_msgs/msg/ActuatorState']
+    ser = store.serialize_cdr
+    top = {role: spec.topic for role, spec in BENCH_TOPICS.items()}
+    zero = Vec3(x=0.0, y=0.0, z=0.0)
+    cfg = {'experiment': 'open_loop_ramp', 'source': 'simulated plant (offline)'}
+    with BagWriter(path, config=cfg, flush_interval_s=0.5, fsync=False) as w:
+        w.add_topic(top['wrench'], 'geometry_msgs/msg/WrenchStamped')
+        w.add_topic(top['hv_voltage'], 'std_msgs/msg/Float64')
+        if include_command:
+            w.add_topic(top['command'], 'std_msgs/msg/Float64')
+        if include_actuator:
+            w.add_topic(top['actuator_state'], 'deap_msgs/msg/ActuatorState')
+        for i, t in enumerate(np.asarray(ramp['t_s'], dtype=float)):
+            ns = start_ns + int(round(t * 1e9))
+            stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+            w.write(top['wrench'], ser(WS(header=Header(stamp=stamp, frame_id='load_cell'),
+                                          wrench=Wrench(force=Vec3(x=0.0, y=float(ramp['measured_force_n'][i]),
+                                                                   z=0.0), torque=zero)), WS.__msgtype__), ns)
+            if i % monitor_decimation == 0:
+                if include_command:
+                    w.write(top['command'], ser(F64(data=float(ramp['command_v'][i])), F64.__msgtype__), ns + 10_000)
+                w.write(top['hv_voltage'], ser(F64(data=float(ramp['voltage_v'][i])), F64.__msgtype__), ns + 20_000)
+                if include_actuator:
+                    w.write(top['actuator_state'], ser(AS(
+                        header=Header(stamp=stamp, frame_id='film'), voltage_v=float(ramp['voltage_v'][i]),
+                        force_n=float(ramp['true_force_n'][i]), electrostatic_force_n=math.nan, thickness_m=math.nan,
+                        stretch_x=math.nan, stretch_y=math.nan, electric_field_v_per_m=math.nan,
+                        maxwell_pressure_pa=math.nan, breakdown=bool(ramp['breakdown'][i])), AS.__msgtype__),
+                        ns + 30_000)
+    return Path(path)

@@ -264,7 +264,7 @@ def fit_film(record: RampRecord, base: Parameters, *, fit_prony: bool = False) -
         raise IdentificationError(f'the film fit did not converge ({result.message})')
     fitted = model.force_n(result.x)
     binned_err = f_bin - fitted
-    drop = float(np.ptp(fitted))
+    drop = float(np.percentile(f_bin, 99.5) - np.percentile(f_bin, 0.5))  # what the force does
     noise = float(np.std(np.diff(record.force_n)) / math.sqrt(2.0))
     binned_rms = float(np.sqrt(np.mean(binned_err ** 2)))
     expected = noise / math.sqrt(max(1.0, BIN_S * len(record.force_n) / max(t1 - t0, 1e-9)))

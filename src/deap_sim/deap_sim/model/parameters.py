@@ -129,6 +129,10 @@ class Parameters:
     electrostatic_creep_fraction: float = _p(
         0.04, '-', 'long-term growth kappa of the force drop at constant voltage (F_es -> (1+kappa) F_es)',
         'chosen (Figs. 10-11: slow drift of the controller output)', minimum=0.0, maximum=1.0)
+    film_drive_tau_s: float = _p(
+        0.0, 's', 'time constant of the film force following the Maxwell stress (electromechanical drive lag; 0 = '
+        'instantaneous)', 'chosen: the electroded strip spreads against the passive film through VHB\'s fast '
+        'viscous branch (tens of ms); see plant.py', minimum=0.0, maximum=10.0)
     # ---------------------------------------------------------------- dielectric breakdown
     breakdown_field_unstretched_v_per_m: float = _p(
         18.0e6, 'V/m', 'breakdown field E_B0 of the unstretched film', 'Kofod 2001, as quoted in the paper Sec. 2',

@@ -7,9 +7,9 @@ enable line and returns the load cell's bridge signal [V], through:
    enable; :class:`.HighVoltageAmplifier`);
 2. the clamped film: thickness z from Eqs. 1 + 9 by Newton's method
    warm-started at the last z (two iterations; the bracketed solver only if
-   Newton leaves the stable branch), the Eq. 13 force F_es, its viscoelastic
-   creep (:class:`.HereditaryFilter`, creep kernel), and the measured force
-   F = F_mech - F_es,creep;
+   Newton leaves the stable branch), the Eq. 13 force F_es, the drive lag
+   (below), its viscoelastic creep (:class:`.HereditaryFilter`, creep kernel),
+   and the measured force F = F_mech - F_es,creep;
 3. dielectric breakdown when V/z reaches E_B(z₀/z) (or pull-in): latched, the
    electrodes are shorted (voltage 0, over-current), F_es = 0 and the force
    falls to ``breakdown_residual_force_fraction`` × F_mech until :meth:`reset`;
@@ -18,6 +18,17 @@ enable line and returns the load cell's bridge signal [V], through:
    second-order path (40 Hz, ζ = 0.02 by default, DC gain 1);
 5. the load cell (Eq. 14 + noise + 24-bit quantisation; :class:`.LoadCell`)
    on the sensed force.
+
+The drive lag (``film_drive_tau_s``, default 0: off). The Maxwell stress acts
+at once, but the force it takes off the clamp does not: the electroded strip
+must spread in the plane against the passive film around it, and VHB's fast
+viscous branch (relaxation times of tens of milliseconds, far below the Prony
+terms of seconds) resists the motion. To first order the force drop follows
+F_es with a lag, τ_d dF̃/dt = F_es − F̃ (exact zero-order-hold step), DC gain 1,
+so no static result changes. It is the loop's slowest lag after the controller's
+own filter and turns the PID's slow closed-loop poles into a complex pair whose
+frequency rises and damping falls as dF/dV grows with the voltage: the
+oscillation of the paper's Fig. 8 (``deap_control.loop_model``).
 
 Which force is which: :attr:`PlantState.force_n` is the *film's* force
 F = F_mech − F_es,creep (the ground truth a controller regulates, the force
@@ -116,6 +127,9 @@ class Plant:
                                                params.amplifier_max_output_v, params.amplifier_tau_s,
                                                params.amplifier_slew_v_per_s)
         self._creep = HereditaryFilter(film.prony.creep_kernel(params.electrostatic_creep_fraction))
+        self._drive_tau = params.film_drive_tau_s
+        self._drive_dt = math.nan
+        self._drive_gain = 1.0
         self._mode = ClampMode(params.clamp_mode_frequency_hz, params.clamp_mode_damping_ratio,
                                film.pretension_force_n)
         self._load_cell = LoadCell(params.load_cell_sensitivity_v_per_n, params.load_cell_noise_rms_v,
@@ -177,6 +191,7 @@ class Plant:
         self._u = 1.0
         self._z = self._zp
         self._f_es = 0.0
+        self._f_drive = 0.0
         self._force = self._f_mech
         self._broken = False
         self._over_current = False
@@ -229,6 +244,12 @@ class Plant:
         self._v = v
         f_es = self._c_es * v * v / z
         self._f_es = f_es
+        if self._drive_tau > 0.0:
+            if dt != self._drive_dt:
+                self._drive_dt = dt
+                self._drive_gain = 1.0 - math.exp(-dt / self._drive_tau)
+            self._f_drive += (f_es - self._f_drive) * self._drive_gain
+            f_es = self._f_drive
         self._force = self._f_mech - self._creep.step(f_es, dt)
         return self._read(dt)
 
@@ -246,5 +267,6 @@ class Plant:
         self._u = 1.0
         self._z = self._zp
         self._f_es = 0.0
+        self._f_drive = 0.0
         self._force = self._f_residual
         return self._read(dt)

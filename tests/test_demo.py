@@ -151,7 +151,7 @@ def test_report_from_synthetic_runs(tmp_path):
     assert '- what: synthetic' in readme and 'x 1.5 s' in readme and 'Ended: breakdown at 7 kV.' in readme
     assert readme.count('| step | t [s] | set point [N] |') == 3  # PID, nonlinear, both
     assert {p.name for p in report.figures} == {'open_loop_time.png', 'open_loop_force_vs_voltage.png',
-                                                'pid.png', 'nonlinear.png', 'pid_vs_nonlinear.png'}
+                                                'pid.png', 'nonlinear.png', 'pid_vs_nonlinear.png', 'pid_poles.png'}
     assert all(p.stat().st_size > 10_000 for p in report.figures)
     assert json.loads((out / 'metrics.json').read_text())['table'][0]['paper'] == '26.7 mN'
 

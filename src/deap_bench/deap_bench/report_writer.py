@@ -42,6 +42,8 @@ from deap_bench.profiles import Profile
 from deap_bench.stretch_fit import StretchFit, figure_stretch_fit
 from deap_sim.model import DEFAULT_PARAMETERS, Parameters, prestretched_film, static_force_n
 
+from deap_bench.loop_report import closed_loop_model_section, identified_open_loop
+
 #: Voltages at which the static force model is tabulated for the open-loop comparison.
 MODEL_GRID_POINTS = 4000
 #: A run is shown and analysed from this long before its profile started to this long after its end [s].
@@ -286,7 +288,9 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                 '(Eqs. 1-9 with the Ogden pre-stress, no viscoelasticity) at the monitored high voltage '
                 '(`/hv_amplifier/voltage`, interpolated onto the force samples), from the start of the '
                 'recording to the highest voltage before the breakdown.', '',
-                open_loop_markdown(ol_report), '',
+                open_loop_markdown(ol_report), '']
+            id_lines, metrics['open_loop']['identified'] = identified_open_loop(run, inputs.params)
+            lines += [*id_lines, '',
                 f'![force and voltage against time]({_rel(p_time, out)})', '',
                 f'![force against voltage]({_rel(p_fv, out)})']
         sections.append('\n'.join(lines))
@@ -346,6 +350,15 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
             '### Standard PID against nonlinear, step by step', '',
             comparison_table_markdown(closed['pid'][1], closed['nonlinear'][1]), '',
             f'![PID against nonlinear]({_rel(path, out)})']))
+
+    if 'pid' in closed:
+        pid_run, pid_report = closed['pid']
+        levels = sorted({round(float(f), 6) for f in pid_run.setpoint['setpoint_n']}, reverse=True)
+        poles_png = figures_dir / 'pid_poles.png'
+        text, metrics['pid_loop_model'] = closed_loop_model_section(inputs.params, pid_report.steps, levels,
+                                                                    poles_png, _rel(poles_png, out))
+        figures.append(poles_png)
+        sections.append(text)
 
     rows = comparison_rows(
         ogden_max_error=ogden_error, open_loop=open_err, breakdown_v=breakdown_v,

@@ -63,6 +63,8 @@ plant:
     prony_tau3_s: 90.0
     # long-term growth kappa of the force drop at constant voltage (F_es -> (1+kappa) F_es) [-]; chosen (Figs. 10-11: slow drift of the controller output)
     electrostatic_creep_fraction: 0.04
+    # time constant of the film force following the Maxwell stress (electromechanical drive lag; 0 = instantaneous) [s]; chosen: the electroded strip spreads against the passive film through VHB's fast viscous branch (tens of ms); see plant.py
+    film_drive_tau_s: 0.0
     # breakdown field E_B0 of the unstretched film [V/m]; Kofod 2001, as quoted in the paper Sec. 2
     breakdown_field_unstretched_v_per_m: 18000000.0
     # exponent k of E_B = E_B0 (lambda_x lambda_y)^k [-]; chosen: breakdown at ~7.5 kV (paper Sec. 5.2); power-law form after Huang et al. 2012

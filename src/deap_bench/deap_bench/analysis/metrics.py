@@ -37,7 +37,8 @@ is (5 Hz for the settling band, its σ, the settling time and the steady-state e
 noise leaves a ±3σ band seldom enough within a step of seconds). With ``noise_sigmas``
 > 0 (default 3) the settling band is
 ``max(settling_band × basis, noise_sigmas × σ)``, σ the standard deviation of the
-(smoothed) steady force over the last ``noise_window_s`` before the step about its trend.
+(smoothed) steady force over the last ``noise_window_s`` before the step (at most the second
+half of the previous step) about its trend.
 So the measured force of a real bench and the simulator's true force give the same
 verdicts: the noise can neither settle nor unsettle a step, nor make it oscillate.
 
@@ -240,6 +241,7 @@ def step_metrics(
     smoothing_hz: float = 10.0,
     settling_smoothing_hz: float = 5.0,
     false_alarm: float = 1e-3,
+    previous_start_s: float | None = None,
 ) -> StepMetrics:
     """Metrics of the measured force's response to one step.
 
@@ -258,6 +260,8 @@ def step_metrics(
             overshoot, peak, IAE and the oscillation's crossings and swings; 0 = none [Hz].
         settling_smoothing_hz: The same for σ, the band, settling and steady-state error [Hz].
         false_alarm: Probability that noise alone gives a clear spectral peak.
+        previous_start_s: Start of the previous step, if any: the steady window is then at
+            most the second half of it, so that its transient is not taken for noise.
 
     Raises:
         ValueError: A zero-size step, bad options, or fewer than two samples in the step.
@@ -282,14 +286,17 @@ def step_metrics(
     y_slow = smoothed(t, y_raw[sel], settling_smoothing_hz)
     if len(t) < 2:
         raise ValueError(f'step {step.index} at {step.t_start_s:.3f} s has {len(t)} force samples; need 2')
-    pre = (t_s >= step.t_start_s - noise_window_s) & (t_s < step.t_start_s)
+    window_s = noise_window_s
+    if previous_start_s is not None and previous_start_s < step.t_start_s:
+        window_s = min(window_s, 0.5 * (step.t_start_s - previous_start_s))
+    pre = (t_s >= step.t_start_s - window_s) & (t_s < step.t_start_s)
     y_pre = smoothed(t_s[pre], y_raw[pre], settling_smoothing_hz)
     if t[0] > step.t_start_s:
         # Start the window at the step itself with the force held from the last sample before it.
         t = np.concatenate(([step.t_start_s], t))
         held = y_pre[-1] if len(y_pre) else y[0]
         y, y_slow = np.concatenate(([held], y)), np.concatenate(([held], y_slow))
-    sigma = steady_sigma_n(t_s[pre], y_pre, step.t_start_s, noise_window_s) if noise_sigmas > 0 else math.nan
+    sigma = steady_sigma_n(t_s[pre], y_pre, step.t_start_s, window_s) if noise_sigmas > 0 else math.nan
     basis = abs(size) if band_basis == 'step' else abs(step.to_n)
     band = noise_aware_band_n(basis, sigma, fraction=settling_band, sigmas=noise_sigmas)
     if band == 0:

@@ -139,11 +139,12 @@ def analyze_run(
             min_hold_s=min_hold_s, t_end_s=max(run.duration_s, float(run.setpoint.t_s[-1])),
         )
     loop = run.controller if len(run.controller) and 'stamp_s' in run.controller.columns else None
-    for step in steps:
+    for k, step in enumerate(steps):
         try:
             metrics = step_metrics(
                 run.force.t_s, run.force['force_n'] if len(run.force) else np.empty(0), step,
                 settling_band=settling_band, band_basis=band_basis,
+                previous_start_s=steps[k - 1].t_start_s if k else None,
             )
         except ValueError as exc:
             report.skipped_steps.append(str(exc))

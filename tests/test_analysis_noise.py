@@ -129,3 +129,19 @@ def test_nonlinear_law_settles_consistently_on_the_measured_force(bench_bags):
     times = [s.settling_time_s for s in steps]
     assert all(s.settled for s in steps), times
     assert max(times) <= 1.5 * min(times), times  # 4.0 ... 2.5 N
+
+
+def test_the_report_and_analyze_give_the_same_numbers_for_the_same_force(bench_bags, tmp_path):
+    from deap_bench.analysis.cli import main
+    from deap_bench.report_writer import ReportInputs, RunRecord, write_report
+    import json
+    report = write_report(tmp_path / 'report', ReportInputs(pid=RunRecord('pid', bench_bags['pid'])))
+    assert report.metrics['pid']['force_used'] == 'true force (/sim/actuator_state)'
+    assert main([str(bench_bags['pid']), '--force', 'true', '--no-plots', '--json', str(tmp_path / 'a.json')]) == 0
+    ours = json.loads((tmp_path / 'a.json').read_text())['runs'][0]
+    assert ours['force_source'] == report.metrics['pid']['force_used']
+    keys = ('overshoot_pct', 'settling_time_s', 'band_n', 'oscillation_amplitude_n')
+    assert [[s[k] for k in keys] for s in ours['steps']] == \
+        [[s[k] for k in keys] for s in json.loads((tmp_path / 'report' / 'metrics.json').read_text())['pid']['steps']]
+    readme = report.path.read_text()
+    assert '3 σ of the steady force before the step' in readme and 'The closed loop explained' in readme

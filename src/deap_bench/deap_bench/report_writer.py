@@ -8,9 +8,10 @@
   voltage grid), and the breakdown voltage;
 * the step metrics of the PID and the nonlinear staircase (Sec. 5.3,
   Figs. 8-11). On the simulated bench they are computed on the plant's true
-  force (``/sim/actuator_state``, 100 Hz): the load cell adds about 7 mN rms of
-  noise, more than the settling band of 1 % of a 0.3 N step. Without that
-  topic (a real bench) the measured force is used;
+  force (``/sim/actuator_state``, 100 Hz) when the bag has it, as
+  ``analyze BAG --force true`` does, else on the measured force; the band is
+  max(1 % of the step, 3 σ of the steady force before the step)
+  (``deap_bench.analysis.metrics``);
 * the Ogden fit of the simulated stretch test (Sec. 5.1, Figs. 5-6).
 
 Each run is shown and analysed from ``LEAD_S`` before its profile started to
@@ -334,8 +335,11 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                   'nonlinear controller (Eqs. 16-19), switched on the running controller with a parameter '
                   'set (`controller_type:=nonlinear`), each on a new film. Step metrics on the '
                   f'{force_used}, definitions in `deap_bench.analysis.metrics`: rise 10-90 %, overshoot '
-                  'past the new set point, settling into ±1 % of the step size for the rest of the step, '
-                  'steady-state error over the last 10 % of the step, oscillation from band crossings; '
+                  'past the new set point, settling into the band max(1 % of the step size, 3 σ of the steady force '
+                  'before the step) for the rest of the step, steady-state error over the last 10 % of the step, '
+                  'oscillation only where the force crosses that band three times and its spectrum has a peak '
+                  'clear of the noise floor (frequency from that peak); `ros2 run deap_bench analyze BAG --force '
+                  'true` gives the same numbers, `--force measured` those of the load cell; '
                   '"max loop gap" is the largest interval between the load-cell stamps the controller '
                   'computed on during the step (1 ms when the 1 kHz loop kept up): a step with a gap of '
                   'tens of ms was disturbed by the machine running the graph, not by the law.']
@@ -373,7 +377,7 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
         doc += ['', 'Phases (wall time): ' + '; '.join(f'{name} {t:.1f} s' for name, t in inputs.phases) + '.']
     doc += ['', '## The paper\'s numbers and ours', '', rows_markdown(rows) if rows else '(nothing measured)', '',
             'Definitions: the Sec. 5.2 "mean square error" in mN is compared as a root-mean-square error; '
-            '"reached without oscillation" means settled (inside ±1 % of the step from some time until the '
+            '"reached without oscillation" means settled (inside the settling band from some time until the '
             'next step) with the true force crossing that band about the set point fewer than three times '
             '(overshoot alone is reported apart, as the paper does), and the lowest such set point is the lowest of '
             'the descending staircase down to which every step qualifies; "settling time range" is the '

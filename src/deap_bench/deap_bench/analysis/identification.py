@@ -5,8 +5,9 @@ A lab fits the model to what it measured. From a bag with ``/load_cell/wrench`` 
 up to (or towards) breakdown, :func:`identify` fits what the controllers use:
 
 * **the amplifier** (Eq. 12), V_kv = C₁₀ V_sig + C₁₁: least squares of the monitored
-  high voltage against the command held at the monitor's times, over the samples
-  between the offset and the saturation, before the breakdown;
+  high voltage against the command held at the monitor's times less a delay d (the
+  amplifier's lag and the graph's transport; the d in 0–200 ms that fits best), over
+  the samples between the offset and the saturation, before the breakdown;
 * **the film** (Eqs. 1, 9, 13 and the creep of :mod:`deap_sim.model.viscoelastic`):
 
       F(t) = F_mech − ∫ K(t − s) dF_es(s),   F_es = c V² / z(V),   c = layers · x₀ · ε_r ε₀,
@@ -37,7 +38,7 @@ data.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -68,6 +69,7 @@ class RampRecord:
         monitor_t_s, voltage_v: the HV monitor, up to the breakdown.
         command_v: the amplifier command held at the monitor's times (NaN without one).
         end_s: the end of the usable ramp (the highest voltage before the breakdown).
+        command_t_s, command_samples_v: the command as recorded (empty without one).
     """
 
     force_t_s: np.ndarray
@@ -76,6 +78,8 @@ class RampRecord:
     voltage_v: np.ndarray
     command_v: np.ndarray
     end_s: float
+    command_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
+    command_samples_v: np.ndarray = field(default_factory=lambda: np.empty(0))
 
 
 def ramp_record(run: RunData) -> RampRecord:
@@ -112,30 +116,56 @@ def ramp_record(run: RunData) -> RampRecord:
     command = (sample_and_hold(tv[keep_v], run.command.t_s, run.command['command_v'])
                if len(run.command) else np.full(int(keep_v.sum()), np.nan))
     return RampRecord(force_t_s=tf[keep_f], force_n=f[keep_f], monitor_t_s=tv[keep_v], voltage_v=v[keep_v],
-                      command_v=command, end_s=end)
+                      command_v=command, end_s=end,
+                      command_t_s=run.command.t_s if len(run.command) else np.empty(0),
+                      command_samples_v=(np.asarray(run.command['command_v'], dtype=float) if len(run.command)
+                                         else np.empty(0)))
 
 
 # --------------------------------------------------------------------------- amplifier (Eq. 12)
 @dataclass(frozen=True)
 class AmplifierFit:
-    """Eq. 12 fitted: V_kv = C₁₀ V_sig + C₁₁."""
+    """Eq. 12 fitted: V_kv(t) = C₁₀ V_sig(t − d) + C₁₁, with d the lag of the monitor behind the command."""
 
     gain_c10: float
     offset_c11_v: float
     rms_error_v: float
     max_error_v: float
     samples: int
+    delay_s: float = 0.0
+
+
+def fit_amplifier_delayed(record: 'RampRecord', max_output_v: float, max_delay_s: float = 0.2,
+                          step_s: float = 1e-3) -> AmplifierFit:
+    """:func:`fit_amplifier` with the command shifted by the delay d in [0, ``max_delay_s``] that fits best.
+
+    On a ramp the amplifier's lag (and the graph's transport) shows as the monitor
+    trailing the command by d; unshifted, it would bias C₁₁ by C₁₀ · slope · d.
+    """
+    if not len(record.command_t_s):
+        return fit_amplifier(record.command_v, record.voltage_v, max_output_v)
+    best: AmplifierFit | None = None
+    for d in np.arange(0.0, max_delay_s + step_s / 2, step_s):
+        u = sample_and_hold(record.monitor_t_s - d, record.command_t_s, record.command_samples_v)
+        fit = fit_amplifier(u, record.voltage_v, max_output_v)
+        if best is None or fit.rms_error_v < best.rms_error_v:
+            best = AmplifierFit(fit.gain_c10, fit.offset_c11_v, fit.rms_error_v, fit.max_error_v, fit.samples,
+                                float(d))
+    assert best is not None
+    return best
 
 
 def fit_amplifier(command_v: np.ndarray, voltage_v: np.ndarray, max_output_v: float) -> AmplifierFit:
-    """Least squares of Eq. 12 over the samples between 0 V and 99 % of ``max_output_v``.
+    """Least squares of Eq. 12 over the samples above 0 V and below 99 % of ``max_output_v``.
 
     Raises:
         IdentificationError: fewer than 10 such samples, or a command that does not vary.
     """
     u = np.asarray(command_v, dtype=float)
     v = np.asarray(voltage_v, dtype=float)
-    sel = np.isfinite(u) & np.isfinite(v) & (v > 0.0) & (v < 0.99 * max_output_v) & (u > 0.0)
+    # u = 0 with the amplifier on holds V at C11 (Eq. 12): those samples pin the offset and, with
+    # the start of the ramp, the delay (on the ramp alone a delay and the offset trade off)
+    sel = np.isfinite(u) & np.isfinite(v) & (v > 0.0) & (v < 0.99 * max_output_v) & (u >= 0.0)
     if sel.sum() < 10 or np.ptp(u[sel]) <= 0:
         raise IdentificationError('the amplifier cannot be fitted: the command (/hv_amplifier/command) does not '
                                   'vary over the ramp, or was not recorded')
@@ -308,7 +338,8 @@ class Identification:
         if self.amplifier is not None:
             a = self.amplifier
             lines.append(f'amplifier (Eq. 12): C10 = {a.gain_c10:.2f} V/V, C11 = {a.offset_c11_v:.1f} V '
-                         f'(RMS error {a.rms_error_v:.2f} V over {a.samples} samples)')
+                         f'(monitor {a.delay_s * 1e3:.0f} ms behind the command; RMS error {a.rms_error_v:.2f} V '
+                         f'over {a.samples} samples)')
         else:
             lines.append('amplifier (Eq. 12): no /hv_amplifier/command recorded; C10, C11 kept from the base file')
         lines += [
@@ -354,7 +385,7 @@ def identify(run: RunData, base: Parameters, *, fit_prony: bool = False) -> Iden
     record = ramp_record(run)
     amplifier = None
     if np.isfinite(record.command_v).any():
-        amplifier = fit_amplifier(record.command_v, record.voltage_v, base.amplifier_max_output_v)
+        amplifier = fit_amplifier_delayed(record, base.amplifier_max_output_v)
     film = fit_film(record, base, fit_prony=fit_prony)
     params = identified_parameters(base, film, amplifier)
     return Identification(amplifier=amplifier, film=film, params=params, base=base)

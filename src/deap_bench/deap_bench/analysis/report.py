@@ -29,7 +29,8 @@ FORCE_SOURCES = {
 
 #: How the settling band is chosen (:mod:`.metrics`, :mod:`.noise`), for tables and reports.
 BAND_RULE = ('settling band max({pct:g} % of the {basis}, 3 σ of the steady force before the step); '
-             'a noisy force is low-passed at 10 Hz (zero phase) for every metric but the spectrum; '
+             'a noisy force is low-passed with zero phase (10 Hz; 5 Hz for σ, band and settling) for every '
+             'metric but the spectrum; '
              'oscillation only where a spectral peak stands clear of the noise floor')
 
 

@@ -23,10 +23,15 @@ steps up and down alike. Definitions:
   pass ``±hysteresis``, default the settling band, so noise does not count) and placed at
   the interpolated crossing; amplitude = the largest half peak-to-peak swing between
   consecutive extrema, each extremum being the largest ``|y - to|`` between two
-  crossings. The response oscillates when it crosses at least three times **and** the
-  spectrum of ``y - to`` after the rise (from the first time ``r`` reaches 0.9) has a peak
-  that stands clear of its noise floor (:func:`~.spectrum.dominant_peak`); the frequency
-  is that peak's. Otherwise amplitude 0 and frequency NaN.
+  crossings. The response oscillates when the spectrum of ``y - to`` after the rise (from
+  the first time ``r`` reaches 0.9) has a peak that stands clear of its noise floor
+  (:func:`~.spectrum.dominant_peak`) **and** the (smoothed) response crosses the band at
+  least three times; the frequency is that peak's, the amplitude the swings'. Otherwise
+  amplitude 0 and frequency NaN. So the verdict is about the force below the smoothing
+  cut-off: a ring faster than it (the clamp mode's 40 Hz, which the load cell senses and
+  the film's force does not have) is not a settling or oscillation verdict, but it is
+  kept: ``spectral_peak_hz`` and ``spectral_peak_amplitude_n`` give the clear spectral
+  peak of the unsmoothed force after the rise, whatever its frequency.
 
 Noise (:mod:`.noise`, issue 11). Where the force carries white noise (the load cell's,
 about 6.7 mN rms at 1 kHz) every metric but the spectrum is computed on the force
@@ -55,7 +60,7 @@ from typing import Any
 import numpy as np
 
 from .noise import noise_aware_band_n, smoothed, steady_sigma_n
-from .spectrum import NO_PEAK, dominant_peak
+from .spectrum import dominant_peak
 from .steps import Step
 
 BAND_BASES = ('step', 'setpoint')
@@ -199,6 +204,10 @@ class StepMetrics:
     noise_sigma_n: float = math.nan
     #: The largest spectral peak after the rise over its local noise floor [-] (:mod:`.spectrum`).
     oscillation_peak_to_floor: float = math.nan
+    #: Frequency and sinusoid amplitude of that peak when it is clear of the noise floor, at any
+    #: frequency (NaN and 0 otherwise) [Hz], [N].
+    spectral_peak_hz: float = math.nan
+    spectral_peak_amplitude_n: float = 0.0
 
     @property
     def size_n(self) -> float:
@@ -313,8 +322,8 @@ def step_metrics(
     risen = np.flatnonzero(r >= 0.9)
     t_risen = step.t_start_s + (t_rel[risen[0]] if len(risen) else 0.0)
     after = (t_s >= t_risen) & (t_s < step.t_end_s)
-    peak = dominant_peak(t_s[after], y_raw[after] - step.to_n, false_alarm=false_alarm) if crossings >= 3 else NO_PEAK
-    oscillates = crossings >= 3 and peak.clear
+    peak = dominant_peak(t_s[after], y_raw[after] - step.to_n, false_alarm=false_alarm)
+    oscillates = peak.clear and crossings >= 3
     amp, freq = (amp, peak.frequency_hz) if oscillates else (0.0, math.nan)
     peak_idx = int(np.argmax(r))
     return StepMetrics(
@@ -333,4 +342,6 @@ def step_metrics(
         band_n=band,
         noise_sigma_n=sigma,
         oscillation_peak_to_floor=peak.peak_to_floor,
+        spectral_peak_hz=peak.frequency_hz if peak.clear else math.nan,
+        spectral_peak_amplitude_n=peak.amplitude if peak.clear else 0.0,
     )

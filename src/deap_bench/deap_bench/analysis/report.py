@@ -174,6 +174,8 @@ _COLUMNS = (
     ('IAE [N·s]', 'iae_n_s', 1.0),
     ('osc. amp. [mN]', 'oscillation_amplitude_n', 1e3),
     ('osc. freq. [Hz]', 'oscillation_frequency_hz', 1.0),
+    ('spectral peak [Hz]', 'spectral_peak_hz', 1.0),
+    ('peak amp. [mN]', 'spectral_peak_amplitude_n', 1e3),
     ('max loop gap [ms]', 'max_loop_gap_s', 1e3),
 )
 

@@ -8,9 +8,10 @@
   voltage grid), and the breakdown voltage;
 * the step metrics of the PID and the nonlinear staircase (Sec. 5.3,
   Figs. 8-11). On the simulated bench they are computed on the plant's true
-  force (``/sim/actuator_state``, 100 Hz): the load cell adds about 7 mN rms of
-  noise, more than the settling band of 1 % of a 0.3 N step. Without that
-  topic (a real bench) the measured force is used;
+  force (``/sim/actuator_state``, 100 Hz) when the bag has it, as
+  ``analyze BAG --force true`` does, else on the measured force; the band is
+  max(1 % of the step, 3 σ of the steady force before the step)
+  (``deap_bench.analysis.metrics``);
 * the Ogden fit of the simulated stretch test (Sec. 5.1, Figs. 5-6).
 
 Each run is shown and analysed from ``LEAD_S`` before its profile started to
@@ -41,6 +42,8 @@ from deap_bench.paper_comparison import Row, comparison_rows, consistency, rows_
 from deap_bench.profiles import Profile
 from deap_bench.stretch_fit import StretchFit, figure_stretch_fit
 from deap_sim.model import DEFAULT_PARAMETERS, Parameters, prestretched_film, static_force_n
+
+from deap_bench.loop_report import closed_loop_model_section, identified_open_loop
 
 #: Voltages at which the static force model is tabulated for the open-loop comparison.
 MODEL_GRID_POINTS = 4000
@@ -167,16 +170,19 @@ def with_true_force(run: RunData) -> tuple[RunData, str]:
 
 
 def analyze_closed_loop(run: RunData, label: str) -> tuple[RunReport, str, float | None]:
-    """Per-step metrics (1 % of the step settling band) of a staircase run.
+    """Per-step metrics (the noise-aware band of ``deap_bench.analysis.metrics``) of a staircase run.
 
-    Returns the report, which force it used, and the breakdown time if the film
-    broke down: the data stop there (the step under way ends at the breakdown).
+    On the true force where the run has one, as ``analyze BAG --force true`` computes
+    them (same function, same numbers), else on the measured force. Returns the report,
+    which force it used, and the breakdown time if the film broke down: the data stop
+    there (the step under way ends at the breakdown).
     """
     t_bd = breakdown_time_s(run)
-    source, which = with_true_force(run if t_bd is None else truncated(run, t_bd))
-    report = analyze_run(source)
+    source = run if t_bd is None else truncated(run, t_bd)
+    force = 'true' if len(source.actuator) and 'force_n' in source.actuator.columns else 'measured'
+    report = analyze_run(source, force=force)
     report.label = label
-    return report, which, t_bd
+    return report, report.force_source, t_bd
 
 
 def _rel(path: Path, base: Path) -> str:
@@ -283,7 +289,9 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                 '(Eqs. 1-9 with the Ogden pre-stress, no viscoelasticity) at the monitored high voltage '
                 '(`/hv_amplifier/voltage`, interpolated onto the force samples), from the start of the '
                 'recording to the highest voltage before the breakdown.', '',
-                open_loop_markdown(ol_report), '',
+                open_loop_markdown(ol_report), '']
+            id_lines, metrics['open_loop']['identified'] = identified_open_loop(run, inputs.params)
+            lines += [*id_lines, '',
                 f'![force and voltage against time]({_rel(p_time, out)})', '',
                 f'![force against voltage]({_rel(p_fv, out)})']
         sections.append('\n'.join(lines))
@@ -327,8 +335,11 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                   'nonlinear controller (Eqs. 16-19), switched on the running controller with a parameter '
                   'set (`controller_type:=nonlinear`), each on a new film. Step metrics on the '
                   f'{force_used}, definitions in `deap_bench.analysis.metrics`: rise 10-90 %, overshoot '
-                  'past the new set point, settling into ±1 % of the step size for the rest of the step, '
-                  'steady-state error over the last 10 % of the step, oscillation from band crossings; '
+                  'past the new set point, settling into the band max(1 % of the step size, 3 σ of the steady force '
+                  'before the step) for the rest of the step, steady-state error over the last 10 % of the step, '
+                  'oscillation only where the force crosses that band three times and its spectrum has a peak '
+                  'clear of the noise floor (frequency from that peak); `ros2 run deap_bench analyze BAG --force '
+                  'true` gives the same numbers, `--force measured` those of the load cell; '
                   '"max loop gap" is the largest interval between the load-cell stamps the controller '
                   'computed on during the step (1 ms when the 1 kHz loop kept up): a step with a gap of '
                   'tens of ms was disturbed by the machine running the graph, not by the law.']
@@ -344,6 +355,15 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
             comparison_table_markdown(closed['pid'][1], closed['nonlinear'][1]), '',
             f'![PID against nonlinear]({_rel(path, out)})']))
 
+    if 'pid' in closed:
+        pid_run, pid_report = closed['pid']
+        levels = sorted({round(float(f), 6) for f in pid_run.setpoint['setpoint_n']}, reverse=True)
+        poles_png = figures_dir / 'pid_poles.png'
+        text, metrics['pid_loop_model'] = closed_loop_model_section(inputs.params, pid_report.steps, levels,
+                                                                    poles_png, _rel(poles_png, out))
+        figures.append(poles_png)
+        sections.append(text)
+
     rows = comparison_rows(
         ogden_max_error=ogden_error, open_loop=open_err, breakdown_v=breakdown_v,
         pid_steps=closed['pid'][1].steps if 'pid' in closed else None,
@@ -357,7 +377,7 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
         doc += ['', 'Phases (wall time): ' + '; '.join(f'{name} {t:.1f} s' for name, t in inputs.phases) + '.']
     doc += ['', '## The paper\'s numbers and ours', '', rows_markdown(rows) if rows else '(nothing measured)', '',
             'Definitions: the Sec. 5.2 "mean square error" in mN is compared as a root-mean-square error; '
-            '"reached without oscillation" means settled (inside ±1 % of the step from some time until the '
+            '"reached without oscillation" means settled (inside the settling band from some time until the '
             'next step) with the true force crossing that band about the set point fewer than three times '
             '(overshoot alone is reported apart, as the paper does), and the lowest such set point is the lowest of '
             'the descending staircase down to which every step qualifies; "settling time range" is the '

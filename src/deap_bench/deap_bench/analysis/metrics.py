@@ -21,10 +21,31 @@ steps up and down alike. Definitions:
 * **IAE**: integral of ``|to - y|`` over the step (trapezoidal rule) [N·s].
 * **oscillation**: zero crossings of ``y - to``, counted with hysteresis (the signal must
   pass ``±hysteresis``, default the settling band, so noise does not count) and placed at
-  the interpolated crossing. With at least three crossings the response oscillates:
-  frequency = 1 / (2 × median time between consecutive crossings); amplitude = the
-  largest half peak-to-peak swing between consecutive extrema, each extremum being the
-  largest ``|y - to|`` between two crossings. Otherwise amplitude 0 and frequency NaN.
+  the interpolated crossing; amplitude = the largest half peak-to-peak swing between
+  consecutive extrema, each extremum being the largest ``|y - to|`` between two
+  crossings. The response oscillates when the spectrum of ``y - to`` after the rise (from
+  the first time ``r`` reaches 0.9) has a peak that stands clear of its noise floor
+  (:func:`~.spectrum.dominant_peak`) **and** the (smoothed) response crosses the band at
+  least three times; the frequency is that peak's, the amplitude the swings'. Otherwise
+  amplitude 0 and frequency NaN. So the verdict is about the force below the smoothing
+  cut-off: a ring faster than it (the clamp mode's 40 Hz, which the load cell senses and
+  the film's force does not have) is not a settling or oscillation verdict, but it is
+  kept: ``spectral_peak_hz`` and ``spectral_peak_amplitude_n`` give the clear spectral
+  peak of the unsmoothed force after the rise, whatever its frequency.
+
+Noise (:mod:`.noise`, issue 11). Where the force carries white noise (the load cell's,
+about 6.7 mN rms at 1 kHz) every metric but the spectrum is computed on the force
+low-passed with zero phase at ``smoothing_hz`` (10 Hz for the rise, overshoot, peak and
+IAE and the band crossings and swings of the oscillation: a PID's fast rise passes nearly
+unchanged); a noise-free force is used as it
+is (5 Hz for the settling band, its σ, the settling time and the steady-state error: the band is a statement about the force the loop holds, and at 5 Hz the
+noise leaves a ±3σ band seldom enough within a step of seconds). With ``noise_sigmas``
+> 0 (default 3) the settling band is
+``max(settling_band × basis, noise_sigmas × σ)``, σ the standard deviation of the
+(smoothed) steady force over the last ``noise_window_s`` before the step (at most the second
+half of the previous step) about its trend.
+So the measured force of a real bench and the simulator's true force give the same
+verdicts: the noise can neither settle nor unsettle a step, nor make it oscillate.
 
 For a second-order step response (damping ζ < 1, natural frequency ω_n) these give the
 textbook values: overshoot ``exp(-ζπ/√(1-ζ²))``, oscillation frequency ``ω_n√(1-ζ²)/2π``.
@@ -38,6 +59,8 @@ from typing import Any
 
 import numpy as np
 
+from .noise import noise_aware_band_n, smoothed, steady_sigma_n
+from .spectrum import dominant_peak
 from .steps import Step
 
 BAND_BASES = ('step', 'setpoint')
@@ -177,6 +200,14 @@ class StepMetrics:
     #: step [s] (1 ms at 1 kHz when nothing was lost or late); NaN when not known. A step
     #: with a long gap was disturbed by the machine running the loop, not by the law.
     max_loop_gap_s: float = math.nan
+    #: σ of the steady force before the step (smoothed, trend removed) [N]; NaN if not measured.
+    noise_sigma_n: float = math.nan
+    #: The largest spectral peak after the rise over its local noise floor [-] (:mod:`.spectrum`).
+    oscillation_peak_to_floor: float = math.nan
+    #: Frequency and sinusoid amplitude of that peak when it is clear of the noise floor, at any
+    #: frequency (NaN and 0 otherwise) [Hz], [N].
+    spectral_peak_hz: float = math.nan
+    spectral_peak_amplitude_n: float = 0.0
 
     @property
     def size_n(self) -> float:
@@ -214,6 +245,12 @@ def step_metrics(
     band_basis: str = 'step',
     steady_state_fraction: float = 0.1,
     hysteresis_n: float | None = None,
+    noise_sigmas: float = 3.0,
+    noise_window_s: float = 1.0,
+    smoothing_hz: float = 10.0,
+    settling_smoothing_hz: float = 5.0,
+    false_alarm: float = 1e-3,
+    previous_start_s: float | None = None,
 ) -> StepMetrics:
     """Metrics of the measured force's response to one step.
 
@@ -225,6 +262,15 @@ def step_metrics(
         band_basis: ``step`` (fraction of ``|to - from|``) or ``setpoint`` (of ``|to|``).
         steady_state_fraction: Last fraction of the step averaged for the error.
         hysteresis_n: Hysteresis of the zero-crossing count [N]; default the band.
+        noise_sigmas: The band is at least this many σ of the steady force before the
+            step; 0 = the fraction alone.
+        noise_window_s: Length of the steady window before the step for σ [s].
+        smoothing_hz: Cut-off of the zero-phase low-pass on a noisy force for the rise,
+            overshoot, peak, IAE and the oscillation's crossings and swings; 0 = none [Hz].
+        settling_smoothing_hz: The same for σ, the band, settling and steady-state error [Hz].
+        false_alarm: Probability that noise alone gives a clear spectral peak.
+        previous_start_s: Start of the previous step, if any: the steady window is then at
+            most the second half of it, so that its transient is not taken for noise.
 
     Raises:
         ValueError: A zero-size step, bad options, or fewer than two samples in the step.
@@ -238,29 +284,47 @@ def step_metrics(
     size = step.size_n
     if size == 0:
         raise ValueError(f'step {step.index} has zero size')
-    t_s, y_all = _check_xy(t_s, force_n)
-    finite = np.isfinite(y_all)
-    sel = (t_s >= step.t_start_s) & (t_s < step.t_end_s) & finite
+    t_s, y_raw = _check_xy(t_s, force_n)
+    finite = np.isfinite(y_raw)
+    t_s, y_raw = t_s[finite], y_raw[finite]
+    # The step and the steady window before it are smoothed each on its own, so that the
+    # zero-phase filter carries neither the next step nor this one across their edges.
+    sel = (t_s >= step.t_start_s) & (t_s < step.t_end_s)
     t = t_s[sel]
-    y = y_all[sel]
+    y = smoothed(t, y_raw[sel], smoothing_hz)
+    y_slow = smoothed(t, y_raw[sel], settling_smoothing_hz)
     if len(t) < 2:
         raise ValueError(f'step {step.index} at {step.t_start_s:.3f} s has {len(t)} force samples; need 2')
+    window_s = noise_window_s
+    if previous_start_s is not None and previous_start_s < step.t_start_s:
+        window_s = min(window_s, 0.5 * (step.t_start_s - previous_start_s))
+    pre = (t_s >= step.t_start_s - window_s) & (t_s < step.t_start_s)
+    y_pre = smoothed(t_s[pre], y_raw[pre], settling_smoothing_hz)
     if t[0] > step.t_start_s:
         # Start the window at the step itself with the force held from the last sample before it.
-        before = np.flatnonzero((t_s < step.t_start_s) & finite)
         t = np.concatenate(([step.t_start_s], t))
-        y = np.concatenate(([y_all[before[-1]] if len(before) else y[0]], y))
-    band = settling_band * (abs(size) if band_basis == 'step' else abs(step.to_n))
+        held = y_pre[-1] if len(y_pre) else y[0]
+        y, y_slow = np.concatenate(([held], y)), np.concatenate(([held], y_slow))
+    sigma = steady_sigma_n(t_s[pre], y_pre, step.t_start_s, window_s) if noise_sigmas > 0 else math.nan
+    basis = abs(size) if band_basis == 'step' else abs(step.to_n)
+    band = noise_aware_band_n(basis, sigma, fraction=settling_band, sigmas=noise_sigmas)
     if band == 0:
         raise ValueError(f'step {step.index}: a set-point-relative band is zero at a zero set point')
     r = (y - step.from_n) / size
     e_meas = y - step.to_n  # measured minus set point
+    e_slow = y_slow - step.to_n
     t_rel = t - step.t_start_s
     tail = t_rel >= (1 - steady_state_fraction) * (step.t_end_s - step.t_start_s)
     if tail.sum() == 0:
         tail = np.zeros_like(tail)
         tail[-1] = True
-    amp, freq, _ = oscillation(t_rel, e_meas, band if hysteresis_n is None else hysteresis_n)
+    amp, _, crossings = oscillation(t_rel, e_meas, band if hysteresis_n is None else hysteresis_n)
+    risen = np.flatnonzero(r >= 0.9)
+    t_risen = step.t_start_s + (t_rel[risen[0]] if len(risen) else 0.0)
+    after = (t_s >= t_risen) & (t_s < step.t_end_s)
+    peak = dominant_peak(t_s[after], y_raw[after] - step.to_n, false_alarm=false_alarm)
+    oscillates = peak.clear and crossings >= 3
+    amp, freq = (amp, peak.frequency_hz) if oscillates else (0.0, math.nan)
     peak_idx = int(np.argmax(r))
     return StepMetrics(
         index=step.index,
@@ -269,11 +333,15 @@ def step_metrics(
         to_n=step.to_n,
         rise_time_s=rise_time(t_rel, r),
         overshoot_pct=overshoot_pct(r),
-        settling_time_s=settling_time(t_rel, e_meas, band),
-        steady_state_error_n=float(np.mean(-e_meas[tail])),
+        settling_time_s=settling_time(t_rel, e_slow, band),
+        steady_state_error_n=float(np.mean(-e_slow[tail])),
         iae_n_s=integral_abs_error(t_rel, e_meas),
         oscillation_amplitude_n=amp,
         oscillation_frequency_hz=freq,
         peak_n=float(y[peak_idx]),
         band_n=band,
+        noise_sigma_n=sigma,
+        oscillation_peak_to_floor=peak.peak_to_floor,
+        spectral_peak_hz=peak.frequency_hz if peak.clear else math.nan,
+        spectral_peak_amplitude_n=peak.amplitude if peak.clear else 0.0,
     )

@@ -69,6 +69,7 @@ from deap_bench.run_info import (BENCH_NODES, CONTROLLER_NODE, DEFAULT_TOPICS, P
 from deap_bench.topic_qos import Policies, incompatible, message_class, subscription_policies
 from deap_sim import rosutil
 from deap_sim.params import ParamSpec
+from deap_sim.scheduling import thread_priority_param
 
 NODE_PARAMS = (
     ParamSpec('bag', '', 'Bag folder to create (must not exist yet); empty = '
@@ -88,6 +89,8 @@ NODE_PARAMS = (
               choices=('none', 'zstd', 'lz4')),
     ParamSpec('profile_topic', PROFILE_TOPIC, 'Recorded topic whose std_msgs/String YAML is '
               'stored as the set-point profile', read_only=True),
+    thread_priority_param(40, 'below the loop\'s 50: the recorder keeps up with a busy machine, '
+                          'the loop still comes first'),
 )
 
 #: After SIGINT/SIGTERM, keep taking messages this long before closing [s] (what the

@@ -29,13 +29,18 @@ import os
 
 from deap_sim.params import ParamSpec
 
-#: The parameter each loop node declares; read once, when its executor starts.
-THREAD_PRIORITY_PARAM = ParamSpec(
-    'thread_priority', 50,
-    "SCHED_FIFO priority (1-99) of this node's process (its executor's and DDS's threads), as "
-    "ros2_control's thread_priority; 0 = the normal scheduler. Needs rtprio rights (ulimit -r); "
-    'without them the node warns and runs at the normal priority', '', min=0, max=99,
-    read_only=True)
+def thread_priority_param(default: int = 50, why: str = '') -> ParamSpec:
+    """The ``thread_priority`` parameter; read once, when the node's executor starts."""
+    return ParamSpec(
+        'thread_priority', default,
+        "SCHED_FIFO priority (1-99) of this node's process (its executor's and DDS's threads), "
+        "as ros2_control's thread_priority; 0 = the normal scheduler" + (f' ({why})' if why else '')
+        + '. Needs rtprio rights (ulimit -r); without them the node warns and runs at the normal '
+        'priority', '', min=0, max=99, read_only=True)
+
+
+#: What each node of the loop declares (plant, both drivers, controller).
+THREAD_PRIORITY_PARAM = thread_priority_param(50)
 
 _HOW_TO_ALLOW = ('allow it with "@realtime - rtprio 99" in /etc/security/limits.conf and the user '
                  'in group realtime (or run as root), or set thread_priority:=0 to silence this')

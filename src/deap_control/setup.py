@@ -1,4 +1,4 @@
-"""ament_python package deap_control: Force controllers of the DEAP bench: the paper's standard PID and its nonlinear controller."""
+"""ament_python package deap_control: Force controllers of the DEAP bench: the paper's standard PID and its nonlinear controller, and the laws that build on them (entry-point group deap_control.laws)."""
 
 from glob import glob
 
@@ -24,6 +24,14 @@ setup(
     entry_points={
         'console_scripts': [
             'force_controller = deap_control.controller_node:main',
+        ],
+        # the control laws force_controller offers as controller_type (deap_control.laws.registry);
+        # another package adds its own the same way
+        'deap_control.laws': [
+            'pid = deap_control.laws.pid:PidController',
+            'nonlinear = deap_control.laws.nonlinear:NonlinearController',
+            'feedforward = deap_control.laws.feedforward:FeedforwardController',
+            'creep_compensated = deap_control.laws.creep:CreepCompensatedController',
         ],
     },
 )

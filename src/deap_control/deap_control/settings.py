@@ -1,61 +1,32 @@
 """The controller node's tunables as ParamSpecs, and the laws they build (no rclpy).
 
-Both laws keep their own gains (``pid.*`` and ``nonlinear.*``): §5.3 tunes
-each at the calibration force. Switching ``controller_type`` picks the other
-set, bumplessly. Everything here is validated the same way whether it comes
-from a YAML file, ``--ros-args -p`` or ``ros2 param set``.
+The node's own settings (command limits, the amplifier model of Eq. 12, the
+set-point checks, the measurement low-pass) are :data:`NODE_LAW_PARAMS`. Each
+control law found in the entry-point group ``deap_control.laws``
+(:mod:`deap_control.laws.registry`) adds its own under its name: ``pid.*``,
+``nonlinear.*``, ``feedforward.*``, ``creep_compensated.*``, and those of any
+law a lab installs. Every law keeps its own gains (§5.3 tunes each at the
+calibration force); switching ``controller_type`` picks the other set,
+bumplessly. Everything here is validated the same way whether it comes from
+a YAML file, ``--ros-args -p`` or ``ros2 param set``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Any
 
-from deap_control.laws import (NonlinearController, NonlinearSettings, OutputLimits, PidController,
-                               PidGains)
-from deap_control.laws.film_model import mechanical_force_n, thickness_table
+from deap_control.laws import ControlLaw, LawContext, LawRegistry, OutputLimits
+from deap_control.laws.film_model import thickness_table
 from deap_sim.model import DEFAULT_PARAMETERS, Parameters, reachable_force_range_n
 from deap_sim.params import ParamSpec
 
-CONTROLLER_TYPES = ('pid', 'nonlinear')
-
-
-def _gain_specs(prefix: str, law: str, kp: float, ti_s: float, td_s: float,
-                filter_s: float) -> tuple[ParamSpec, ...]:
-    return (
-        ParamSpec(f'{prefix}.kp', kp, f'Proportional gain K_p of the {law} (Eq. 11)', 'V/N',
-                  min=0.0, max=1000.0),
-        ParamSpec(f'{prefix}.ti_s', ti_s, f'Integral time T_i of the {law}, the paper\'s K_i '
-                  '(Eq. 11); 0 disables the integral', 's', min=0.0, max=1000.0),
-        ParamSpec(f'{prefix}.td_s', td_s, f'Derivative time T_d of the {law}, the paper\'s K_d '
-                  '(Eq. 11); 0 disables the derivative', 's', min=0.0, max=100.0),
-        ParamSpec(f'{prefix}.derivative_filter_s', filter_s,
-                  f'Time constant of the low-pass on the {law}\'s derivative (on the measurement)',
-                  's', min=0.0, max=10.0),
-        ParamSpec(f'{prefix}.tracking_time_s', 0.0, f'Anti-windup (back-calculation) tracking '
-                  f'time of the {law}; 0 = sqrt(T_i T_d)', 's', min=0.0, max=1000.0),
-    )
-
-
-CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec('controller_type', 'pid', 'Control law: pid (Eqs. 10-11) or nonlinear (Eqs. 16-19)',
-              choices=CONTROLLER_TYPES),
+NODE_LAW_PARAMS: tuple[ParamSpec, ...] = (
     # defaults: config/force_controller.yaml (tests/test_control_config.py checks they agree)
-    *_gain_specs('pid', 'standard PID', 2.2, 0.057, 0.0047, 0.00047),
-    *_gain_specs('nonlinear', 'nonlinear controller', 0.6, 0.012, 0.0117, 0.00117),
-    ParamSpec('nonlinear.calibration_force_n', 4.0, 'Force at which the gain factor sqrt(z/F) '
-              'is normalised to 1 (the high-force set point the gains were tuned at)', 'N',
-              min=0.0, max=100.0),
-    ParamSpec('nonlinear.mechanical_force_n', 0.0, 'Force at 0 V (pre-tension) used to estimate '
-              'F_es = F_mech - F_measured; 0 = from the film model', 'N', min=0.0, max=100.0),
-    ParamSpec('nonlinear.min_electrostatic_force_n', 0.05, 'Floor of the F_es estimate, bounds '
-              'the gain factor near 0 V', 'N', min=1e-6, max=100.0),
-    ParamSpec('nonlinear.force_filter_s', 0.0, 'Low-pass on the F_es estimate feeding the factor; '
-              '0 = none', 's', min=0.0, max=10.0),
-    ParamSpec('amplifier_gain_c10', 1071.0, 'C10 of the amplifier model Eq. 12 (used by Eq. 18)',
-              'V/V', min=1.0, max=10000.0),
-    ParamSpec('amplifier_offset_c11_v', 210.0, 'C11 of the amplifier model Eq. 12 (used by Eq. 18)',
-              'V', min=-1000.0, max=1000.0),
+    ParamSpec('amplifier_gain_c10', 1071.0, 'C10 of the amplifier model Eq. 12 (used by Eq. 18 '
+              'and the feedforward)', 'V/V', min=1.0, max=10000.0),
+    ParamSpec('amplifier_offset_c11_v', 210.0, 'C11 of the amplifier model Eq. 12 (used by Eq. 18 '
+              'and the feedforward)', 'V', min=-1000.0, max=1000.0),
     ParamSpec('command_min_v', 0.0, 'Lowest command V_sig', 'V', min=0.0, max=10.0),
     ParamSpec('command_max_v', 10.0, 'Highest command V_sig (the HV driver has its own limit)',
               'V', min=0.0, max=10.0),
@@ -77,15 +48,46 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
               'a fault until data returns and a new set point arrives (below the HV driver\'s '
               '0.2 s, so that the controller goes to 0 first)', 's', min=0.001, max=10.0),
 )
+"""The node's settings shared by every law (not under a law's prefix)."""
 
 
-def _sub(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
-    return {k[len(prefix):]: v for k, v in values.items() if k.startswith(prefix)}
+def discover_laws() -> LawRegistry:
+    """The laws of the entry-point group ``deap_control.laws`` on ``sys.path``.
+
+    ``pid`` and ``nonlinear`` are entries of this package's own ``setup.py``;
+    should the installed metadata be stale (a build from before they were
+    declared), they are registered from this package directly.
+    """
+    from deap_control.laws import NonlinearController, PidController
+    from deap_control.laws.registry import load_entry
+    found = LawRegistry.discover()
+    missing = [(name, law) for name, law in (('pid', PidController), ('nonlinear', NonlinearController))
+               if name not in found.names]
+    if not missing:
+        return found
+    return LawRegistry([*(load_entry(n, f'{law.__module__}:{law.__qualname__}', lambda law=law: law)
+                          for n, law in missing), *found.entries])
 
 
-def gains(values: Mapping[str, Any], law: str) -> PidGains:
-    return PidGains(**{k: v for k, v in _sub(values, law + '.').items()
-                       if k in ('kp', 'ti_s', 'td_s', 'derivative_filter_s', 'tracking_time_s')})
+def controller_params(registry: LawRegistry) -> tuple[ParamSpec, ...]:
+    """Every tunable of the node for the laws of ``registry``: the law choice, each loaded
+    law's under its prefix, then the shared settings."""
+    names = registry.names
+    return (
+        ParamSpec('controller_type', 'pid', 'Control law, one of the entry-point group '
+                  'deap_control.laws: pid (Eqs. 10-11), nonlinear (Eqs. 16-19), feedforward '
+                  '(model inverse + PID), creep_compensated (nonlinear + Prony creep feed-forward), '
+                  'or a lab\'s own', choices=names),
+        *registry.specs(),
+        *NODE_LAW_PARAMS,
+    )
+
+
+LAWS: LawRegistry = discover_laws()
+"""The laws installed where this module was imported."""
+
+CONTROLLER_PARAMS: tuple[ParamSpec, ...] = controller_params(LAWS)
+"""The node's tunables for :data:`LAWS` (what ``tools/param_table.py`` lists)."""
 
 
 def limits(values: Mapping[str, Any]) -> OutputLimits:
@@ -94,39 +96,53 @@ def limits(values: Mapping[str, Any]) -> OutputLimits:
                         max_dt_s=values['max_dt_s'])
 
 
-def nonlinear_settings(values: Mapping[str, Any], film: Parameters) -> NonlinearSettings:
-    f_mech = values['nonlinear.mechanical_force_n'] or mechanical_force_n(film)
-    return NonlinearSettings(
-        mechanical_force_n=f_mech, calibration_force_n=values['nonlinear.calibration_force_n'],
-        amplifier_gain_c10=values['amplifier_gain_c10'],
-        amplifier_offset_c11_v=values['amplifier_offset_c11_v'],
-        min_electrostatic_force_n=values['nonlinear.min_electrostatic_force_n'],
-        force_filter_s=values['nonlinear.force_filter_s'])
+def law_context(values: Mapping[str, Any], film: Parameters = DEFAULT_PARAMETERS,
+                thickness=None) -> LawContext:
+    """What every law shares, from the node's values and its film model."""
+    return LawContext(limits=limits(values), amplifier_gain_c10=values['amplifier_gain_c10'],
+                      amplifier_offset_c11_v=values['amplifier_offset_c11_v'], film=film,
+                      thickness=thickness if thickness is not None else thickness_table(film))
 
 
 def build_law(values: Mapping[str, Any], film: Parameters = DEFAULT_PARAMETERS,
-              thickness=None) -> PidController:
-    """The law ``values['controller_type']`` names, with its gains and the limits."""
-    law = values['controller_type']
-    if law == 'pid':
-        return PidController(gains(values, 'pid'), limits(values))
-    return NonlinearController(gains(values, 'nonlinear'), nonlinear_settings(values, film),
-                               thickness if thickness is not None else thickness_table(film),
-                               limits(values))
+              thickness=None, registry: LawRegistry | None = None) -> ControlLaw:
+    """The law ``values['controller_type']`` names, with its values and the shared settings.
+
+    Raises:
+        ValueError: the law is unknown, could not be loaded, or refuses its values.
+    """
+    registry = LAWS if registry is None else registry
+    return registry.build(values['controller_type'], values, law_context(values, film, thickness))
 
 
-def check(values: Mapping[str, Any], film: Parameters = DEFAULT_PARAMETERS) -> str | None:
-    """Why this full set of values cannot run, or None (cross-parameter rules)."""
-    try:
-        gains(values, 'pid')
-        gains(values, 'nonlinear')
-        limits(values)
-        nonlinear_settings(values, film)
-    except ValueError as exc:
-        return str(exc)
+def check(values: Mapping[str, Any], film: Parameters = DEFAULT_PARAMETERS, *,
+          thickness=None, registry: LawRegistry | None = None,
+          laws: Collection[str] | None = None) -> str | None:
+    """Why this full set of values cannot run, or None (cross-parameter rules).
+
+    The law ``controller_type`` names must be loadable and build from its
+    values; so must every law in ``laws`` (default: every loaded law).
+    """
+    registry = LAWS if registry is None else registry
     if values['setpoint_min_n'] >= values['setpoint_max_n']:
         return (f'setpoint_min_n ({values["setpoint_min_n"]} N) must be below setpoint_max_n '
                 f'({values["setpoint_max_n"]} N)')
+    try:
+        context = law_context(values, film, thickness)
+    except ValueError as exc:
+        return str(exc)
+    active = values['controller_type']
+    reason = registry.why_not(active)
+    if reason is not None:
+        return reason
+    names = [n for n in registry.names if registry.why_not(n) is None] if laws is None else laws
+    for name in dict.fromkeys([active, *names]):
+        if registry.why_not(name) is not None:
+            continue
+        try:
+            registry.build(name, values, context)
+        except ValueError as exc:
+            return str(exc)
     return None
 
 

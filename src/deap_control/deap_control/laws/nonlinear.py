@@ -69,14 +69,19 @@ paper schedules on), e.g. a :class:`ThicknessTable` from
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from deap_sim.checks import require_finite, require_non_negative, require_positive
+from deap_sim.model import pretension_force_n
+from deap_sim.params import ParamSpec
 
+from .base import LawContext
 from .limits import OutputLimits
-from .pid import ControlOutput, PidController, PidGains
+from .pid import ControlOutput, PidController, PidGains, gain_specs, gains_from_params
 
 ThicknessModel = Callable[[float], float]
 """z [m] of one film layer as a function of the electrostatic force F_es [N]."""
@@ -134,6 +139,39 @@ class NonlinearSettings:
         return self.mechanical_force_n - self.calibration_force_n
 
 
+# defaults: config/force_controller.yaml (tests/test_config_files.py checks they agree)
+NONLINEAR_PARAMS: tuple[ParamSpec, ...] = (
+    *gain_specs('nonlinear controller', 0.6, 0.012, 0.0117, 0.00117),
+    ParamSpec('calibration_force_n', 4.0, 'Force at which the gain factor sqrt(z/F) '
+              'is normalised to 1 (the high-force set point the gains were tuned at)', 'N',
+              min=0.0, max=100.0),
+    ParamSpec('mechanical_force_n', 0.0, 'Force at 0 V (pre-tension) used to estimate '
+              'F_es = F_mech - F_measured; 0 = from the film model', 'N', min=0.0, max=100.0),
+    ParamSpec('min_electrostatic_force_n', 0.05, 'Floor of the F_es estimate, bounds '
+              'the gain factor near 0 V', 'N', min=1e-6, max=100.0),
+    ParamSpec('force_filter_s', 0.0, 'Low-pass on the F_es estimate feeding the factor; '
+              '0 = none', 's', min=0.0, max=10.0),
+)
+"""The ``nonlinear`` law's tunables (unprefixed); laws built on it start from these."""
+
+
+def relabelled(specs: tuple[ParamSpec, ...], old: str, new: str) -> tuple[ParamSpec, ...]:
+    """``specs`` with ``old`` replaced by ``new`` in their descriptions (a derived law's own copy)."""
+    return tuple(dataclasses.replace(spec, description=spec.description.replace(old, new))
+                 for spec in specs)
+
+
+def nonlinear_settings(params: Mapping[str, Any], context: LawContext) -> NonlinearSettings:
+    """The :class:`NonlinearSettings` among a law's values (F_mech 0 = the film model's)."""
+    return NonlinearSettings(
+        mechanical_force_n=params['mechanical_force_n'] or pretension_force_n(context.film),
+        calibration_force_n=params['calibration_force_n'],
+        amplifier_gain_c10=context.amplifier_gain_c10,
+        amplifier_offset_c11_v=context.amplifier_offset_c11_v,
+        min_electrostatic_force_n=params['min_electrostatic_force_n'],
+        force_filter_s=params['force_filter_s'])
+
+
 class ThicknessTable:
     """z(F_es) by linear interpolation in a table computed from the film model.
 
@@ -178,6 +216,31 @@ class NonlinearController(PidController):
     """
 
     controller_type = 'nonlinear'
+
+    # ------------------------------------------------------------ the law interface
+    @classmethod
+    def param_specs(cls) -> tuple[ParamSpec, ...]:
+        return NONLINEAR_PARAMS
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any], context: LawContext) -> 'NonlinearController':
+        return cls(gains_from_params(params), nonlinear_settings(params, context), context.thickness,
+                   context.limits)
+
+    def configure(self, params: Mapping[str, Any], context: LawContext) -> None:
+        """New gains, settings, thickness model and limits, bumplessly."""
+        self.set_limits(context.limits)
+        settings = nonlinear_settings(params, context)
+        if context.thickness is not self._thickness:
+            self._thickness = self._checked_thickness(context.thickness)
+            settings_changed = True
+        else:
+            settings_changed = settings != self._settings
+        if settings_changed:
+            self.set_settings(settings)
+        gains = gains_from_params(params)
+        if gains != self._gains:
+            self.set_gains(gains)
 
     def __init__(self, gains: PidGains, settings: NonlinearSettings,
                  thickness: ThicknessModel | float, limits: OutputLimits | None = None) -> None:
@@ -242,11 +305,20 @@ class NonlinearController(PidController):
 
     def _to_command(self, pid_output_v: float) -> float:
         s = self._settings
-        return (self._factor * pid_output_v - s.amplifier_offset_c11_v / 1000.0) / (s.amplifier_gain_c10 / 1000.0)
+        return (self._high_voltage_v(pid_output_v) - s.amplifier_offset_c11_v) / s.amplifier_gain_c10
 
     def _to_pid_output(self, command_v: float) -> float:
         s = self._settings
-        return (command_v * s.amplifier_gain_c10 / 1000.0 + s.amplifier_offset_c11_v / 1000.0) / self._factor
+        return self._pid_output_for_v(command_v * s.amplifier_gain_c10 + s.amplifier_offset_c11_v)
+
+    # Hooks of the laws built on this one, in volts of high voltage V_kv.
+    def _high_voltage_v(self, pid_output_v: float) -> float:
+        """V_kv the law asks for: 1000 · g · q (Eqs. 16-18) [V]."""
+        return 1000.0 * self._factor * pid_output_v
+
+    def _pid_output_for_v(self, high_voltage_v: float) -> float:
+        """Inverse of :meth:`_high_voltage_v` at the present schedule."""
+        return high_voltage_v / (1000.0 * self._factor)
 
     def _make_output(self, setpoint_n: float, measured_force_n: float, error_n: float,
                      stamp_s: float, p_v: float, i_v: float, d_v: float, command_v: float,

@@ -64,10 +64,14 @@ ros-controls/control_toolbox ``Pid`` and simple-pid):
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from deap_sim.checks import require_finite, require_non_negative
+from deap_sim.params import ParamSpec
 
+from .base import ControlLaw, LawContext
 from .limits import OutputLimits
 
 # A command is reported as limited only when the limits moved it by more
@@ -109,6 +113,43 @@ class PidGains:
         if self.td_s > 0.0:
             return math.sqrt(self.ti_s * self.td_s)
         return self.ti_s
+
+
+GAIN_NAMES = ('kp', 'ti_s', 'td_s', 'derivative_filter_s', 'tracking_time_s')
+"""The :class:`PidGains` fields, also the names of every PID-based law's gain parameters."""
+
+
+def gain_specs(law: str, kp: float, ti_s: float, td_s: float,
+               derivative_filter_s: float) -> tuple[ParamSpec, ...]:
+    """The five gain tunables of a PID-based law (Eq. 11, standard form), unprefixed.
+
+    Args:
+        law: how the descriptions name the law (``'standard PID'``).
+        kp, ti_s, td_s, derivative_filter_s: the defaults.
+    """
+    return (
+        ParamSpec('kp', kp, f'Proportional gain K_p of the {law} (Eq. 11)', 'V/N',
+                  min=0.0, max=1000.0),
+        ParamSpec('ti_s', ti_s, f'Integral time T_i of the {law}, the paper\'s K_i '
+                  '(Eq. 11); 0 disables the integral', 's', min=0.0, max=1000.0),
+        ParamSpec('td_s', td_s, f'Derivative time T_d of the {law}, the paper\'s K_d '
+                  '(Eq. 11); 0 disables the derivative', 's', min=0.0, max=100.0),
+        ParamSpec('derivative_filter_s', derivative_filter_s,
+                  f'Time constant of the low-pass on the {law}\'s derivative (on the measurement)',
+                  's', min=0.0, max=10.0),
+        ParamSpec('tracking_time_s', 0.0, f'Anti-windup (back-calculation) tracking '
+                  f'time of the {law}; 0 = sqrt(T_i T_d)', 's', min=0.0, max=1000.0),
+    )
+
+
+def gains_from_params(params: Mapping[str, Any]) -> PidGains:
+    """The :class:`PidGains` among a law's (unprefixed) values."""
+    return PidGains(**{name: params[name] for name in GAIN_NAMES})
+
+
+# defaults: config/force_controller.yaml (tests/test_config_files.py checks they agree)
+PID_PARAMS = gain_specs('standard PID', 2.2, 0.057, 0.0047, 0.00047)
+"""The ``pid`` law's tunables (unprefixed)."""
 
 
 @dataclass(slots=True)
@@ -156,15 +197,34 @@ class ControlOutput:
     saturated: bool
 
 
-class PidController:
+class PidController(ControlLaw):
     """Standard PID of Eqs. 10–11 with output V_sig [V]; see the module docstring.
 
     Call :meth:`update` once per load-cell sample. Subclasses (the nonlinear
     law) change only the map between the PID output and the command, through
     :meth:`_schedule`, :meth:`_to_command` and :meth:`_to_pid_output`.
+
+    The ``pid`` entry of the law group ``deap_control.laws``
+    (:mod:`.base`); its parameters are :data:`PID_PARAMS` under ``pid.``.
     """
 
     controller_type = 'pid'
+
+    # ------------------------------------------------------------ the law interface
+    @classmethod
+    def param_specs(cls) -> tuple[ParamSpec, ...]:
+        return PID_PARAMS
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any], context: LawContext) -> 'PidController':
+        return cls(gains_from_params(params), context.limits)
+
+    def configure(self, params: Mapping[str, Any], context: LawContext) -> None:
+        """New gains and limits, bumplessly (:meth:`set_gains`)."""
+        gains = gains_from_params(params)
+        self.set_limits(context.limits)
+        if gains != self._gains:
+            self.set_gains(gains)
 
     def __init__(self, gains: PidGains, limits: OutputLimits | None = None) -> None:
         if not isinstance(gains, PidGains):
@@ -244,7 +304,7 @@ class PidController:
         stamp_s = require_finite('stamp_s', stamp_s)
         gains = self._gains
         kp = gains.kp
-        error_n = measured_force_n - setpoint_n
+        error_n = measured_force_n - self._reference_n(setpoint_n, stamp_s)
 
         if self._last_output is None:
             # First step: no previous sample, so no derivative and no period
@@ -328,6 +388,10 @@ class PidController:
         return limits
 
     # Hooks for laws that map the PID output to the command nonlinearly.
+    def _reference_n(self, setpoint_n: float, stamp_s: float) -> float:
+        """The force the PID's error is taken against [N]: the set point itself here."""
+        return setpoint_n
+
     def _reset_schedule(self) -> None:
         """Forget any scheduling state (called by :meth:`reset`)."""
 

@@ -24,7 +24,8 @@ the set point arrives, and leaves the PID only the model's error:
 3. The PID of the nonlinear law (its gain factor √(z/F_es) and the Eq. 18
    map: a correction q adds 1000 · g · q to V_kv, Eq. 19) acts on the error
    against the shaped set point passed through ``reference_lowpass_hz``, the
-   first-order low-pass the node puts on the measured force: with an exact
+   first-order low-pass the node puts on the measured force, after a lag of
+   ``reference_lag_s`` for the amplifier and the loop delay: with an exact
    model the measurement follows that reference, the error stays near zero
    during a step and the PID does not fight the feedforward.
 
@@ -73,19 +74,23 @@ class FeedforwardController(CreepCompensatedController):
                    context.limits, film=FilmInverse(context.film, context.thickness),
                    predictor=CreepPredictor(creep_kernel(context.film), params['creep_compensation_gain']),
                    transition_time_s=params['transition_time_s'],
-                   reference_lowpass_hz=params['reference_lowpass_hz'])
+                   reference_lowpass_hz=params['reference_lowpass_hz'],
+                   reference_lag_s=params['reference_lag_s'])
 
     def configure(self, params: Mapping[str, Any], context: LawContext) -> None:
         """As the nonlinear law's; a new shaping applies from the next set point change."""
         self._transition_s = require_non_negative('transition_time_s', params['transition_time_s'])
         self._reference.cutoff_hz = params['reference_lowpass_hz']
+        self._lag.cutoff_hz = self._lag_cutoff_hz(params['reference_lag_s'])
         super().configure(params, context)
 
     def __init__(self, gains: PidGains, settings: NonlinearSettings, thickness,
                  limits: OutputLimits | None = None, *, film: FilmInverse, predictor: CreepPredictor,
-                 transition_time_s: float = 0.1, reference_lowpass_hz: float = 3.0) -> None:
+                 transition_time_s: float = 0.08, reference_lowpass_hz: float = 3.0,
+                 reference_lag_s: float = 0.0) -> None:
         self._transition_s = require_non_negative('transition_time_s', transition_time_s)
         self._reference = FirstOrderLowPass(reference_lowpass_hz)
+        self._lag = FirstOrderLowPass(self._lag_cutoff_hz(reference_lag_s))
         self._from_n = self._to_n = self._shaped_n = self._reference_value_n = math.nan
         self._start_s = 0.0
         self._feedforward_v = 0.0
@@ -106,8 +111,14 @@ class FeedforwardController(CreepCompensatedController):
         super().reset(command_v)
         self._to_n = math.nan
         self._reference.reset()
+        self._lag.reset()
 
     # ---------------------------------------------------------------- internals
+    @staticmethod
+    def _lag_cutoff_hz(lag_s: float) -> float:
+        lag_s = require_non_negative('reference_lag_s', lag_s)
+        return 1.0 / (2.0 * math.pi * lag_s) if lag_s > 0.0 else 0.0
+
     def _prepare(self, setpoint_n: float, measured_force_n: float, stamp_s: float) -> None:
         if self._to_n != self._to_n:           # first step: start from where the film is
             self._from_n = self._shaped_n = measured_force_n
@@ -123,7 +134,7 @@ class FeedforwardController(CreepCompensatedController):
         else:
             shaped = self._from_n + (self._to_n - self._from_n) * 0.5 * (1.0 - math.cos(math.pi * into))
         self._shaped_n = shaped
-        self._reference_value_n = self._reference.update(shaped, stamp_s)
+        self._reference_value_n = self._reference.update(self._lag.update(shaped, stamp_s), stamp_s)
         target_n = self._settings.mechanical_force_n - shaped - self._predictor.history_drop_n
         self._feedforward_v = self._film.high_voltage_for_force_v(target_n)
 
@@ -141,11 +152,14 @@ class FeedforwardController(CreepCompensatedController):
 FEEDFORWARD_PARAMS: tuple[ParamSpec, ...] = (
     *relabelled(NONLINEAR_PARAMS, 'nonlinear controller', 'feedforward law\'s PID'),
     CREEP_GAIN_SPEC,
-    ParamSpec('transition_time_s', 0.1, 'The feedforward moves to a new set point along a '
+    ParamSpec('transition_time_s', 0.08, 'The feedforward moves to a new set point along a '
               'half-cosine in force of this length (the same time for every step); 0 = at once',
               's', min=0.0, max=10.0),
     ParamSpec('reference_lowpass_hz', 3.0, 'Cut-off of the low-pass between the shaped set point '
               'and the PID\'s reference; set it to measurement_lowpass_hz; 0 = none', 'Hz',
               min=0.0, max=500.0),
+    ParamSpec('reference_lag_s', 0.013, 'Time constant of a first-order lag in the PID\'s reference '
+              'for the actuator path (amplifier lag 10 ms, loop delay); 0 = none', 's',
+              min=0.0, max=10.0),
 )
 """The ``feedforward`` law's tunables."""

@@ -57,7 +57,9 @@
 # going below 3.1 N with the standard PID.
 force_controller:
   ros__parameters:
-    # Which law runs: "pid" (Eqs. 10-11) or "nonlinear" (Eqs. 16-19); switching live is bumpless.
+    # Which law runs, by its name in the entry-point group deap_control.laws: "pid" (Eqs. 10-11),
+    # "nonlinear" (Eqs. 16-19), "feedforward", "creep_compensated", or a lab's own law;
+    # switching live is bumpless.
     controller_type: pid
     pid:
       # Proportional gain K_p [V/N], integral time K_i [s], derivative time K_d [s] (Eq. 11).
@@ -83,6 +85,40 @@ force_controller:
       min_electrostatic_force_n: 0.05
       # Low-pass on the F_es estimate feeding the factor; 0 = off [s].
       force_filter_s: 0.0
+    # Model-inverse feedforward (Eqs. 1, 9, 12, 13 and the film's creep) plus the nonlinear
+    # law's PID on the error against the shaped set point (deap_control.laws.feedforward).
+    # Gains: the nonlinear law's; shaping tuned on PAPER_STAIRCASE (see below).
+    feedforward:
+      kp: 0.6
+      ti_s: 0.012
+      td_s: 0.0117
+      derivative_filter_s: 0.00117
+      tracking_time_s: 0.0
+      calibration_force_n: 4.0
+      mechanical_force_n: 0.0
+      min_electrostatic_force_n: 0.05
+      force_filter_s: 0.0
+      # Fraction of the film model's creep (Prony series, Figs. 10-11) fed forward; 0 = none [-].
+      creep_compensation_gain: 1.0
+      # A new set point is reached along a half-cosine in force of this length; 0 = at once [s].
+      transition_time_s: 0.08
+      # The PID's reference: the shaped set point through a lag for the actuator path [s] and
+      # the node's measurement low-pass [Hz] (keep it equal to measurement_lowpass_hz).
+      reference_lag_s: 0.013
+      reference_lowpass_hz: 3.0
+    # The nonlinear law plus a Prony-model feed-forward of the film's creep, so that the
+    # integral term does not have to follow it (deap_control.laws.creep); the nonlinear gains.
+    creep_compensated:
+      kp: 0.6
+      ti_s: 0.012
+      td_s: 0.0117
+      derivative_filter_s: 0.00117
+      tracking_time_s: 0.0
+      calibration_force_n: 4.0
+      mechanical_force_n: 0.0
+      min_electrostatic_force_n: 0.05
+      force_filter_s: 0.0
+      creep_compensation_gain: 1.0
     # Amplifier model of Eq. 12, used by the Eq. 18 compensation [V/V], [V].
     amplifier_gain_c10: 1071.0
     amplifier_offset_c11_v: 210.0

@@ -3,12 +3,21 @@
 ``ros2 run deap_control force_controller`` closes the loop between
 ``/load_cell/wrench`` (force.y, N) and ``/hv_amplifier/command`` (V_sig, V),
 tracking ``/force_setpoint`` (N), with the law ``controller_type`` names:
-``pid`` (the paper's Eqs. 10-11) or ``nonlinear`` (Eqs. 16-19). It computes
-on each load-cell message (event-driven, dt from the stamps) and publishes
-every term on ``/controller/state`` (deap_msgs/ControllerState).
+``pid`` (the paper's Eqs. 10-11), ``nonlinear`` (Eqs. 16-19), ``feedforward``,
+``creep_compensated``, or any law another package installs in the entry-point
+group ``deap_control.laws`` (:mod:`deap_control.laws.registry`); each law's
+parameters are declared under its name. It computes on each load-cell message
+(event-driven, dt from the stamps) and publishes every term on
+``/controller/state`` (deap_msgs/ControllerState).
 
 Gains, limits and the law are parameters, changed live and bumplessly with
 ``ros2 param set``; refused values leave the running controller untouched.
+Choosing a law that is unknown, could not be imported or refuses its values is
+refused with the reason. A law that raises or returns a non-finite command
+while it runs is dropped: the law that ran before it takes over, bumplessly,
+from the last command (``controller_type`` is set back), or, if there was
+none, the node commands 0 and reports a fault until a new set point. Whatever
+a law returns, the command stays within ``[command_min_v, command_max_v]``.
 Set points are refused (with a logged reason; the last accepted one stays)
 when not finite, outside ``[setpoint_min_n, setpoint_max_n]``, or when the
 film model says they cannot be held below breakdown. If the load cell is silent for ``sensor_timeout_s``
@@ -29,8 +38,10 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
+from rclpy.parameter import Parameter
+
 from deap_control import settings
-from deap_control.laws import ControlOutput, NonlinearController
+from deap_control.laws import ControlLaw, ControlOutput
 from deap_control.laws.film_model import thickness_table
 from deap_control.laws.filters import FirstOrderLowPass
 from deap_sim import rosutil
@@ -39,9 +50,14 @@ from deap_sim.params import ParamSpec
 
 NODE_PARAMS = (
     ParamSpec('film_params_file', '', 'Plant parameter file (deap_sim config/plant.yaml format) '
-              'whose film model the nonlinear law and the set-point check use; empty = defaults',
-              read_only=True),
+              'whose film model the laws (thickness table, feedforward, creep kernel) and the '
+              'set-point check use; empty = defaults', read_only=True),
 )
+
+#: The node's own settings that every law shares (a change re-configures the running law).
+_SHARED = frozenset(spec.name for spec in settings.NODE_LAW_PARAMS if spec.name in (
+    'amplifier_gain_c10', 'amplifier_offset_c11_v', 'command_min_v', 'command_max_v',
+    'command_rate_limit_v_per_s', 'max_dt_s'))
 
 
 class ForceControllerNode(Node):
@@ -49,13 +65,21 @@ class ForceControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__('force_controller')
+        self._laws = settings.LAWS
+        self._film = DEFAULT_PARAMETERS
+        self._thickness = None
         self.params = rosutil.ParameterBinding(
-            self, NODE_PARAMS + settings.CONTROLLER_PARAMS,
+            self, NODE_PARAMS + settings.controller_params(self._laws),
             validator=self._validate, on_change=self._on_change)
+        for name, reason in self._laws.errors.items():
+            self.get_logger().warning(f'control law {name!r} unavailable: {reason}')
         path = self.params['film_params_file']
         self._film = load_parameters_yaml(Path(path)) if path else DEFAULT_PARAMETERS
         self._thickness = thickness_table(self._film)
-        self._law = settings.build_law(self.params.values, self._film, self._thickness)
+        self._law_context = settings.law_context(self.params.values, self._film, self._thickness)
+        self._law: ControlLaw = self._laws.build(self.params['controller_type'], self.params.values,
+                                                 self._law_context)
+        self._previous_law: ControlLaw | None = None   # who takes over if the new law fails
         self._reachable_n = settings.reachable_range_n(self.params.values, self._film)
         self._lowpass = FirstOrderLowPass(self.params['measurement_lowpass_hz'])
         self._setpoint_n: float | None = None
@@ -82,28 +106,32 @@ class ForceControllerNode(Node):
 
     # ------------------------------------------------------------ parameters
     def _validate(self, values: dict) -> str | None:
-        return settings.check(values, self._film if hasattr(self, '_film') else DEFAULT_PARAMETERS)
+        current = getattr(self.params, 'values', None) if hasattr(self, 'params') else None
+        if current is None:   # start-up: the law that will run
+            laws = [values['controller_type']]
+        else:                 # the law chosen, and every law whose values change
+            laws = [values['controller_type'], *{
+                k.split('.', 1)[0] for k, v in values.items() if '.' in k and current.get(k) != v}]
+        return settings.check(values, self._film, thickness=self._thickness, registry=self._laws,
+                              laws=[n for n in laws if n in self._laws.names])
 
     def _on_change(self, changed: dict) -> None:
         values = self.params.values
-        law = self._law
-        last = law.last_output
-        if 'controller_type' in changed and changed['controller_type'] != law.controller_type:
-            new = settings.build_law(values, self._film, self._thickness)
+        if _SHARED.intersection(changed):
+            self._law_context = settings.law_context(values, self._film, self._thickness)
+        name = values['controller_type']
+        if 'controller_type' in changed and name != self._law.controller_type:
+            new = self._laws.build(name, values, self._law_context)   # validated: it builds
+            last = self._law.last_output
             new.reset(command_v=last.command_v if last is not None else None)  # bumpless
-            self._law = new
-            self.get_logger().info(f'switched to the {new.controller_type} controller '
+            self._previous_law, self._law = self._law, new
+            self.get_logger().info(f'switched to the {name} controller '
                                    f'(bumpless, from {self._last_command_v:.4f} V)')
-            return
-        prefix = law.controller_type + '.'
-        if any(k.startswith(prefix) and k.split('.', 1)[1] in (
-                'kp', 'ti_s', 'td_s', 'derivative_filter_s', 'tracking_time_s') for k in changed):
-            law.set_gains(settings.gains(values, law.controller_type))
-        if any(k.startswith('command_') or k == 'max_dt_s' for k in changed):
-            law.set_limits(settings.limits(values))
-        if isinstance(law, NonlinearController) and any(
-                k.startswith('nonlinear.') or k.startswith('amplifier_') for k in changed):
-            law.set_settings(settings.nonlinear_settings(values, self._film))
+        elif _SHARED.intersection(changed) or any(k.startswith(name + '.') for k in changed):
+            try:
+                self._law.configure(self._laws.params_of(name, values), self._law_context)
+            except Exception as exc:  # validated, so only a faulty third-party law gets here
+                self._drop_law(f'configure failed: {type(exc).__name__}: {exc}')
         if 'measurement_lowpass_hz' in changed:
             self._lowpass.cutoff_hz = changed['measurement_lowpass_hz']
         if 'breakdown_margin' in changed:
@@ -153,8 +181,42 @@ class ForceControllerNode(Node):
         if self._setpoint_n is None or self._waiting_for_setpoint:
             self._publish(0.0, None, msg, force_n)
             return
-        out = self._law.update(self._setpoint_n, force_n, stamp_s)
-        self._publish(out.command_v, out, msg, force_n)
+        try:
+            out = self._law.update(self._setpoint_n, force_n, stamp_s)
+            command_v = out.command_v
+            if not math.isfinite(command_v):
+                raise ValueError(f'it returned the command {command_v!r} V')
+        except Exception as exc:  # a law must not take the HV command with it
+            self._drop_law(f'{type(exc).__name__}: {exc}' if not isinstance(exc, ValueError)
+                           else str(exc))
+            self._publish(self._last_command_v if not self._waiting_for_setpoint else 0.0,
+                          None, msg, force_n)
+            return
+        low, high = self.params['command_min_v'], self.params['command_max_v']
+        self._publish(min(max(command_v, low), high), out, msg, force_n)
+
+    def _drop_law(self, reason: str) -> None:
+        """The running law failed: the previous one takes over, or the output goes to 0."""
+        failed = self._law.controller_type
+        previous, self._previous_law = self._previous_law, None
+        if previous is None:
+            self._fault_reason = (f'control law {failed!r} failed ({reason}): commanding 0 until '
+                                  'a new set point')
+            self._waiting_for_setpoint = True
+            self.get_logger().error(self._fault_reason)
+            return
+        name = previous.controller_type
+        try:
+            previous.configure(self._laws.params_of(name, self.params.values), self._law_context)
+        except Exception:
+            pass  # it ran before with these values
+        previous.reset(command_v=self._last_command_v)   # bumpless, from the last good command
+        self._law = previous
+        self.get_logger().error(f'control law {failed!r} failed ({reason}): back to {name!r} '
+                                f'from {self._last_command_v:.4f} V')
+        result, = self.set_parameters([Parameter('controller_type', Parameter.Type.STRING, name)])
+        if not result.successful:
+            self.get_logger().error(f'controller_type could not be set back to {name!r}: {result.reason}')
 
     def _watch_sensor(self) -> None:
         if self._last_wrench_s is None or self._waiting_for_setpoint:

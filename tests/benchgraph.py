@@ -135,19 +135,23 @@ def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
     return bench
 
 
-def start_closed_loop(graph: RosGraph, controller_params: dict | None = None):
+def start_closed_loop(graph: RosGraph, controller_params: dict | None = None, *,
+                      controller_env: dict | None = None):
     """The sim bench and a ``force_controller``; return (bench, controller, states inbox,
     set-point publisher) once the controller publishes states and hears set points.
 
     The controller starts first: its start-up burst of CPU would otherwise land on the
     running bench's 1 kHz loops (the HV driver arms only after a second of steady
-    streaming). It runs with :data:`CONTROLLER_TEST_DEFAULTS` under ``controller_params``.
+    streaming). It runs with :data:`CONTROLLER_TEST_DEFAULTS` under ``controller_params``,
+    in the graph's environment updated by ``controller_env`` (e.g. a ``PYTHONPATH`` with
+    another package's control laws).
     """
     from deap_msgs.msg import ControllerState
     probe = graph.probe
     states = probe.subscribe(ControllerState, '/controller/state', rosutil.RELIABLE_QOS)
     controller = graph.launch('deap_control', 'force_controller',
-                              params={**CONTROLLER_TEST_DEFAULTS, **(controller_params or {})})
+                              params={**CONTROLLER_TEST_DEFAULTS, **(controller_params or {})},
+                              env=controller_env)
     bench = start_sim_bench(graph)
     setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
     probe.wait_for_subscribers(setpoint, 1, timeout=60.0)

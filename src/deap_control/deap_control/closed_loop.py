@@ -32,7 +32,7 @@ import itertools
 import math
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +41,7 @@ from scipy.optimize import minimize
 from deap_sim.checks import require_finite, require_non_negative, require_positive
 from deap_sim.model import DEFAULT_PARAMETERS, Parameters, Plant
 
+from .laws.base import ControlLaw
 from .laws.filters import FirstOrderLowPass
 from .laws.pid import PidController, PidGains
 
@@ -147,6 +148,8 @@ class ClosedLoopRun:
         saturated: the law's command was limited.
         breakdown_time_s: when the film broke down; NaN if it did not. The
             run stops at breakdown.
+        i_term_v: the law's integral term (``ControlOutput.i_term_v``) [V];
+            empty for a run built without it.
     """
 
     time_s: NDArray[np.float64]
@@ -160,9 +163,10 @@ class ClosedLoopRun:
     gain_factor: NDArray[np.float64]
     saturated: NDArray[np.bool_]
     breakdown_time_s: float
+    i_term_v: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
 
-def simulate(law: PidController, profile: Staircase, *, params: Parameters = DEFAULT_PARAMETERS,
+def simulate(law: ControlLaw, profile: Staircase, *, params: Parameters = DEFAULT_PARAMETERS,
              elements: LoopElements | None = None, seed: int | None = 0) -> ClosedLoopRun:
     """Run ``law`` against the simulated bench over ``profile``.
 
@@ -183,6 +187,7 @@ def simulate(law: PidController, profile: Staircase, *, params: Parameters = DEF
 
     t_out, sp_out, meas_out, force_out, lc_out, cmd_out, sig_out, volt_out, gain_out, sat_out = \
         [], [], [], [], [], [], [], [], [], []
+    i_out = []
     applied_v = 0.0
     breakdown_time_s = math.nan
     setpoint_of = profile.setpoint_n
@@ -209,11 +214,13 @@ def simulate(law: PidController, profile: Staircase, *, params: Parameters = DEF
         volt_out.append(state.voltage_v)
         gain_out.append(out.gain_factor)
         sat_out.append(out.saturated)
+        i_out.append(getattr(out, 'i_term_v', math.nan))
     return ClosedLoopRun(
         time_s=np.array(t_out), setpoint_n=np.array(sp_out), measured_force_n=np.array(meas_out),
         force_n=np.array(force_out), load_cell_force_n=np.array(lc_out), command_v=np.array(cmd_out),
         v_sig_v=np.array(sig_out), voltage_v=np.array(volt_out), gain_factor=np.array(gain_out),
-        saturated=np.array(sat_out, dtype=bool), breakdown_time_s=breakdown_time_s)
+        saturated=np.array(sat_out, dtype=bool), breakdown_time_s=breakdown_time_s,
+        i_term_v=np.array(i_out))
 
 
 # ---------------------------------------------------------------------- step metrics

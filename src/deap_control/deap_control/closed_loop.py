@@ -31,8 +31,9 @@ from __future__ import annotations
 import itertools
 import math
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -303,7 +304,39 @@ TUNING_GRID: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] = (
 """Start grid of :func:`tune_gains`: kp [V/N], ti_s [s], td_s [s]."""
 
 
-def tune_gains(make_law: Callable[[PidGains], PidController], *,
+def law_factory(name: str, values: Mapping[str, Any] | None = None, *,
+                film: Parameters = DEFAULT_PARAMETERS, registry: Any = None
+                ) -> Callable[[PidGains], ControlLaw]:
+    """Build law ``name`` of the entry-point group with given PID gains, for :func:`tune_gains`.
+
+    Any law whose parameters include the PID gains (``kp``, ``ti_s``,
+    ``td_s``, ``derivative_filter_s``, ``tracking_time_s``) can be tuned: the
+    factory builds it through the law interface from ``values`` (default: the
+    controller's declared defaults) with those five replaced.
+
+    Raises:
+        ValueError: the law is unknown, cannot be loaded, or has no PID gains.
+    """
+    from . import settings
+    from .laws.pid import GAIN_NAMES
+    registry = settings.LAWS if registry is None else registry
+    law = registry.law(name)
+    own = {spec.name for spec in law.param_specs()}
+    if not set(GAIN_NAMES) <= own:
+        raise ValueError(f'law {name!r} has no PID gains ({", ".join(GAIN_NAMES)}) to tune')
+    base = {spec.name: spec.default for spec in settings.controller_params(registry)} \
+        if values is None else dict(values)
+    base['controller_type'] = name
+    context = settings.law_context(base, film)
+
+    def make(gains: PidGains) -> ControlLaw:
+        tuned = {**base, **{f'{name}.{g}': getattr(gains, g) for g in GAIN_NAMES}}
+        return registry.build(name, tuned, context)
+
+    return make
+
+
+def tune_gains(make_law: Callable[[PidGains], ControlLaw] | str, *,
                levels_n: Sequence[float] = (4.3, 4.0, 4.3), dwell_s: float = 1.0, lead_in_s: float = 2.0,
                overshoot_target_pct: float = 0.5, derivative_n: float = 10.0,
                grid: tuple[Sequence[float], Sequence[float], Sequence[float]] = TUNING_GRID,
@@ -322,12 +355,15 @@ def tune_gains(make_law: Callable[[PidGains], PidController], *,
     The load cell is noise-free unless ``params`` says otherwise.
 
     Args:
-        make_law: builds the law to tune from a gain set.
+        make_law: builds the law to tune from a gain set, or the name of a law
+            of the entry-point group (:func:`law_factory` with its defaults).
 
     Returns:
         The best gains and their score [s].
     """
     params = DEFAULT_PARAMETERS.replace(load_cell_noise_rms_v=0.0) if params is None else params
+    if isinstance(make_law, str):
+        make_law = law_factory(make_law)
     profile = Staircase(tuple(levels_n), dwell_s=dwell_s, lead_in_s=lead_in_s)
 
     def gains_of(log_gains: NDArray[np.float64]) -> PidGains:

@@ -202,8 +202,10 @@ def format_table(figures: Sequence[LawFigures], title: str = '') -> str:
                        f'{_num(lv.settling_time_s, ".3f")} | {_num(lv.iae_n_s * 1e3, ".2f")} | '
                        f'{_num(lv.command_mean_v, ".4f")} | {_num(lv.command_rms_drift_v * 1e3, ".2f")} | '
                        f'{_num(lv.i_term_rms_drift_v * 1e3, ".2f")} |')
+    held = next((f.hold for f in figures if f.hold is not None), None)
+    hold_title = f'hold of {held.setpoint_n:g} N for {held.duration_s:.0f} s: ' if held else 'hold: '
     out += ['', '| law | max overshoot [%] | mean settling [s] | settling spread max/min | '
-            f'hold {HOLD_S:.0f} s: integral drift [mV] | integral p-p [mV] | command drift [mV] | '
+            f'{hold_title}integral drift [mV] | integral p-p [mV] | command drift [mV] | '
             'force RMS error [mN] |', '| --- | --- | --- | --- | --- | --- | --- | --- |']
     for f in figures:
         h = f.hold
@@ -233,8 +235,8 @@ def target_verdicts(figures: Sequence[LawFigures]) -> list[tuple[str, bool, str]
         cc, nl = by['creep_compensated'].hold, by['nonlinear'].hold
         if cc is not None and nl is not None:
             ratio = abs(cc.i_term_drift_v) / abs(nl.i_term_drift_v)
-            verdicts.append((f'creep_compensated holds {HOLD_S:.0f} s with its integral drifting '
-                             '<= 0.25x the nonlinear law\'s', ratio <= 0.25,
+            verdicts.append((f'creep_compensated holds {cc.setpoint_n:g} N for {cc.duration_s:.0f} s '
+                             'with its integral drifting <= 0.25x the nonlinear law\'s', ratio <= 0.25,
                              f'{cc.i_term_drift_v * 1e3:+.2f} mV against {nl.i_term_drift_v * 1e3:+.2f} mV '
                              f'(x{ratio:.3f}); peak to peak {cc.i_term_peak_to_peak_v * 1e3:.2f} against '
                              f'{nl.i_term_peak_to_peak_v * 1e3:.2f} mV'))

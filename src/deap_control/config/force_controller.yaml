@@ -87,7 +87,17 @@ force_controller:
       force_filter_s: 0.0
     # Model-inverse feedforward (Eqs. 1, 9, 12, 13 and the film's creep) plus the nonlinear
     # law's PID on the error against the shaped set point (deap_control.laws.feedforward).
-    # Gains: the nonlinear law's; shaping tuned on PAPER_STAIRCASE (see below).
+    # How the values were found: transition_time_s and reference_lag_s by a sweep on
+    # deap_control.closed_loop.PAPER_STAIRCASE (noise-free, the loop above) with the
+    # nonlinear law's gains: transition 0.06/0.08/0.1 s x lag 0.010-0.025 s; with 0.08 s and
+    # 0.013 s every level settles in 0.129-0.142 s at <= 0.49 % overshoot (lag 0.010 s:
+    # 1.8 %, the PID chases the lagging measurement; 0.025 s: 1.0 % and 0.4 s). Then
+    # deap_control.closed_loop.tune_gains('feedforward', restarts=2, max_iterations=120)
+    # (the procedure above): kp 0.0975 V/N, ti_s 0.0191 s, td_s 0.00130 s (score 0.0995 s;
+    # on the staircase 0.101 s mean settling, 0.42 % overshoot). Not taken: on a plant the
+    # model gets wrong (eps_r +5 %, creep fraction 0.06, C11 230 V; bench/four_laws.py) those
+    # gains settle in 1.38 s with 5.7 % overshoot; with the nonlinear law's, 0.234 s and 2.2 %.
+    # The PID keeps the nonlinear law's gains, to take out what the model misses.
     feedforward:
       kp: 0.6
       ti_s: 0.012
@@ -107,7 +117,9 @@ force_controller:
       reference_lag_s: 0.013
       reference_lowpass_hz: 3.0
     # The nonlinear law plus a Prony-model feed-forward of the film's creep, so that the
-    # integral term does not have to follow it (deap_control.laws.creep); the nonlinear gains.
+    # integral term does not have to follow it (deap_control.laws.creep). The nonlinear
+    # law's gains: the compensation changes nothing within a step (the creep's fastest time
+    # constant is 1.5 s), and with them every level settles in 0.448-0.466 s (noise-free).
     creep_compensated:
       kp: 0.6
       ti_s: 0.012

@@ -36,15 +36,15 @@ def settled_within(messages, value_n, band):
     return float(np.max(np.abs(np.convolve(forces, np.ones(50) / 50, 'valid') - value_n))) <= band * value_n
 
 
-@pytest.mark.parametrize('controller_type', ['pid', 'nonlinear'])
+@pytest.mark.parametrize('controller_type', ['pid', 'nonlinear', 'feedforward', 'creep_compensated'])
 def test_step_settles_within_one_percent_at_high_force(ros_graph, controller_type):
     bench, states, setpoint = start_loop(ros_graph, 'pid')
     # approach on the PID (the nonlinear law is not made for a start from 0 V), then switch
     hold(setpoint, 4.3, states, 2.0)
-    if controller_type == 'nonlinear':
-        result, = bench.probe.set_parameters('/force_controller', {'controller_type': 'nonlinear'})
+    if controller_type != 'pid':
+        result, = bench.probe.set_parameters('/force_controller', {'controller_type': controller_type})
         assert result.successful, result.reason
-        states.wait_for(lambda m: m[-1].controller_type == 'nonlinear', 5.0, 'the switch')
+        states.wait_for(lambda m: m[-1].controller_type == controller_type, 5.0, 'the switch')
     messages = hold(setpoint, HIGH_N, states, 3.0)
     assert {m.controller_type for m in messages} == {controller_type}
     assert all(not m.fault for m in messages)

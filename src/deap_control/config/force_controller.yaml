@@ -116,6 +116,9 @@ force_controller:
       # the node's measurement low-pass [Hz] (keep it equal to measurement_lowpass_hz).
       reference_lag_s: 0.013
       reference_lowpass_hz: 3.0
+      # The integral holds still this long after a set-point change (the feedforward moves the
+      # force, the integral takes out the model error after): against loop delay [s].
+      integral_hold_s: 0.15
     # The nonlinear law plus a Prony-model feed-forward of the film's creep, so that the
     # integral term does not have to follow it (deap_control.laws.creep). The nonlinear
     # law's gains: the compensation changes nothing within a step (the creep's fastest time

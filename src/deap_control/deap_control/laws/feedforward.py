@@ -75,11 +75,13 @@ class FeedforwardController(CreepCompensatedController):
                    predictor=CreepPredictor(creep_kernel(context.film), params['creep_compensation_gain']),
                    transition_time_s=params['transition_time_s'],
                    reference_lowpass_hz=params['reference_lowpass_hz'],
-                   reference_lag_s=params['reference_lag_s'])
+                   reference_lag_s=params['reference_lag_s'],
+                   integral_hold_s=params['integral_hold_s'])
 
     def configure(self, params: Mapping[str, Any], context: LawContext) -> None:
         """As the nonlinear law's; a new shaping applies from the next set point change."""
         self._transition_s = require_non_negative('transition_time_s', params['transition_time_s'])
+        self._integral_hold_s = require_non_negative('integral_hold_s', params['integral_hold_s'])
         self._reference.cutoff_hz = params['reference_lowpass_hz']
         self._lag.cutoff_hz = self._lag_cutoff_hz(params['reference_lag_s'])
         super().configure(params, context)
@@ -87,8 +89,9 @@ class FeedforwardController(CreepCompensatedController):
     def __init__(self, gains: PidGains, settings: NonlinearSettings, thickness,
                  limits: OutputLimits | None = None, *, film: FilmInverse, predictor: CreepPredictor,
                  transition_time_s: float = 0.08, reference_lowpass_hz: float = 3.0,
-                 reference_lag_s: float = 0.0) -> None:
+                 reference_lag_s: float = 0.0, integral_hold_s: float = 0.15) -> None:
         self._transition_s = require_non_negative('transition_time_s', transition_time_s)
+        self._integral_hold_s = require_non_negative('integral_hold_s', integral_hold_s)
         self._reference = FirstOrderLowPass(reference_lowpass_hz)
         self._lag = FirstOrderLowPass(self._lag_cutoff_hz(reference_lag_s))
         self._from_n = self._to_n = self._shaped_n = self._reference_value_n = math.nan
@@ -135,6 +138,8 @@ class FeedforwardController(CreepCompensatedController):
             shaped = self._from_n + (self._to_n - self._from_n) * 0.5 * (1.0 - math.cos(math.pi * into))
         self._shaped_n = shaped
         self._reference_value_n = self._reference.update(self._lag.update(shaped, stamp_s), stamp_s)
+        self._derivative_offset_n = self._reference_value_n      # D on the error, not the measurement
+        self._integrating = stamp_s - self._start_s >= self._integral_hold_s
         target_n = self._settings.mechanical_force_n - shaped - self._predictor.history_drop_n
         self._feedforward_v = self._film.high_voltage_for_force_v(target_n)
 
@@ -161,5 +166,8 @@ FEEDFORWARD_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('reference_lag_s', 0.013, 'Time constant of a first-order lag in the PID\'s reference '
               'for the actuator path (amplifier lag 10 ms, loop delay); 0 = none', 's',
               min=0.0, max=10.0),
+    ParamSpec('integral_hold_s', 0.15, 'The integral holds still for this long after a set-point '
+              'change (the feedforward moves the force; the integral takes out the model error '
+              'after); 0 = never held', 's', min=0.0, max=10.0),
 )
 """The ``feedforward`` law's tunables."""

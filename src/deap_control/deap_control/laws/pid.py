@@ -282,6 +282,11 @@ class PidController(ControlLaw):
         self._rate_n_per_s = 0.0
         self._last_stamp_s = 0.0
         self._last_measured_n = 0.0
+        self._last_derivative_n = 0.0
+        # what derived laws may set before a step: the derivative acts on the measurement
+        # minus this offset (a reference), and the integral integrates only while this holds
+        self._derivative_offset_n = 0.0
+        self._integrating = True
         self._last_error_n = 0.0
         self._last_output: ControlOutput | None = None
         self._reset_schedule()
@@ -321,10 +326,11 @@ class PidController(ControlLaw):
         self._schedule(measured_force_n, dt_s)
         tf_s = gains.derivative_filter_s
         self._rate_n_per_s = (tf_s * self._rate_n_per_s
-                              + (measured_force_n - self._last_measured_n)) / (tf_s + dt_s)
+                              + (measured_force_n - self._derivative_offset_n - self._last_derivative_n)
+                              ) / (tf_s + dt_s)
         p_v = kp * error_n
         d_v = kp * gains.td_s * self._rate_n_per_s
-        if gains.ti_s > 0.0:
+        if gains.ti_s > 0.0 and self._integrating:
             self._integral_v += kp * dt_s / gains.ti_s * error_n
         return self._finish(setpoint_n, measured_force_n, error_n, stamp_s, dt_s, p_v, d_v)
 
@@ -370,6 +376,7 @@ class PidController(ControlLaw):
                                    p_v, self._integral_v, d_v, command_v, saturated)
         self._last_stamp_s = stamp_s
         self._last_measured_n = measured_force_n
+        self._last_derivative_n = measured_force_n - self._derivative_offset_n
         self._last_error_n = error_n
         self._last_command_v = command_v
         self._last_output = output

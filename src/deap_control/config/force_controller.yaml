@@ -97,7 +97,10 @@ force_controller:
     # on the staircase 0.101 s mean settling, 0.42 % overshoot). Not taken: on a plant the
     # model gets wrong (eps_r +5 %, creep fraction 0.06, C11 230 V; bench/four_laws.py) those
     # gains settle in 1.38 s with 5.7 % overshoot; with the nonlinear law's, 0.234 s and 2.2 %.
-    # The PID keeps the nonlinear law's gains, to take out what the model misses.
+    # The PID keeps the nonlinear law's gains, to take out what the model misses. Last,
+    # integral_hold_s 0.15 s against loop delay (offline, 15 ms of extra delay: 13 %
+    # overshoot without, 1.6 % with); with it every level settles in 0.104 s at 0.03 %
+    # (noise-free), 0.103-0.107 s at <= 0.65 % with the load cell's noise.
     feedforward:
       kp: 0.6
       ti_s: 0.012

@@ -243,3 +243,42 @@ def write_lab_package(prefix: Path) -> Path:
     (info / 'METADATA').write_text('Metadata-Version: 2.1\nName: lab-laws\nVersion: 0.1\n')
     (info / 'entry_points.txt').write_text(ENTRY_POINTS)
     return prefix
+
+
+def test_the_tuner_builds_any_law_with_pid_gains_by_name():
+    from deap_control.closed_loop import law_factory
+    from deap_control.laws import PidGains
+    gains = PidGains(kp=0.3, ti_s=0.05, td_s=0.002, derivative_filter_s=0.0002)
+    for name in OURS:
+        law = law_factory(name)(gains)
+        assert law.controller_type == name and law.gains == gains
+    lab = LawRegistry.of({'pid': PidController, 'gainless': _Gainless})
+    with pytest.raises(ValueError, match='no PID gains'):
+        law_factory('gainless', registry=lab)
+    with pytest.raises(ValueError, match='no control law'):
+        law_factory('nope')
+
+
+class _Gainless(PidController):
+    controller_type = 'gainless'
+
+    @classmethod
+    def param_specs(cls):
+        return ()
+
+
+def test_tune_gains_takes_a_law_by_name():
+    from deap_control.closed_loop import Staircase, step_metrics, tune_gains
+    start = (0.6,), (0.012,), (0.0117,)
+    gains, score = tune_gains('creep_compensated', grid=start, restarts=1, max_iterations=8,
+                              levels_n=(4.3, 4.0), dwell_s=1.0, lead_in_s=1.0)
+    profile = Staircase((4.3, 4.0), dwell_s=1.0, lead_in_s=1.0)
+    from deap_control.closed_loop import law_factory
+    from deap_control.laws import PidGains
+    noise_free = DEFAULT_PARAMETERS.replace(load_cell_noise_rms_v=0.0)
+    first = step_metrics(simulate(law_factory('creep_compensated')(
+        PidGains(0.6, 0.012, 0.0117, 0.00117)), profile, params=noise_free), profile)[0]
+    assert score <= first.settling_time_s + 0.2 * max(0.0, first.overshoot_pct - 0.5) + 1e-9
+    tuned = step_metrics(simulate(law_factory('creep_compensated')(gains), profile, params=noise_free),
+                         profile)[0]
+    assert tuned.settling_time_s + 0.2 * max(0.0, tuned.overshoot_pct - 0.5) == pytest.approx(score)

@@ -246,3 +246,36 @@ def target_verdicts(figures: Sequence[LawFigures]) -> list[tuple[str, bool, str]
 def format_verdicts(figures: Sequence[LawFigures]) -> str:
     return '\n'.join(f'- {"met" if ok else "MISSED"}: {what}: {detail}'
                      for what, ok, detail in target_verdicts(figures)) + '\n'
+
+
+MISMATCHED_PLANT = DEFAULT_PARAMETERS.replace(
+    relative_permittivity=DEFAULT_PARAMETERS.relative_permittivity * 1.05,
+    electrostatic_creep_fraction=0.06, amplifier_offset_c11_v=230.0)
+"""A plant the laws' (default) film model gets wrong, as an identification might: ε_r 5 %
+higher (5 % more force per V², Eq. 13), creep fraction 0.06 instead of 0.04 (Figs. 10-11),
+amplifier offset C11 230 V instead of 210 V (Eq. 12)."""
+
+CASES: tuple[tuple[str, Parameters], ...] = (
+    ('noise-free load cell', DEFAULT_PARAMETERS.replace(load_cell_noise_rms_v=0.0)),
+    ('default load-cell noise (6.7 mN rms, seed 0)', DEFAULT_PARAMETERS),
+    ('load-cell noise, plant unlike the laws\' model (eps_r +5 %, creep 0.06, C11 230 V)',
+     MISMATCHED_PLANT),
+)
+"""The cases of :func:`report_section`: (title, plant parameters)."""
+
+
+def report_section(cases: Sequence[tuple[str, Parameters]] = CASES, *, hold_s: float = HOLD_S,
+                   heading: str = '### The four control laws on the staircase (offline)') -> str:
+    """Markdown for a report: per case, the table of :func:`format_table` and the verdicts.
+
+    About 20 s of CPU per case (four laws, 15 s of staircase and a minute of hold each).
+    """
+    parts = [heading, '', 'Each law with its default parameters (config/force_controller.yaml) on the '
+             'paper\'s staircase 4.3 -> 2.5 N (2.5 s per level), then 2.5 N held for '
+             f'{hold_s:g} s, offline (deap_control.comparison). Film force; settling in the 1 % band '
+             'of the 0.3 N step; command figures over the last 60 % of each level; the hold\'s '
+             f'integral drift from {HOLD_START_S:g} s after the step.', '']
+    for title, params in cases:
+        figures = compare_laws(params=params, seed=0, hold_s=hold_s)
+        parts += [format_table(figures, title), format_verdicts(figures)]
+    return '\n'.join(parts)

@@ -106,7 +106,8 @@ class ForceControllerNode(Node):
 
     # ------------------------------------------------------------ parameters
     def _validate(self, values: dict) -> str | None:
-        current = getattr(self.params, 'values', None) if hasattr(self, 'params') else None
+        binding = getattr(self, 'params', None)   # None while the binding declares them
+        current = binding.values if binding is not None else None
         if current is None:   # start-up: the law that will run
             laws = [values['controller_type']]
         else:                 # the law chosen, and every law whose values change
@@ -121,7 +122,13 @@ class ForceControllerNode(Node):
             self._law_context = settings.law_context(values, self._film, self._thickness)
         name = values['controller_type']
         if 'controller_type' in changed and name != self._law.controller_type:
-            new = self._laws.build(name, values, self._law_context)   # validated: it builds
+            try:
+                new = self._laws.build(name, values, self._law_context)   # validated: it builds
+            except ValueError as exc:  # ... unless a third-party law is not deterministic
+                old = self._law.controller_type
+                self.get_logger().error(f'{exc}: keeping the {old} controller')
+                self.set_parameters([Parameter('controller_type', Parameter.Type.STRING, old)])
+                return
             last = self._law.last_output
             new.reset(command_v=last.command_v if last is not None else None)  # bumpless
             self._previous_law, self._law = self._law, new

@@ -105,3 +105,19 @@ def test_the_parameter_matches_ros2_control():
     spec = scheduling.THREAD_PRIORITY_PARAM
     assert (spec.name, spec.default, spec.min, spec.max, spec.read_only) == \
         ('thread_priority', 50, 0, 99, True)
+
+
+@ROOT
+def test_reset_on_fork_starts_children_on_the_normal_scheduler():
+    import subprocess
+    import sys
+
+    def run_child():
+        assert scheduling.configure_sched_fifo(20, whole_process=False, reset_on_fork=True) is None
+        return (scheduling.current_policy(), subprocess.run(
+            [sys.executable, '-c', 'import os; print(os.sched_getscheduler(0))'],
+            capture_output=True, text=True, check=True).stdout.strip())
+
+    policy, child = _in_thread(run_child)
+    assert policy == ('SCHED_FIFO', 20)
+    assert int(child) == os.SCHED_OTHER

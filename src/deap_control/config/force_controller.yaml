@@ -57,7 +57,9 @@
 # going below 3.1 N with the standard PID.
 force_controller:
   ros__parameters:
-    # Which law runs: "pid" (Eqs. 10-11) or "nonlinear" (Eqs. 16-19); switching live is bumpless.
+    # Which law runs, by its name in the entry-point group deap_control.laws: "pid" (Eqs. 10-11),
+    # "nonlinear" (Eqs. 16-19), "feedforward", "creep_compensated", or a lab's own law;
+    # switching live is bumpless.
     controller_type: pid
     pid:
       # Proportional gain K_p [V/N], integral time K_i [s], derivative time K_d [s] (Eq. 11).
@@ -83,6 +85,58 @@ force_controller:
       min_electrostatic_force_n: 0.05
       # Low-pass on the F_es estimate feeding the factor; 0 = off [s].
       force_filter_s: 0.0
+    # Model-inverse feedforward (Eqs. 1, 9, 12, 13 and the film's creep) plus the nonlinear
+    # law's PID on the error against the shaped set point (deap_control.laws.feedforward).
+    # How the values were found: transition_time_s and reference_lag_s by a sweep on
+    # deap_control.closed_loop.PAPER_STAIRCASE (noise-free, the loop above) with the
+    # nonlinear law's gains: transition 0.06/0.08/0.1 s x lag 0.010-0.025 s; with 0.08 s and
+    # 0.013 s every level settles in 0.129-0.142 s at <= 0.49 % overshoot (lag 0.010 s:
+    # 1.8 %, the PID chases the lagging measurement; 0.025 s: 1.0 % and 0.4 s). Then
+    # deap_control.closed_loop.tune_gains('feedforward', restarts=2, max_iterations=120)
+    # (the procedure above): kp 0.0975 V/N, ti_s 0.0191 s, td_s 0.00130 s (score 0.0995 s;
+    # on the staircase 0.101 s mean settling, 0.42 % overshoot). Not taken: on a plant the
+    # model gets wrong (eps_r +5 %, creep fraction 0.06, C11 230 V; bench/four_laws.py) those
+    # gains settle in 1.38 s with 5.7 % overshoot; with the nonlinear law's, 0.234 s and 2.2 %.
+    # The PID keeps the nonlinear law's gains, to take out what the model misses. Last,
+    # integral_hold_s 0.15 s against loop delay (offline, 15 ms of extra delay: 13 %
+    # overshoot without, 1.6 % with); with it every level settles in 0.104 s at 0.03 %
+    # (noise-free), 0.103-0.107 s at <= 0.65 % with the load cell's noise.
+    feedforward:
+      kp: 0.6
+      ti_s: 0.012
+      td_s: 0.0117
+      derivative_filter_s: 0.00117
+      tracking_time_s: 0.0
+      calibration_force_n: 4.0
+      mechanical_force_n: 0.0
+      min_electrostatic_force_n: 0.05
+      force_filter_s: 0.0
+      # Fraction of the film model's creep (Prony series, Figs. 10-11) fed forward; 0 = none [-].
+      creep_compensation_gain: 1.0
+      # A new set point is reached along a half-cosine in force of this length; 0 = at once [s].
+      transition_time_s: 0.08
+      # The PID's reference: the shaped set point through a lag for the actuator path [s] and
+      # the node's measurement low-pass [Hz] (keep it equal to measurement_lowpass_hz).
+      reference_lag_s: 0.013
+      reference_lowpass_hz: 3.0
+      # The integral holds still this long after a set-point change (the feedforward moves the
+      # force, the integral takes out the model error after): against loop delay [s].
+      integral_hold_s: 0.15
+    # The nonlinear law plus a Prony-model feed-forward of the film's creep, so that the
+    # integral term does not have to follow it (deap_control.laws.creep). The nonlinear
+    # law's gains: the compensation changes nothing within a step (the creep's fastest time
+    # constant is 1.5 s), and with them every level settles in 0.448-0.466 s (noise-free).
+    creep_compensated:
+      kp: 0.6
+      ti_s: 0.012
+      td_s: 0.0117
+      derivative_filter_s: 0.00117
+      tracking_time_s: 0.0
+      calibration_force_n: 4.0
+      mechanical_force_n: 0.0
+      min_electrostatic_force_n: 0.05
+      force_filter_s: 0.0
+      creep_compensation_gain: 1.0
     # Amplifier model of Eq. 12, used by the Eq. 18 compensation [V/V], [V].
     amplifier_gain_c10: 1071.0
     amplifier_offset_c11_v: 210.0

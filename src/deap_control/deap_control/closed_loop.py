@@ -31,8 +31,9 @@ from __future__ import annotations
 import itertools
 import math
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +42,7 @@ from scipy.optimize import minimize
 from deap_sim.checks import require_finite, require_non_negative, require_positive
 from deap_sim.model import DEFAULT_PARAMETERS, Parameters, Plant
 
+from .laws.base import ControlLaw
 from .laws.filters import FirstOrderLowPass
 from .laws.pid import PidController, PidGains
 
@@ -149,6 +151,8 @@ class ClosedLoopRun:
             run stops at breakdown.
         raw_force_n: the force the load-cell driver publishes (V_f / C_2: noisy,
             unfiltered; what ``/load_cell/wrench`` carries) [N]; empty when not kept.
+        i_term_v: the law's integral term (``ControlOutput.i_term_v``) [V];
+            empty for a run built without it.
     """
 
     time_s: NDArray[np.float64]
@@ -163,9 +167,10 @@ class ClosedLoopRun:
     saturated: NDArray[np.bool_]
     breakdown_time_s: float
     raw_force_n: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
+    i_term_v: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
 
-def simulate(law: PidController, profile: Staircase, *, params: Parameters = DEFAULT_PARAMETERS,
+def simulate(law: ControlLaw, profile: Staircase, *, params: Parameters = DEFAULT_PARAMETERS,
              elements: LoopElements | None = None, seed: int | None = 0) -> ClosedLoopRun:
     """Run ``law`` against the simulated bench over ``profile``.
 
@@ -186,6 +191,7 @@ def simulate(law: PidController, profile: Staircase, *, params: Parameters = DEF
 
     t_out, sp_out, meas_out, force_out, lc_out, cmd_out, sig_out, volt_out, gain_out, sat_out, raw_out = \
         [], [], [], [], [], [], [], [], [], [], []
+    i_out = []
     applied_v = 0.0
     breakdown_time_s = math.nan
     setpoint_of = profile.setpoint_n
@@ -214,12 +220,13 @@ def simulate(law: PidController, profile: Staircase, *, params: Parameters = DEF
         gain_out.append(out.gain_factor)
         sat_out.append(out.saturated)
         raw_out.append(raw)
+        i_out.append(getattr(out, 'i_term_v', math.nan))
     return ClosedLoopRun(
         time_s=np.array(t_out), setpoint_n=np.array(sp_out), measured_force_n=np.array(meas_out),
         force_n=np.array(force_out), load_cell_force_n=np.array(lc_out), command_v=np.array(cmd_out),
         v_sig_v=np.array(sig_out), voltage_v=np.array(volt_out), gain_factor=np.array(gain_out),
         saturated=np.array(sat_out, dtype=bool), breakdown_time_s=breakdown_time_s,
-        raw_force_n=np.array(raw_out))
+        raw_force_n=np.array(raw_out), i_term_v=np.array(i_out))
 
 
 # ---------------------------------------------------------------------- step metrics
@@ -302,7 +309,39 @@ TUNING_GRID: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] = (
 """Start grid of :func:`tune_gains`: kp [V/N], ti_s [s], td_s [s]."""
 
 
-def tune_gains(make_law: Callable[[PidGains], PidController], *,
+def law_factory(name: str, values: Mapping[str, Any] | None = None, *,
+                film: Parameters = DEFAULT_PARAMETERS, registry: Any = None
+                ) -> Callable[[PidGains], ControlLaw]:
+    """Build law ``name`` of the entry-point group with given PID gains, for :func:`tune_gains`.
+
+    Any law whose parameters include the PID gains (``kp``, ``ti_s``,
+    ``td_s``, ``derivative_filter_s``, ``tracking_time_s``) can be tuned: the
+    factory builds it through the law interface from ``values`` (default: the
+    controller's declared defaults) with those five replaced.
+
+    Raises:
+        ValueError: the law is unknown, cannot be loaded, or has no PID gains.
+    """
+    from . import settings
+    from .laws.pid import GAIN_NAMES
+    registry = settings.LAWS if registry is None else registry
+    law = registry.law(name)
+    own = {spec.name for spec in law.param_specs()}
+    if not set(GAIN_NAMES) <= own:
+        raise ValueError(f'law {name!r} has no PID gains ({", ".join(GAIN_NAMES)}) to tune')
+    base = {spec.name: spec.default for spec in settings.controller_params(registry)} \
+        if values is None else dict(values)
+    base['controller_type'] = name
+    context = settings.law_context(base, film)
+
+    def make(gains: PidGains) -> ControlLaw:
+        tuned = {**base, **{f'{name}.{g}': getattr(gains, g) for g in GAIN_NAMES}}
+        return registry.build(name, tuned, context)
+
+    return make
+
+
+def tune_gains(make_law: Callable[[PidGains], ControlLaw] | str, *,
                levels_n: Sequence[float] = (4.3, 4.0, 4.3), dwell_s: float = 1.0, lead_in_s: float = 2.0,
                overshoot_target_pct: float = 0.5, derivative_n: float = 10.0,
                grid: tuple[Sequence[float], Sequence[float], Sequence[float]] = TUNING_GRID,
@@ -321,12 +360,15 @@ def tune_gains(make_law: Callable[[PidGains], PidController], *,
     The load cell is noise-free unless ``params`` says otherwise.
 
     Args:
-        make_law: builds the law to tune from a gain set.
+        make_law: builds the law to tune from a gain set, or the name of a law
+            of the entry-point group (:func:`law_factory` with its defaults).
 
     Returns:
         The best gains and their score [s].
     """
     params = DEFAULT_PARAMETERS.replace(load_cell_noise_rms_v=0.0) if params is None else params
+    if isinstance(make_law, str):
+        make_law = law_factory(make_law)
     profile = Staircase(tuple(levels_n), dwell_s=dwell_s, lead_in_s=lead_in_s)
 
     def gains_of(log_gains: NDArray[np.float64]) -> PidGains:

@@ -46,12 +46,15 @@ _HOW_TO_ALLOW = ('allow it with "@realtime - rtprio 99" in /etc/security/limits.
                  'in group realtime (or run as root), or set thread_priority:=0 to silence this')
 
 
-def configure_sched_fifo(priority: int, *, whole_process: bool = True) -> str | None:
+def configure_sched_fifo(priority: int, *, whole_process: bool = True,
+                         reset_on_fork: bool = False) -> str | None:
     """Put this process's threads (or only the calling one) on ``SCHED_FIFO``; None, or why not.
 
     ``priority`` 0 asks for nothing (None). Out-of-range priorities raise
     ValueError: the parameter's range already refuses them. A thread that
-    ends while this runs is skipped.
+    ends while this runs is skipped. ``reset_on_fork``: the processes this one
+    starts begin on the normal scheduler (``SCHED_RESET_ON_FORK``), as a test
+    process that launches nodes wants.
     """
     if priority == 0:
         return None
@@ -60,11 +63,12 @@ def configure_sched_fifo(priority: int, *, whole_process: bool = True) -> str | 
     if not hasattr(os, 'sched_setscheduler'):
         return 'this system has no SCHED_FIFO (not Linux)'
     param = os.sched_param(priority)
+    policy = os.SCHED_FIFO | (os.SCHED_RESET_ON_FORK if reset_on_fork else 0)
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, param)  # first the caller: refused here, if at all
+        os.sched_setscheduler(0, policy, param)  # first the caller: refused here, if at all
         for tid in _thread_ids() if whole_process else ():
             try:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, param)
+                os.sched_setscheduler(tid, policy, param)
             except ProcessLookupError:
                 pass  # the thread has ended
     except PermissionError:
@@ -76,9 +80,18 @@ def configure_sched_fifo(priority: int, *, whole_process: bool = True) -> str | 
     return None
 
 
+def restore_normal_scheduling() -> None:
+    """Every thread of this process back on the normal scheduler (undoes :func:`configure_sched_fifo`)."""
+    for tid in _thread_ids():
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except ProcessLookupError:
+            pass
+
+
 def current_policy(tid: int = 0) -> tuple[str, int]:
     """A thread's policy name and priority, e.g. ``('SCHED_FIFO', 50)``; 0 = the calling one."""
-    policy = os.sched_getscheduler(tid)
+    policy = os.sched_getscheduler(tid) & ~os.SCHED_RESET_ON_FORK
     names = {os.SCHED_OTHER: 'SCHED_OTHER', os.SCHED_FIFO: 'SCHED_FIFO', os.SCHED_RR: 'SCHED_RR'}
     return names.get(policy, str(policy)), os.sched_getparam(tid).sched_priority
 

@@ -193,11 +193,16 @@ class Probe:
                         f'{count} publisher(s) on {topic}')
 
     # --- services ---------------------------------------------------------------
-    def call(self, srv_type, service: str, request, timeout: float = 10.0):
+    def call(self, srv_type, service: str, request, timeout: float = 10.0, *,
+             resend_after_s: float | None = None):
         """Call a service and return its response (raise AssertionError on timeout).
 
         Clients are kept per service, as a CLI session would, so repeated
-        calls cost one round trip.
+        calls cost one round trip. ``resend_after_s``: send the request again
+        when no answer came in that long, for idempotent requests only (get
+        and set parameters). ``wait_for_service`` returns once the request
+        path is matched; a response sent before the server has matched the
+        client's reply reader is lost (DDS discovery, slow on a busy machine).
         """
         key = (srv_type, service)
         client = self._clients.get(key)
@@ -205,12 +210,19 @@ class Probe:
             client = self._clients[key] = self.node.create_client(srv_type, service)
         if not client.wait_for_service(timeout_sec=timeout):
             raise AssertionError(f'service {service} not available after {timeout:g} s')
-        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
         done = threading.Event()
-        future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout):
-            raise AssertionError(f'service {service} did not answer within {timeout:g} s')
-        return future.result()
+        futures = []
+        while True:
+            future = client.call_async(request)
+            futures.append(future)
+            future.add_done_callback(lambda _f: done.set())
+            left = deadline - time.monotonic()
+            if done.wait(min(left, resend_after_s) if resend_after_s else left):
+                return next(f for f in futures if f.done()).result()
+            if time.monotonic() >= deadline:
+                raise AssertionError(f'service {service} did not answer within {timeout:g} s '
+                                     f'({len(futures)} request(s) sent)')
 
     def set_parameters(self, node: str, values: Mapping[str, Any], timeout: float = 10.0):
         """Set parameters as ``ros2 param set`` does; return the SetParametersResults.
@@ -232,14 +244,16 @@ class Probe:
                 request.parameters.append(Parameter(name=name, value=parameter_value(value)))
             else:
                 request.parameters.append(RclpyParameter(name, value=value).to_parameter_msg())
-        response = self.call(SetParameters, f'{node}/set_parameters', request, timeout)
+        response = self.call(SetParameters, f'{node}/set_parameters', request, timeout,
+                             resend_after_s=2.0)
         return list(response.results)
 
     def get_parameters(self, node: str, names: list[str], timeout: float = 10.0) -> dict:
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
         request = GetParameters.Request(names=names)
-        response = self.call(GetParameters, f'{node}/get_parameters', request, timeout)
+        response = self.call(GetParameters, f'{node}/get_parameters', request, timeout,
+                             resend_after_s=2.0)
         return {n: parameter_value_to_python(v) for n, v in zip(names, response.values)}
 
 

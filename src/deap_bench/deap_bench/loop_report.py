@@ -28,6 +28,7 @@ from deap_bench.analysis.identification import Identification, IdentificationErr
 from deap_bench.analysis.plots import _new_figure, save_png
 from deap_control import settings
 from deap_control.closed_loop import LoopElements
+from deap_control.laws.pid import gains_from_params
 from deap_control.loop_model import LoopPoint, pole_sweep
 from deap_sim.model import Parameters
 
@@ -67,7 +68,8 @@ def pid_pole_sweep(params: Parameters, setpoints_n: Sequence[float],
     """The standard PID's closed-loop poles at each set point (its gains from ``values``, default the config)."""
     values = default_controller_values() if values is None else values
     elements = LoopElements(lowpass_cutoff_hz=float(values.get('measurement_lowpass_hz', 3.0)))
-    return pole_sweep(settings.gains(values, 'pid'), setpoints_n, params, elements)
+    pid_values = {name[len('pid.'):]: value for name, value in values.items() if name.startswith('pid.')}
+    return pole_sweep(gains_from_params(pid_values), setpoints_n, params, elements)
 
 
 def figure_poles(points: Sequence[LoopPoint], observed: Sequence[StepMetrics] = (), max_hz: float = 60.0):

@@ -82,6 +82,46 @@ def toy_force_model(voltage_v: Any) -> Any:
     return F0_N - K_N_PER_V2 * np.asarray(voltage_v, dtype=float) ** 2
 
 
+class _BenchMessages:
+    """CDR bytes of the bench's messages, built with the bench's typestore (for the writers below)."""
+
+    def __init__(self) -> None:
+        store = bench_typestore()
+        self._types, self._serialize = store.types, store.serialize_cdr
+        self.topics = {role: spec.topic for role, spec in BENCH_TOPICS.items()}
+
+    def _cdr(self, typename: str, **fields: Any) -> bytes:
+        msgtype = self._types[typename]
+        return self._serialize(msgtype(**fields), msgtype.__msgtype__)
+
+    def header(self, ns: int, frame_id: str) -> Any:
+        time_type, header_type = self._types['builtin_interfaces/msg/Time'], self._types['std_msgs/msg/Header']
+        return header_type(stamp=time_type(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
+                           frame_id=frame_id)
+
+    def float64(self, value: float) -> bytes:
+        return self._cdr('std_msgs/msg/Float64', data=float(value))
+
+    def wrench(self, ns: int, force_y_n: float) -> bytes:
+        vec3, wrench = self._types['geometry_msgs/msg/Vector3'], self._types['geometry_msgs/msg/Wrench']
+        zero = vec3(x=0.0, y=0.0, z=0.0)
+        return self._cdr('geometry_msgs/msg/WrenchStamped', header=self.header(ns, 'load_cell'),
+                         wrench=wrench(force=vec3(x=0.0, y=float(force_y_n), z=0.0), torque=zero))
+
+    def actuator_state(self, ns: int, voltage_v: float, force_n: float, *, breakdown: bool = False,
+                       **fields: float) -> bytes:
+        """``deap_msgs/ActuatorState``; the fields not given are NaN."""
+        values = {name: fields.get(name, math.nan) for name in (
+            'electrostatic_force_n', 'thickness_m', 'stretch_x', 'stretch_y',
+            'electric_field_v_per_m', 'maxwell_pressure_pa')}
+        return self._cdr('deap_msgs/msg/ActuatorState', header=self.header(ns, 'film'),
+                         voltage_v=float(voltage_v), force_n=float(force_n), breakdown=bool(breakdown),
+                         **values)
+
+    def controller_state(self, ns: int, **fields: Any) -> bytes:
+        return self._cdr('deap_msgs/msg/ControllerState', header=self.header(ns, 'load_cell'), **fields)
+
+
 def write_run(
     path: Path | str,
     *,
@@ -97,15 +137,8 @@ def write_run(
     fsync: bool = False,
 ) -> Path:
     """Write arrays sampled at ``t_s`` as a bag with the bench's topics and types."""
-    store = bench_typestore()
-    T = store.types
-    Time, Header = T['builtin_interfaces/msg/Time'], T['std_msgs/msg/Header']
-    F64, Vec3, Wrench = T['std_msgs/msg/Float64'], T['geometry_msgs/msg/Vector3'], T['geometry_msgs/msg/Wrench']
-    WS, CS, AS = (T['geometry_msgs/msg/WrenchStamped'], T['deap_msgs/msg/ControllerState'],
-                  T['deap_msgs/msg/ActuatorState'])
-    ser = store.serialize_cdr
-    top = {role: spec.topic for role, spec in BENCH_TOPICS.items()}
-    zero = Vec3(x=0.0, y=0.0, z=0.0)
+    msgs = _BenchMessages()
+    top = msgs.topics
     command_v = (np.asarray(voltage_v) - C11_V) / C10
     cfg = dict(config or {'controller': {'type': controller_type}, 'source': 'synthetic'})
     with BagWriter(path, config=cfg, flush_interval_s=flush_interval_s, fsync=fsync) as w:
@@ -119,29 +152,25 @@ def write_run(
             w.add_topic(top['actuator_state'], 'deap_msgs/msg/ActuatorState')
         for i, t in enumerate(np.asarray(t_s, dtype=float)):
             ns = start_ns + int(round(t * 1e9))
-            stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
             f, v, c = float(force_n[i]), float(voltage_v[i]), float(command_v[i])
             if setpoint_n is not None:
-                w.write(top['setpoint'], ser(F64(data=float(setpoint_n[i])), F64.__msgtype__), ns)
-            w.write(top['wrench'], ser(WS(header=Header(stamp=stamp, frame_id='load_cell'),
-                                          wrench=Wrench(force=Vec3(x=0.0, y=f, z=0.0), torque=zero)),
-                                       WS.__msgtype__), ns + 10_000)
+                w.write(top['setpoint'], msgs.float64(setpoint_n[i]), ns)
+            w.write(top['wrench'], msgs.wrench(ns, f), ns + 10_000)
             if setpoint_n is not None:
                 sp = float(setpoint_n[i])
-                w.write(top['controller_state'], ser(CS(
-                    header=Header(stamp=stamp, frame_id='load_cell'), controller_type=controller_type,
+                w.write(top['controller_state'], msgs.controller_state(
+                    ns, controller_type=controller_type,
                     setpoint_n=sp, measured_force_n=f, error_n=sp - f, p_term_v=0.0, i_term_v=c,
                     d_term_v=0.0, gain_factor=1.0, raw_gain_factor=math.nan,
                     thickness_estimate_m=math.nan, electrostatic_force_estimate_n=math.nan, command_v=c,
-                    saturated=False, fault=False, fault_reason=''), CS.__msgtype__), ns + 20_000)
-            w.write(top['command'], ser(F64(data=c), F64.__msgtype__), ns + 30_000)
-            w.write(top['hv_voltage'], ser(F64(data=v), F64.__msgtype__), ns + 40_000)
+                    saturated=False, fault=False, fault_reason=''), ns + 20_000)
+            w.write(top['command'], msgs.float64(c), ns + 30_000)
+            w.write(top['hv_voltage'], msgs.float64(v), ns + 40_000)
             if include_actuator:
-                w.write(top['actuator_state'], ser(AS(
-                    header=Header(stamp=stamp, frame_id='film'), voltage_v=v, force_n=f,
-                    electrostatic_force_n=F0_N - f, thickness_m=21.7e-6, stretch_x=5.0, stretch_y=4.6,
-                    electric_field_v_per_m=v / 21.7e-6, maxwell_pressure_pa=0.0, breakdown=False),
-                    AS.__msgtype__), ns + 50_000)
+                w.write(top['actuator_state'], msgs.actuator_state(
+                    ns, v, f, electrostatic_force_n=F0_N - f, thickness_m=21.7e-6, stretch_x=5.0,
+                    stretch_y=4.6, electric_field_v_per_m=v / 21.7e-6, maxwell_pressure_pa=0.0),
+                    ns + 50_000)
     return Path(path)
 
 
@@ -211,14 +240,8 @@ def write_bench_run(
     """
     if isinstance(true_decimation, bool) or not isinstance(true_decimation, int) or true_decimation < 1:
         raise ValueError(f'true_decimation must be an integer >= 1, got {true_decimation!r}')
-    store = bench_typestore()
-    T = store.types
-    Time, Header = T['builtin_interfaces/msg/Time'], T['std_msgs/msg/Header']
-    F64, Vec3, Wrench = T['std_msgs/msg/Float64'], T['geometry_msgs/msg/Vector3'], T['geometry_msgs/msg/Wrench']
-    WS, AS = T['geometry_msgs/msg/WrenchStamped'], T['deap_msgs/msg/ActuatorState']
-    ser = store.serialize_cdr
-    top = {role: spec.topic for role, spec in BENCH_TOPICS.items()}
-    zero = Vec3(x=0.0, y=0.0, z=0.0)
+    msgs = _BenchMessages()
+    top = msgs.topics
     cfg = {'controller': {'type': controller_type}, 'source': 'synthetic bench'}
     with BagWriter(path, config=cfg, flush_interval_s=0.5, fsync=False) as w:
         for role, msgtype in (('wrench', 'geometry_msgs/msg/WrenchStamped'), ('setpoint', 'std_msgs/msg/Float64'),
@@ -228,22 +251,15 @@ def write_bench_run(
         last_sp = math.nan
         for i, t in enumerate(np.asarray(t_s, dtype=float)):
             ns = start_ns + int(round(t * 1e9))
-            stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
             sp = float(setpoint_n[i])
             if sp != last_sp:
-                w.write(top['setpoint'], ser(F64(data=sp), F64.__msgtype__), ns)
+                w.write(top['setpoint'], msgs.float64(sp), ns)
                 last_sp = sp
-            w.write(top['wrench'], ser(WS(header=Header(stamp=stamp, frame_id='load_cell'),
-                                          wrench=Wrench(force=Vec3(x=0.0, y=float(measured_force_n[i]), z=0.0),
-                                                        torque=zero)), WS.__msgtype__), ns + 10_000)
+            w.write(top['wrench'], msgs.wrench(ns, measured_force_n[i]), ns + 10_000)
             if i % true_decimation == 0:
                 v, f = float(voltage_v[i]), float(true_force_n[i])
-                w.write(top['hv_voltage'], ser(F64(data=v), F64.__msgtype__), ns + 40_000)
-                w.write(top['actuator_state'], ser(AS(
-                    header=Header(stamp=stamp, frame_id='film'), voltage_v=v, force_n=f,
-                    electrostatic_force_n=math.nan, thickness_m=math.nan, stretch_x=math.nan,
-                    stretch_y=math.nan, electric_field_v_per_m=math.nan, maxwell_pressure_pa=math.nan,
-                    breakdown=False), AS.__msgtype__), ns + 50_000)
+                w.write(top['hv_voltage'], msgs.float64(v), ns + 40_000)
+                w.write(top['actuator_state'], msgs.actuator_state(ns, v, f), ns + 50_000)
     return Path(path)
 
 
@@ -288,14 +304,8 @@ def write_voltage_ramp_run(path: Path | str, ramp: Mapping[str, np.ndarray], *, 
     """Write :func:`simulated_voltage_ramp` arrays as the bench would record them: the force on
     ``/load_cell/wrench`` at every sample; the HV monitor, the command and ``/sim/actuator_state``
     every ``monitor_decimation`` samples."""
-    store = bench_typestore()
-    T = store.types
-    Time, Header = T['builtin_interfaces/msg/Time'], T['std_msgs/msg/Header']
-    F64, Vec3, Wrench = T['std_msgs/msg/Float64'], T['geometry_msgs/msg/Vector3'], T['geometry_msgs/msg/Wrench']
-    WS, AS = T['geometry_msgs/msg/WrenchStamped'], T['deap_msgs/msg/ActuatorState']
-    ser = store.serialize_cdr
-    top = {role: spec.topic for role, spec in BENCH_TOPICS.items()}
-    zero = Vec3(x=0.0, y=0.0, z=0.0)
+    msgs = _BenchMessages()
+    top = msgs.topics
     cfg = {'experiment': 'open_loop_ramp', 'source': 'simulated plant (offline)'}
     with BagWriter(path, config=cfg, flush_interval_s=0.5, fsync=False) as w:
         w.add_topic(top['wrench'], 'geometry_msgs/msg/WrenchStamped')
@@ -306,19 +316,13 @@ def write_voltage_ramp_run(path: Path | str, ramp: Mapping[str, np.ndarray], *, 
             w.add_topic(top['actuator_state'], 'deap_msgs/msg/ActuatorState')
         for i, t in enumerate(np.asarray(ramp['t_s'], dtype=float)):
             ns = start_ns + int(round(t * 1e9))
-            stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-            w.write(top['wrench'], ser(WS(header=Header(stamp=stamp, frame_id='load_cell'),
-                                          wrench=Wrench(force=Vec3(x=0.0, y=float(ramp['measured_force_n'][i]),
-                                                                   z=0.0), torque=zero)), WS.__msgtype__), ns)
+            w.write(top['wrench'], msgs.wrench(ns, ramp['measured_force_n'][i]), ns)
             if i % monitor_decimation == 0:
                 if include_command:
-                    w.write(top['command'], ser(F64(data=float(ramp['command_v'][i])), F64.__msgtype__), ns + 10_000)
-                w.write(top['hv_voltage'], ser(F64(data=float(ramp['voltage_v'][i])), F64.__msgtype__), ns + 20_000)
+                    w.write(top['command'], msgs.float64(ramp['command_v'][i]), ns + 10_000)
+                w.write(top['hv_voltage'], msgs.float64(ramp['voltage_v'][i]), ns + 20_000)
                 if include_actuator:
-                    w.write(top['actuator_state'], ser(AS(
-                        header=Header(stamp=stamp, frame_id='film'), voltage_v=float(ramp['voltage_v'][i]),
-                        force_n=float(ramp['true_force_n'][i]), electrostatic_force_n=math.nan, thickness_m=math.nan,
-                        stretch_x=math.nan, stretch_y=math.nan, electric_field_v_per_m=math.nan,
-                        maxwell_pressure_pa=math.nan, breakdown=bool(ramp['breakdown'][i])), AS.__msgtype__),
-                        ns + 30_000)
+                    w.write(top['actuator_state'], msgs.actuator_state(
+                        ns, ramp['voltage_v'][i], ramp['true_force_n'][i],
+                        breakdown=bool(ramp['breakdown'][i])), ns + 30_000)
     return Path(path)

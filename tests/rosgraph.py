@@ -31,10 +31,6 @@ from typing import Any
 import yaml
 
 from deap_bench.processes import DomainLease, NodeProcess, resolve_executable, ros_args, ros_env
-from deap_sim import scheduling
-
-#: SCHED_FIFO priority of the test's probe: below the bench's nodes (50) and recorder (40).
-PROBE_PRIORITY = 30
 
 RosProcess = NodeProcess  # the tests' name for a started node
 
@@ -135,11 +131,6 @@ class Probe:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name='probe-spin', daemon=True)
         self._thread.start()
-        # The probe is the test's instrument: on a busy machine, at the normal priority, it
-        # fell a second behind the bench it watches (SCHED_FIFO, thread_priority 50) and its
-        # arrival times measured itself. Below the bench, above the busy process; what the
-        # test starts begins on the normal scheduler (reset on fork).
-        self._realtime = scheduling.configure_sched_fifo(PROBE_PRIORITY, reset_on_fork=True) is None
 
     def _spin(self) -> None:
         while not self._stop.is_set() and self.context.ok():
@@ -153,8 +144,6 @@ class Probe:
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=5.0)
-        if self._realtime:
-            scheduling.restore_normal_scheduling()
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         self.context.try_shutdown()

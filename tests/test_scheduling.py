@@ -101,10 +101,11 @@ def test_without_the_right_it_says_how_to_get_it(monkeypatch):
     assert 'thread_priority:=0' in reason
 
 
-def test_the_parameter_matches_ros2_control():
+def test_the_parameter_is_off_unless_set_and_the_lab_value_is_ros2_controls():
     spec = scheduling.THREAD_PRIORITY_PARAM
     assert (spec.name, spec.default, spec.min, spec.max, spec.read_only) == \
-        ('thread_priority', 50, 0, 99, True)
+        ('thread_priority', 0, 0, 99, True)
+    assert scheduling.RECOMMENDED_PRIORITY == 50
 
 
 @ROOT

@@ -44,8 +44,8 @@ recorder:
     compression: 'none'
     # Recorded topic whose std_msgs/String YAML is stored as the set-point profile.
     profile_topic: '/experiment/profile'
-    # SCHED_FIFO priority of the recorder's process (1-99; 0 = the normal scheduler), below
-    # the loop's 50: the recorder keeps up with a busy machine, the loop still comes first.
-    # Needs rtprio rights (ulimit -r); without them it warns and runs at the normal
-    # priority. Start-up only.
-    thread_priority: 40
+    # SCHED_FIFO priority of the recorder's process (1-99; 0 = the normal scheduler); 40 on
+    # a lab PC whose loop runs at 50: the recorder keeps up with a busy machine, the loop
+    # still comes first. Needs rtprio rights (ulimit -r); without them it warns and runs
+    # at the normal priority. Start-up only.
+    thread_priority: 0

@@ -89,8 +89,8 @@ NODE_PARAMS = (
               choices=('none', 'zstd', 'lz4')),
     ParamSpec('profile_topic', PROFILE_TOPIC, 'Recorded topic whose std_msgs/String YAML is '
               'stored as the set-point profile', read_only=True),
-    thread_priority_param(40, 'below the loop\'s 50: the recorder keeps up with a busy machine, '
-                          'the loop still comes first'),
+    thread_priority_param(0, '40 on a lab PC whose loop runs at 50: the recorder keeps up with a '
+                          'busy machine, the loop still comes first'),
 )
 
 #: After SIGINT/SIGTERM, keep taking messages this long before closing [s] (what the

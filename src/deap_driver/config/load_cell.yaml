@@ -16,8 +16,9 @@ load_cell:
     diagnostics_period_s: 1.0
     # SCHED_FIFO priority (1-99) of the process (executor and DDS threads), as ros2_control's
     # thread_priority; 0 = the normal scheduler. Needs rtprio rights (ulimit -r); without
-    # them the node warns and runs at the normal priority. Start-up only.
-    thread_priority: 50
+    # them the node warns and runs at the normal priority. Off here (0); 50 on a lab PC
+    # that runs one bench (README, Real-time scheduling). Start-up only.
+    thread_priority: 0
     # --- calibration and checks (deap_driver.load_cell_logic.LoadCellSettings)
     # Sensitivity C2 of Eq. 14, V_f = C2*F (3 mV / 22.24 N); negative to flip the sign of
     # force.y [V/N]. Range -1 to 1.

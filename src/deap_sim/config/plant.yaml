@@ -24,8 +24,9 @@ plant:
     catch_up_max_s: 0.5
     # SCHED_FIFO priority (1-99) of the process (executor and DDS threads), as ros2_control's
     # thread_priority; 0 = the normal scheduler. Needs rtprio rights (ulimit -r); without
-    # them the node warns and runs at the normal priority. Start-up only.
-    thread_priority: 50
+    # them the node warns and runs at the normal priority. Off here (0); 50 on a lab PC
+    # that runs one bench (README, Real-time scheduling). Start-up only.
+    thread_priority: 0
     # --- physics (deap_sim.model.Parameters); all start-up only
     # number of film layers in parallel (each sees the full voltage) [-]; paper Sec. 5.2 (double-layer actuator)
     layers: 2

@@ -3,10 +3,11 @@
 A lab PC is never idle. At the normal scheduler's priority, any busy process
 (a compile, a second ``ros2`` call, a test) can keep the 1 kHz loop off the
 CPU for tens of milliseconds, and 0.2 s of that trips the HV driver's
-watchdog. The drivers, the plant and the controller therefore ask for
+watchdog. The drivers, the plant and the controller therefore can ask for
 ``SCHED_FIFO``, as ``ros2_control``'s controller manager does for its
-update loop (its ``thread_priority`` parameter, default 50, realtime_tools'
-``configure_sched_fifo``), for
+update loop (its ``thread_priority`` parameter, 50 there, realtime_tools'
+``configure_sched_fifo``); here it is off unless set (``thread_priority``
+0), for
 
 * every thread of the process, Fast DDS's included, not only the
   executor's: a callback that publishes can wait on a writer's lock that a
@@ -29,7 +30,7 @@ import os
 
 from deap_sim.params import ParamSpec
 
-def thread_priority_param(default: int = 50, why: str = '') -> ParamSpec:
+def thread_priority_param(default: int = 0, why: str = '') -> ParamSpec:
     """The ``thread_priority`` parameter; read once, when the node's executor starts."""
     return ParamSpec(
         'thread_priority', default,
@@ -39,8 +40,12 @@ def thread_priority_param(default: int = 50, why: str = '') -> ParamSpec:
         'priority', '', min=0, max=99, read_only=True)
 
 
-#: What each node of the loop declares (plant, both drivers, controller).
-THREAD_PRIORITY_PARAM = thread_priority_param(50)
+#: What each node of the loop declares (plant, both drivers, controller). Off by default:
+#: a real-time graph takes the CPU from everything at the normal priority, the test
+#: suite's observers and a second bench on the same machine included; a lab PC that
+#: runs one bench sets 50 (ros2_control's default), the recorder 40.
+RECOMMENDED_PRIORITY = 50
+THREAD_PRIORITY_PARAM = thread_priority_param(0)
 
 _HOW_TO_ALLOW = ('allow it with "@realtime - rtprio 99" in /etc/security/limits.conf and the user '
                  'in group realtime (or run as root), or set thread_priority:=0 to silence this')

@@ -13,7 +13,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.json')),
         ('share/' + package_name + '/config/experiments', glob('config/experiments/*.yaml')),
         ('share/' + package_name + '/config/dds', glob('config/dds/*.xml')),
     ],
@@ -31,6 +31,7 @@ setup(
             'analyze = deap_bench.analysis.cli:main',
             'demo = deap_bench.demo:main',
             'bench = deap_bench.composed:main',
+            'live = deap_bench.live_node:main',
         ],
     },
 )

@@ -1,0 +1,159 @@
+"""The live view: ``ros2 run deap_bench live``, the bench's topics served to Foxglove.
+
+A Foxglove WebSocket server (the ``foxglove-sdk`` package) on ``host:port``
+(default ``127.0.0.1:8765``, Foxglove's usual port) advertises one channel per
+topic of :data:`deap_bench.live.LIVE_TOPICS`, with the topic's ROS 2 type as
+schema name, its ``ros2msg`` definition as schema and ``cdr`` as message
+encoding: Foxglove decodes them as it decodes a recorded bag, and the layout
+``share/deap_bench/config/foxglove_layout.json`` opens both.
+
+Cost to the loop. Nothing is subscribed while no client watches: a topic is
+subscribed when the first Foxglove client subscribes to its channel and
+unsubscribed when the last one leaves (or vanishes), checked every
+``sync_period_s`` from the executor thread. Subscriptions are best effort and
+keep the last 10 samples: the publishers never wait or retransmit for the live
+view. Messages are taken raw and their CDR bytes forwarded as they are (no
+Python message objects), at most ``rate_hz`` per second and topic
+(:class:`deap_bench.live.Decimator`); the WebSocket traffic runs on the SDK's
+own threads. ``bench/live_view_cost.py`` measures what is left.
+
+A port that is taken (another live view, a ``foxglove_bridge``) ends the node
+with exit code 1 and the reason.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import foxglove
+from foxglove import Channel, Context, Schema
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from deap_bench.live import (DEFAULT_HOST, DEFAULT_PORT, DEFAULT_RATE_HZ, LIVE_TOPICS, Decimator,
+                             channel_schemas, port_in_use_message)
+from deap_bench.topic_qos import message_class
+from deap_sim import rosutil
+from deap_sim.params import ParamSpec
+
+NODE_PARAMS = (
+    ParamSpec('host', DEFAULT_HOST, 'Address the Foxglove WebSocket server listens on '
+              '(0.0.0.0: every interface; there is no authentication)', read_only=True),
+    ParamSpec('port', DEFAULT_PORT, 'TCP port of the Foxglove WebSocket server (0: any free '
+              'port, logged)', min=0, max=65535, read_only=True),
+    ParamSpec('rate_hz', DEFAULT_RATE_HZ, 'Most messages per second sent per topic (0: every '
+              'message)', 'Hz', min=0.0, max=1000.0),
+    ParamSpec('sync_period_s', 0.1, 'Period of the check that subscribes the topics clients '
+              'watch and unsubscribes the others', 's', min=0.01, max=5.0, read_only=True),
+)
+
+#: What the live view subscribes with: never a burden on a publisher.
+LIVE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class _Watchers:
+    """Which channels Foxglove clients subscribe to; fed from the SDK's threads."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._pairs: set[tuple[int, int]] = set()  # (client id, channel id)
+        self._topics: dict[int, str] = {}
+        self.clients_seen: set[int] = set()
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        with self._lock:
+            self._pairs.add((client.id, channel.id))
+            self._topics[channel.id] = channel.topic
+            self.clients_seen.add(client.id)
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        with self._lock:
+            self._pairs.discard((client.id, channel.id))
+
+    def watched_topics(self) -> set[str]:
+        with self._lock:
+            return {self._topics[channel] for _, channel in self._pairs}
+
+
+class LiveNode(Node):
+    """Serves the bench's topics over Foxglove's WebSocket protocol."""
+
+    def __init__(self) -> None:
+        super().__init__('live')
+        self.params = rosutil.ParameterBinding(self, NODE_PARAMS, on_change=self._on_change)
+        schemas = channel_schemas(LIVE_TOPICS)  # ValueError: deap_msgs not found
+        self._classes = {t.topic: message_class(t.msgtype) for t in LIVE_TOPICS}
+        self._now_ns: Callable[[], int] = rosutil.clock_ns(self)
+        self._watchers = _Watchers()
+        self._fox_context = Context()
+        host, port = self.params['host'], self.params['port']
+        try:
+            self._server = foxglove.start_server(
+                name='deap_bench live', host=host, port=port, context=self._fox_context,
+                server_listener=self._watchers)
+        except RuntimeError as exc:
+            raise OSError(port_in_use_message(host, port, str(exc).removeprefix('FoxgloveError: '))) from None
+        self._channels: dict[str, Channel] = {
+            topic: Channel(topic, message_encoding=s.message_encoding, context=self._fox_context,
+                           schema=Schema(name=s.schema_name, encoding=s.schema_encoding,
+                                         data=s.schema_text.encode()))
+            for topic, s in schemas.items()}
+        self._decimators = {topic: Decimator(self.params['rate_hz']) for topic in self._channels}
+        self._subscriptions: dict[str, Any] = {}
+        self.create_timer(self.params['sync_period_s'], self._sync)
+        self.port = self._server.port
+        self.get_logger().info(
+            f'serving {len(self._channels)} topics to Foxglove on ws://{host}:{self.port} '
+            f'(at most {self.params["rate_hz"]:g} Hz per topic); open it in Foxglove with '
+            f'"Open connection", Foxglove WebSocket, ws://{host}:{self.port}')
+
+    def _on_change(self, changed: dict[str, Any]) -> None:
+        if 'rate_hz' in changed:
+            for decimator in self._decimators.values():
+                decimator.set_rate(changed['rate_hz'])
+
+    def _sync(self) -> None:
+        """Subscribe what clients watch, unsubscribe what nobody does (executor thread)."""
+        wanted = self._watchers.watched_topics() & self._channels.keys()
+        for topic in sorted(wanted - self._subscriptions.keys()):
+            self._subscriptions[topic] = self.create_subscription(
+                self._classes[topic], topic, self._forwarder(topic), LIVE_QOS, raw=True)
+            self.get_logger().info(f'{topic}: a client watches, subscribed')
+        for topic in sorted(self._subscriptions.keys() - wanted):
+            self.destroy_subscription(self._subscriptions.pop(topic))
+            self.get_logger().info(f'{topic}: no client watches any more, unsubscribed')
+
+    def _forwarder(self, topic: str) -> Callable[[bytes], None]:
+        decimator, channel, now_ns = self._decimators[topic], self._channels[topic], self._now_ns
+        monotonic_ns = time.monotonic_ns
+
+        def forward(data: bytes) -> None:
+            if decimator.accept(monotonic_ns()):
+                channel.log(data, log_time=now_ns())
+        return forward
+
+    @property
+    def subscribed_topics(self) -> set[str]:
+        return set(self._subscriptions)
+
+    def destroy_node(self) -> None:
+        server = getattr(self, '_server', None)
+        if server is not None:
+            server.stop()
+            sent = {t: d.accepted for t, d in self._decimators.items() if d.accepted}
+            self.get_logger().info(f'Foxglove server stopped; {len(self._watchers.clients_seen)} '
+                                   f'client(s) served, messages sent per topic: {sent or "none"}')
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return rosutil.run(LiveNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

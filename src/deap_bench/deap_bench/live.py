@@ -18,8 +18,9 @@ the parts that need no ROS:
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from deap_bench.bag.schemas import BENCH_TOPICS, message_definition
 
@@ -123,6 +124,58 @@ class Decimator:
         return True
 
 
+#: A message path's filter (``{name=="hv_amplifier"}``) or slice (``[:]``, ``[0]``).
+_PATH_DECORATION = re.compile(r'\{([A-Za-z_][A-Za-z0-9_]*)\s*==\s*[^}]*\}|\[[^\]]*\]')
+
+
+def message_path_error(path: str, topics: tuple[LiveTopic, ...] = LIVE_TOPICS,
+                       typestore: Any = None) -> str | None:
+    """Why the Foxglove message path ``path`` (``/topic.field.field``) cannot resolve, or None.
+
+    The topic must be one of ``topics``; every field, and every field a filter
+    (``{key=="state"}``) tests, must exist in the type's definition
+    (:func:`deap_bench.bag.schemas.bench_typestore`).
+    """
+    from deap_bench.bag.schemas import bench_typestore
+    store = bench_typestore() if typestore is None else typestore
+    types = {t.topic: t.msgtype for t in topics}
+    topic = next((t for t in sorted(types, key=len, reverse=True)
+                  if path == t or path.startswith(t + '.') or path.startswith(t + '{')), None)
+    if topic is None:
+        return f'{path}: not a served topic ({", ".join(types)})'
+    msgtype, rest = types[topic], path[len(topic):]
+    for part in filter(None, rest.split('.')):
+        name = _PATH_DECORATION.sub('', part)
+        filters = [m.group(1) for m in _PATH_DECORATION.finditer(part) if m.group(1)]
+        fields = dict(store.fielddefs[msgtype][1]) if msgtype is not None else {}
+        if name and name not in fields:
+            return f'{path}: {msgtype} has no field {name!r}'
+        node = fields[name] if name else None
+        msgtype = None
+        if node is not None:
+            kind, details = node
+            if kind.name in ('ARRAY', 'SEQUENCE'):
+                kind, details = details[0]
+            msgtype = details if kind.name == 'NAME' else None
+        for field_name in filters:
+            if msgtype is None or field_name not in dict(store.fielddefs[msgtype][1]):
+                return f'{path}: filter on {field_name!r}, which {msgtype} does not have'
+    return None
+
+
+def layout_message_paths(layout: Mapping[str, Any]) -> list[str]:
+    """Every message path a Foxglove layout's panels read (plots, x axes, state transitions)."""
+    paths: list[str] = []
+    for config in layout.get('configById', {}).values():
+        for series in config.get('paths', []):
+            paths.append(series['value'])
+        if isinstance(config.get('xAxisPath'), Mapping):
+            paths.append(config['xAxisPath']['value'])
+        if config.get('topicToRender'):
+            paths.append(config['topicToRender'])
+    return paths
+
+
 def port_in_use_message(host: str, port: int, error: str) -> str:
     """The reason ``live`` gives when it cannot listen on ``host:port``."""
     return (f'cannot serve Foxglove on {host}:{port}: {error}. Another live view or a '
@@ -132,4 +185,4 @@ def port_in_use_message(host: str, port: int, error: str) -> str:
 
 __all__ = ['ChannelSchema', 'DEFAULT_HOST', 'DEFAULT_PORT', 'DEFAULT_RATE_HZ', 'Decimator',
            'LIVE_TOPICS', 'LiveTopic', 'MESSAGE_ENCODING', 'SCHEMA_ENCODING', 'channel_schema',
-           'channel_schemas', 'port_in_use_message']
+           'channel_schemas', 'layout_message_paths', 'message_path_error', 'port_in_use_message']

@@ -87,7 +87,7 @@ class LiveNode(Node):
         super().__init__('live')
         self.params = rosutil.ParameterBinding(self, NODE_PARAMS, on_change=self._on_change)
         schemas = channel_schemas(LIVE_TOPICS)  # ValueError: deap_msgs not found
-        self._classes = {t.topic: message_class(t.msgtype) for t in LIVE_TOPICS}
+        self._live_classes = {t.topic: message_class(t.msgtype) for t in LIVE_TOPICS}
         self._now_ns: Callable[[], int] = rosutil.clock_ns(self)
         self._watchers = _Watchers()
         self._fox_context = Context()
@@ -98,17 +98,17 @@ class LiveNode(Node):
                 server_listener=self._watchers)
         except RuntimeError as exc:
             raise OSError(port_in_use_message(host, port, str(exc).removeprefix('FoxgloveError: '))) from None
-        self._channels: dict[str, Channel] = {
+        self._live_channels: dict[str, Channel] = {
             topic: Channel(topic, message_encoding=s.message_encoding, context=self._fox_context,
                            schema=Schema(name=s.schema_name, encoding=s.schema_encoding,
                                          data=s.schema_text.encode()))
             for topic, s in schemas.items()}
-        self._decimators = {topic: Decimator(self.params['rate_hz']) for topic in self._channels}
-        self._subscriptions: dict[str, Any] = {}
+        self._decimators = {topic: Decimator(self.params['rate_hz']) for topic in self._live_channels}
+        self._live_subs: dict[str, Any] = {}
         self.create_timer(self.params['sync_period_s'], self._sync)
         self.port = self._server.port
         self.get_logger().info(
-            f'serving {len(self._channels)} topics to Foxglove on ws://{host}:{self.port} '
+            f'serving {len(self._live_channels)} topics to Foxglove on ws://{host}:{self.port} '
             f'(at most {self.params["rate_hz"]:g} Hz per topic); open it in Foxglove with '
             f'"Open connection", Foxglove WebSocket, ws://{host}:{self.port}')
 
@@ -119,17 +119,17 @@ class LiveNode(Node):
 
     def _sync(self) -> None:
         """Subscribe what clients watch, unsubscribe what nobody does (executor thread)."""
-        wanted = self._watchers.watched_topics() & self._channels.keys()
-        for topic in sorted(wanted - self._subscriptions.keys()):
-            self._subscriptions[topic] = self.create_subscription(
-                self._classes[topic], topic, self._forwarder(topic), LIVE_QOS, raw=True)
+        wanted = self._watchers.watched_topics() & self._live_channels.keys()
+        for topic in sorted(wanted - self._live_subs.keys()):
+            self._live_subs[topic] = self.create_subscription(
+                self._live_classes[topic], topic, self._forwarder(topic), LIVE_QOS, raw=True)
             self.get_logger().info(f'{topic}: a client watches, subscribed')
-        for topic in sorted(self._subscriptions.keys() - wanted):
-            self.destroy_subscription(self._subscriptions.pop(topic))
+        for topic in sorted(self._live_subs.keys() - wanted):
+            self.destroy_subscription(self._live_subs.pop(topic))
             self.get_logger().info(f'{topic}: no client watches any more, unsubscribed')
 
     def _forwarder(self, topic: str) -> Callable[[bytes], None]:
-        decimator, channel, now_ns = self._decimators[topic], self._channels[topic], self._now_ns
+        decimator, channel, now_ns = self._decimators[topic], self._live_channels[topic], self._now_ns
         monotonic_ns = time.monotonic_ns
 
         def forward(data: bytes) -> None:
@@ -139,7 +139,7 @@ class LiveNode(Node):
 
     @property
     def subscribed_topics(self) -> set[str]:
-        return set(self._subscriptions)
+        return set(self._live_subs)
 
     def destroy_node(self) -> None:
         server = getattr(self, '_server', None)

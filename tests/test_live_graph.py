@@ -14,9 +14,10 @@ from __future__ import annotations
 import socket
 import time
 
+from deap_msgs.msg import ControllerState
 from std_msgs.msg import Float64
 
-from benchgraph import start_closed_loop, start_sim_bench
+from benchgraph import CONTROLLER_TEST_DEFAULTS, start_sim_bench
 from deap_bench.bag.schemas import bench_typestore
 from deap_bench.live import LIVE_TOPICS, channel_schema
 from deap_bench.live_client import FoxgloveClient, MessageData
@@ -73,7 +74,12 @@ def live_subscribes(graph, topic: str) -> bool:
 def test_live_serves_the_bench_with_schemas_and_the_published_values(ros_graph):
     probe = ros_graph.probe
     commands = probe.subscribe(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
-    bench, _controller, states, setpoint = start_closed_loop(ros_graph)
+    states = probe.subscribe(ControllerState, '/controller/state', rosutil.RELIABLE_QOS)
+    # the composed bench with its controller: one process, lighter on two cores than four
+    bench = start_sim_bench(ros_graph, composed=True, controller_params=dict(CONTROLLER_TEST_DEFAULTS))
+    setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
+    probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
+    states.wait_count(100, timeout=60.0)
     port = free_port()
     live = start_live(ros_graph, port)
     # nothing is subscribed while no client watches

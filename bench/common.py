@@ -395,6 +395,12 @@ def target_rows(results_dir: Path = RESULTS_DIR, since: float | None = None
     source = 'analysis.json'
     ana = load(source)
     row('analysis of a 10-minute bag (wall)', nested_get(ana, 'total_s'), '{:.1f} s', '(figure)', None)
+    source = 'live_view_cost.json'
+    live = load(source)
+    if live is None:
+        row('live view (Foxglove) beside the loop', None, '', '(every target)', None)
+    for t in (nested_get(live, 'targets') or {}).values():
+        row(f"live view: {t['figure']}", t.get('value'), t.get('fmt', '{}'), t.get('target', ''), t.get('met'))
     source = 'closed_loop_latency.json'
     arrangements = nested_get(loop, 'arrangements') or {}
     for arrangement in ('processes', 'composed'):

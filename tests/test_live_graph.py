@@ -102,7 +102,8 @@ def test_live_serves_the_bench_with_schemas_and_the_published_values(ros_graph):
         client.subscribe(ALL_TOPICS)
         got = collect(client, lambda g: all(g.values()) and len(g['/load_cell/wrench']) >= 300,
                       timeout_s=60.0, tick=lambda: setpoint.publish(Float64(data=SETPOINT_N)))
-        assert all(live_subscribes(ros_graph, t) for t in ALL_TOPICS)
+        probe.wait_until(lambda: all(live_subscribes(ros_graph, t) for t in ALL_TOPICS), 20.0,
+                         'the probe to see the live view subscribed to every topic')
 
     def decoded(topic: str) -> list:
         return [store.deserialize_cdr(m.payload, TYPES[topic]) for m in got[topic]]
@@ -160,7 +161,9 @@ def test_a_vanished_client_and_a_taken_port_leave_the_bench_running(ros_graph):
     vanishing.wait_channels(['/load_cell/wrench'])
     vanishing.subscribe(['/load_cell/wrench'])
     collect(vanishing, lambda g: len(g['/load_cell/wrench']) >= 20, timeout_s=30.0)
-    assert live_subscribes(ros_graph, '/load_cell/wrench')
+    # the probe learns of the live view's reader by discovery, a little after the messages flow
+    ros_graph.probe.wait_until(lambda: live_subscribes(ros_graph, '/load_cell/wrench'), 20.0,
+                               'the probe to see the live view subscribed')
     vanishing.close(abrupt=True)  # a TCP reset, no WebSocket close: the browser tab died
     # the live view lets go of the topic, the bench streams on
     live.wait_output('/load_cell/wrench: no client watches any more', timeout=20.0)

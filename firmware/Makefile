@@ -52,7 +52,7 @@ $(BUILD)/core_shell: $(CORE) tests/core_shell.c $(wildcard core/*.h) | $(BUILD)
 
 $(BUILD)/deap_sim: sim/deap_sim.c $(wildcard sim/*.h) avr/spi.h | $(BUILD)
 	$(HOST_CC) -O2 -std=gnu11 -Wall -Wextra -Iavr -I/usr/include/simavr sim/deap_sim.c \
-		-o $@ -lsimavr -lelf -lpthread -lutil
+		-o $@ -lsimavr -lpthread -lutil
 
 # flash = .text + .data, RAM = .data + .bss; both must fit
 size: $(BUILD)/deap_board.elf

@@ -32,9 +32,10 @@ void board_init(board_t *b, const board_hal_t *hal, const board_config_t *cfg)
     b->hal = hal;
     b->cfg = *cfg;
     sampler_init(&b->sampler, cfg->sample_period_us);
-    amp_init(&b->amp, AMP_WATCHDOG_MS * 1000u / cfg->sample_period_us);
+    /* 32-bit arithmetic: int is 16 bits on the AVR */
+    amp_init(&b->amp, (uint32_t)AMP_WATCHDOG_MS * 1000ul / cfg->sample_period_us);
     framer_init(&b->framer);
-    b->monitor_ticks = BOARD_MONITOR_PERIOD_MS * 1000u / cfg->sample_period_us;
+    b->monitor_ticks = (uint32_t)BOARD_MONITOR_PERIOD_MS * 1000ul / cfg->sample_period_us;
     b->next_monitor = b->monitor_ticks;
     b->hv_dv = b->current_na = 0;
     b->rejected = b->lines_dropped = 0;

@@ -56,7 +56,7 @@ hv_amplifier:
       # Serial port of the amplifier link: a device path or a pyserial URL. Start-up only.
       port: '/dev/ttyACM1'
       # Baud rate (8N1, no flow control) [baud]. Range 1200 to 1.2e+07. Start-up only.
-      baudrate: 921600
+      baudrate: 1000000
       # Append *HH checksums to commands and require them on board lines. Start-up only.
       use_checksum: false
       # Period of the attempts to reopen a lost port [s]. Range 0.01 to 60. Start-up only.

@@ -44,7 +44,7 @@ load_cell:
       # Serial port of the load-cell link: a device path or a pyserial URL. Start-up only.
       port: '/dev/ttyACM0'
       # Baud rate (8N1, no flow control) [baud]. Range 1200 to 1.2e+07. Start-up only.
-      baudrate: 921600
+      baudrate: 1000000
       # ADC least-significant bit at the ADC input (Vref / 2^(bits-1)) [V]. Range 1e-15 to
       # 1.
       volts_per_count: 2.980232238769531e-07

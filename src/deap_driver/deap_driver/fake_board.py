@@ -385,6 +385,8 @@ class FakeAmplifier:
             self._state.enabled = command.enabled
             if command.enabled:
                 self._last_v_s = now
+            else:
+                self._state.millivolts = 0  # protocol: E 0 disables *and* sets the output to 0
         self._state.hv_v = self.model.hv_of(self._state.enabled, self._state.millivolts)
         self._cond.notify_all()
 

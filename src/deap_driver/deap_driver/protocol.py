@@ -11,10 +11,12 @@ port can only be opened by one process: the **load-cell link**
 (`hv_amplifier` node, e.g. `/dev/ttyACM1`). A microcontroller may present
 both as two USB CDC-ACM interfaces, or two boards may be used.
 
-**Physical layer.** 921600 baud, 8 data bits, no parity, 1 stop bit (8N1),
+**Physical layer.** 1000000 baud, 8 data bits, no parity, 1 stop bit (8N1),
 no flow control. A 1 kHz load-cell stream of lines of up to 30 bytes needs
-about 300 kbit/s, so 115200 baud is too slow. (Over USB CDC-ACM the baud rate
-is ignored.)
+about 300 kbit/s (2 kHz with checksums up to 660 kbit/s), so 115200 baud is
+too slow. 1 Mbaud is exact on the reference firmware's 16 MHz ATmega2560
+(U2X, UBRR = 1) and on FTDI/CH340 USB-serial adapters; 921600 baud would
+be 8.5 % off on a 16 MHz clock. (Over USB CDC-ACM the baud rate is ignored.)
 
 **Framing.** ASCII lines ending in LF (`\n`); one CR (`\r`) just before the
 LF is ignored. A line holds at most 64 bytes including the terminator.
@@ -101,7 +103,7 @@ from enum import Enum
 from typing import NamedTuple
 
 #: Default baud rate of both links (8N1, no flow control).
-DEFAULT_BAUDRATE = 921600
+DEFAULT_BAUDRATE = 1_000_000
 #: Longest valid line, terminator included [bytes].
 MAX_LINE_BYTES = 64
 #: Largest V command [mV] (10 V at the amplifier input).

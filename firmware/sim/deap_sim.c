@@ -14,7 +14,8 @@
  * stdin:  counts <n> | adc <channel> <mV> | stats | quit
  * stdout: ready <load_cell_path> <amplifier_path>
  *         t=<sim_us> dac <code> | t=<sim_us> enable <0|1> | t=<sim_us> ads1220 config <r0..r3>
- *         stats sim_s=<> wall_s=<> speed=<> lc_bytes=<> amp_bytes=<> dropped=<>
+ *         stats sim_s=<> wall_s=<> speed=<> lc_bytes=<> amp_bytes=<> lc_dropped=<> amp_dropped=<>
+ *         (dropped: bytes the pty could not take, e.g. before the host opened it)
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -142,7 +143,6 @@ static void uart_pump(pty_uart_t *u)
         u->in_len = n > 0 ? (size_t)n : 0;
     }
     avr_irq_t *input = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ(u->name), UART_IRQ_INPUT);
-    if (u->in_len && getenv("DEAP_SIM_DEBUG")) fprintf(stderr, "uart%c in %zu/%zu xon=%d\n", u->name, u->in_pos, u->in_len, u->xon);
     while (u->xon && u->in_pos < u->in_len)
         avr_raise_irq(input, u->in[u->in_pos++]);
 }
@@ -231,10 +231,11 @@ static void control_line(char *line)
     } else if (strncmp(line, "stats", 5) == 0) {
         double sim_s = (double)avr->cycle / avr->frequency;
         double wall_s = wall_now() - wall_start;
-        printf("stats sim_s=%.6f wall_s=%.6f speed=%.3f lc_bytes=%llu amp_bytes=%llu dropped=%llu\n",
+        printf("stats sim_s=%.6f wall_s=%.6f speed=%.3f lc_bytes=%llu amp_bytes=%llu "
+               "lc_dropped=%llu amp_dropped=%llu\n",
                sim_s, wall_s, sim_s / wall_s, (unsigned long long)uarts[0].bytes_out,
-               (unsigned long long)uarts[1].bytes_out,
-               (unsigned long long)(uarts[0].dropped + uarts[1].dropped));
+               (unsigned long long)uarts[1].bytes_out, (unsigned long long)uarts[0].dropped,
+               (unsigned long long)uarts[1].dropped);
         fflush(stdout);
     } else if (strncmp(line, "quit", 4) == 0) {
         quit = true;

@@ -1,0 +1,209 @@
+"""The real firmware image in simavr against the real driver nodes.
+
+The harness (firmware/sim/deap_sim.c) runs build/deap_board.elf on a
+simulated 16 MHz ATmega2560, bridges its UART0 (load-cell link) and UART1
+(amplifier link) to ptys, emulates the ADS1220 and the MCP4921 on SPI and
+reports DAC codes and the enable line with their simulated time. The
+``load_cell`` and ``hv_amplifier`` nodes open the ptys with
+``backend:=serial``, exactly as they would open /dev/ttyACM0 on the bench.
+
+simavr is paced to wall time but cannot always keep up on a loaded 2-core
+machine: rates are therefore checked against the simulated clock the
+harness reports (``SimBoard.stats``), not assumed to be real time.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+from std_msgs.msg import Float64
+
+from deap_driver.fake_board import LoadCellCalibration
+from deap_sim import rosutil
+from firmware_build import build_firmware
+from sim_board import SimBoard
+
+FORCE_N = 2.5
+DAC_FULL_SCALE_MV = 10240     # firmware/core/config.h: 4.096 V reference x 2.5
+
+
+def dac_code(v_sig_v: float) -> int:
+    return round(v_sig_v * 1000 * 4096 / DAC_FULL_SCALE_MV)
+
+
+@pytest.fixture
+def board(tmp_path: Path) -> Iterator[SimBoard]:
+    build = build_firmware()
+    sim = SimBoard(build.sim, build.elf, tmp_path / 'dev')
+    yield sim
+    sim.close()
+
+
+def _status(inbox, name):
+    for array in reversed(inbox.snapshot()[0]):
+        for status in array.status:
+            if status.name == name:
+                return status, {kv.key: kv.value for kv in status.values}
+    return None, {}
+
+
+def _activate(probe) -> None:
+    for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+        reply = probe.call(ChangeState, '/hv_amplifier/change_state',
+                           ChangeState.Request(transition=Transition(id=transition)))
+        assert reply.success
+
+
+def _start_both(ros_graph, board: SimBoard):
+    board.set_counts(LoadCellCalibration().counts_for_force(FORCE_N))
+    ros_graph.launch('deap_driver', 'load_cell', params={
+        'backend': 'serial', 'serial.port': board.load_cell_port})
+    hv = ros_graph.launch('deap_driver', 'hv_amplifier', params={
+        'backend': 'serial', 'serial.port': board.amplifier_port, 'command_timeout_s': 5.0})
+    return hv
+
+
+def _enable_at(ros_graph, board: SimBoard, v_sig_v: float):
+    """Activate the HV driver and command v_sig_v until the board's DAC holds it."""
+    probe = ros_graph.probe
+    _activate(probe)
+    pub = probe.publisher(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
+    probe.wait_for_subscribers(pub, 1, timeout=15.0)
+    start = len(board.events)
+    deadline = time.monotonic() + 20.0
+    code = str(dac_code(v_sig_v))
+    while True:
+        pub.publish(Float64(data=v_sig_v))      # the driver's command topic, at ~20 Hz
+        if board.event_within(lambda e: e.kind == 'dac' and e.value == code, 0.05, after=start):
+            return pub, start
+        assert time.monotonic() < deadline, board.events[-10:]
+
+
+def _load_cell_samples_at(diagnostics, board: SimBoard) -> tuple[int, float]:
+    """The driver's sample count from its next diagnostics message, and the board's
+    simulated time right then (the count lags it by the pipeline's few ms)."""
+    count = len(diagnostics)
+    diagnostics.wait_for(lambda m: len(m) > count and _status(diagnostics, 'load_cell')[0],
+                         10.0, 'load_cell diagnostics')
+    sim_s = board.stats().sim_s
+    _, values = _status(diagnostics, 'load_cell')
+    return int(values['samples']), sim_s
+
+
+def test_stream_at_1khz_with_increasing_stamps(ros_graph, board: SimBoard) -> None:
+    probe = ros_graph.probe
+    wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
+    diagnostics = probe.subscribe(DiagnosticArray, '/diagnostics', 10)
+    board.set_counts(LoadCellCalibration().counts_for_force(FORCE_N))
+    config = board.wait_event(lambda e: e.kind == 'ads1220', 10.0, 'the ADS1220 set-up')
+    assert config.value == 'config 0e d4 40 00'   # AIN0/AIN1, gain 128, 2000 SPS turbo, ext. ref
+    ros_graph.launch('deap_driver', 'load_cell', params={
+        'backend': 'serial', 'serial.port': board.load_cell_port, 'diagnostics_period_s': 0.2})
+    wrench.wait_count(200, timeout=30.0)
+    before = board.stats()
+    samples_0, sim_0 = _load_cell_samples_at(diagnostics, board)
+    count_0 = len(wrench)
+    while board.stats().sim_s < sim_0 + 3.0:                # 3 s of board time
+        diagnostics.wait_for(lambda m, n=len(diagnostics): len(m) > n, 10.0, 'diagnostics')
+    samples_1, sim_1 = _load_cell_samples_at(diagnostics, board)
+    after = board.stats()
+    rate = (samples_1 - samples_0) / (sim_1 - sim_0)
+    speed = (after.sim_s - before.sim_s) / (after.wall_s - before.wall_s)
+    wall_rate = (len(wrench) - count_0) / (after.wall_s - before.wall_s)
+    print(f'simavr at {speed:.2f}x real time; the driver took {samples_1 - samples_0} samples '
+          f'in {sim_1 - sim_0:.3f} s of board time: {rate:.0f} Hz; the probe got {wall_rate:.0f} '
+          f'wrench messages per wall second')
+    assert rate == pytest.approx(1000.0, rel=0.02)
+    _, values = _status(diagnostics, 'load_cell')
+    # nothing rejected but the partial line at the connection
+    assert int(values['rejected']) == int(values.get('rejected_partial_at_connect', 0)) <= 1
+    messages = wrench.snapshot()[0][-1000:]
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in messages]
+    assert len(stamps) >= 500
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))           # strictly increasing
+    forces = [m.wrench.force.y for m in messages]
+    assert max(abs(f - FORCE_N) for f in forces) < 1e-3              # ADS1220 counts -> Eq. 14
+    assert after.load_cell_dropped == before.load_cell_dropped     # the driver kept up
+
+
+def test_enable_and_v_give_the_expected_dac_code(ros_graph, board: SimBoard) -> None:
+    hv = _start_both(ros_graph, board)
+    probe = ros_graph.probe
+    wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
+    wrench.wait_count(200, timeout=30.0)
+    # the driver's connection sends E 0 / V 0: still disabled
+    assert board.wait_event(lambda e: e.kind == 'enable', 10.0, 'enable line').value == '0'
+    pub, start = _enable_at(ros_graph, board, 2.0)
+    enabled = board.wait_event(lambda e: e.kind == 'enable' and e.value == '1', 5.0,
+                               'enable line high', after=start)
+    dac = board.wait_event(lambda e: e.kind == 'dac' and e.value == str(dac_code(2.0)), 5.0,
+                           'DAC at 2 V', after=start)
+    assert dac_code(2.0) == 800
+    # never a non-zero code before the enable line, never above the command
+    codes = [int(e.value) for e in board.events[start:] if e.kind == 'dac']
+    assert max(codes) == 800
+    assert enabled.sim_s <= dac.sim_s + 1e-3
+    count = len(board.events)
+    hv.signal(signal.SIGINT)
+    assert hv.wait(10.0) == 0
+    board.wait_event(lambda e: e.kind == 'enable' and e.value == '0', 5.0, 'disabled', after=count)
+    board.wait_event(lambda e: e.kind == 'dac' and e.value == '0', 5.0, 'DAC at 0', after=count)
+
+
+def test_board_watchdog_fires_when_the_driver_is_killed(ros_graph, board: SimBoard) -> None:
+    hv = _start_both(ros_graph, board)
+    wrench = ros_graph.probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
+    wrench.wait_count(200, timeout=30.0)
+    pub, start = _enable_at(ros_graph, board, 3.0)
+    board.wait_event(lambda e: e.kind == 'enable' and e.value == '1', 5.0, 'enabled', after=start)
+    # keep it commanded for a while, then kill the driver: no E 0, no V 0 can be sent
+    pub.publish(Float64(data=3.0))
+    killed = board.stats()
+    count = len(board.events)
+    hv.signal(signal.SIGKILL)
+    assert hv.wait(10.0) is not None
+    off = board.wait_event(lambda e: e.kind == 'enable' and e.value == '0', 10.0,
+                           'the board watchdog', after=count)
+    zero = board.wait_event(lambda e: e.kind == 'dac' and e.value == '0', 10.0, 'DAC at 0',
+                            after=count)
+    delay = off.sim_s - killed.sim_s
+    print(f'board watchdog: output off {delay * 1e3:.0f} ms (simulated) after the SIGKILL')
+    # the last V came at most one driver period (<= 50 ms) before the kill
+    assert 0.5 - 0.06 <= delay <= 0.5 + 0.1
+    assert zero.sim_s - off.sim_s < 0.002
+
+
+def test_fault_line_latches_the_driver(ros_graph, board: SimBoard) -> None:
+    _start_both(ros_graph, board)
+    probe = ros_graph.probe
+    diagnostics = probe.subscribe(DiagnosticArray, '/diagnostics', 10)
+    wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
+    wrench.wait_count(200, timeout=30.0)
+    pub, start = _enable_at(ros_graph, board, 1.0)
+    # current monitor: 4 V on A1 = 12 V monitor output (3:1) = 1200 uA > the 1 mA limit
+    count = len(board.events)
+    board.set_adc_mv(1, 4000)
+    board.wait_event(lambda e: e.kind == 'enable' and e.value == '0', 5.0, 'OC trip', after=count)
+    diagnostics.wait_for(
+        lambda _m: _status(diagnostics, 'hv_amplifier')[1].get('fault_code') == 'OVER_CURRENT',
+        10.0, 'OVER_CURRENT latched')
+    board.set_adc_mv(1, 0)
+    # the driver stays latched: commands keep coming but it never enables the board again
+    latched = len(board.events)
+    deadline = time.monotonic() + 1.5
+    while time.monotonic() < deadline:
+        pub.publish(Float64(data=1.0))
+        # paced by waiting for the very thing that must not happen
+        reenabled = board.event_within(lambda e: e.kind == 'enable' and e.value == '1', 0.05,
+                                       after=latched)
+        assert reenabled is None, reenabled
+    _, values = _status(diagnostics, 'hv_amplifier')
+    assert values.get('fault_code') == 'OVER_CURRENT'

@@ -18,6 +18,7 @@ import signal
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -29,6 +30,7 @@ from std_msgs.msg import Float64
 from deap_driver.fake_board import LoadCellCalibration
 from deap_sim import rosutil
 from firmware_build import build_firmware
+from rosgraph import RosProcess
 from sim_board import SimBoard
 
 FORCE_N = 2.5
@@ -62,7 +64,7 @@ def _activate(probe) -> None:
         assert reply.success
 
 
-def _start_both(ros_graph, board: SimBoard):
+def _start_both(ros_graph, board: SimBoard) -> RosProcess:
     board.set_counts(LoadCellCalibration().counts_for_force(FORCE_N))
     ros_graph.launch('deap_driver', 'load_cell', params={
         'backend': 'serial', 'serial.port': board.load_cell_port})
@@ -71,8 +73,11 @@ def _start_both(ros_graph, board: SimBoard):
     return hv
 
 
-def _enable_at(ros_graph, board: SimBoard, v_sig_v: float):
-    """Activate the HV driver and command v_sig_v until the board's DAC holds it."""
+def _enable_at(ros_graph, board: SimBoard, v_sig_v: float) -> tuple[Any, int]:
+    """Activate the HV driver and command v_sig_v until the board's DAC holds it.
+
+    Returns the command publisher and the index of the first board event after it.
+    """
     probe = ros_graph.probe
     _activate(probe)
     pub = probe.publisher(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
@@ -141,7 +146,7 @@ def test_enable_and_v_give_the_expected_dac_code(ros_graph, board: SimBoard) -> 
     wrench.wait_count(200, timeout=30.0)
     # the driver's connection sends E 0 / V 0: still disabled
     assert board.wait_event(lambda e: e.kind == 'enable', 10.0, 'enable line').value == '0'
-    pub, start = _enable_at(ros_graph, board, 2.0)
+    _, start = _enable_at(ros_graph, board, 2.0)
     enabled = board.wait_event(lambda e: e.kind == 'enable' and e.value == '1', 5.0,
                                'enable line high', after=start)
     dac = board.wait_event(lambda e: e.kind == 'dac' and e.value == str(dac_code(2.0)), 5.0,

@@ -147,8 +147,9 @@ def test_enable_and_v_give_the_expected_dac_code(ros_graph, board: SimBoard) -> 
     # the driver's connection sends E 0 / V 0: still disabled
     assert board.wait_event(lambda e: e.kind == 'enable', 10.0, 'enable line').value == '0'
     _, start = _enable_at(ros_graph, board, 2.0)
+    # the driver may send E 1 before its first V (then the DAC still holds 0): search all
     enabled = board.wait_event(lambda e: e.kind == 'enable' and e.value == '1', 5.0,
-                               'enable line high', after=start)
+                               'enable line high')
     dac = board.wait_event(lambda e: e.kind == 'dac' and e.value == str(dac_code(2.0)), 5.0,
                            'DAC at 2 V', after=start)
     assert dac_code(2.0) == 800
@@ -167,8 +168,8 @@ def test_board_watchdog_fires_when_the_driver_is_killed(ros_graph, board: SimBoa
     hv = _start_both(ros_graph, board)
     wrench = ros_graph.probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
     wrench.wait_count(200, timeout=30.0)
-    pub, start = _enable_at(ros_graph, board, 3.0)
-    board.wait_event(lambda e: e.kind == 'enable' and e.value == '1', 5.0, 'enabled', after=start)
+    pub, _ = _enable_at(ros_graph, board, 3.0)
+    board.wait_event(lambda e: e.kind == 'enable' and e.value == '1', 5.0, 'enabled')
     # keep it commanded for a while, then kill the driver: no E 0, no V 0 can be sent
     pub.publish(Float64(data=3.0))
     killed = board.stats()
@@ -192,7 +193,7 @@ def test_fault_line_latches_the_driver(ros_graph, board: SimBoard) -> None:
     diagnostics = probe.subscribe(DiagnosticArray, '/diagnostics', 10)
     wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
     wrench.wait_count(200, timeout=30.0)
-    pub, start = _enable_at(ros_graph, board, 1.0)
+    pub, _ = _enable_at(ros_graph, board, 1.0)
     # current monitor: 4 V on A1 = 12 V monitor output (3:1) = 1200 uA > the 1 mA limit
     count = len(board.events)
     board.set_adc_mv(1, 4000)

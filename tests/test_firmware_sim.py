@@ -57,11 +57,22 @@ def _status(inbox, name):
     return None, {}
 
 
-def _activate(probe) -> None:
-    for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+def _activate(probe, wrench) -> None:
+    """Configure and activate the HV driver.
+
+    Activation is refused while the load cell is stale (no sample for 0.2 s of
+    wall time); simavr on a loaded machine can stall that long, so activation
+    is retried once fresh samples flow again (at most 5 times)."""
+    reply = probe.call(ChangeState, '/hv_amplifier/change_state',
+                       ChangeState.Request(transition=Transition(id=Transition.TRANSITION_CONFIGURE)))
+    assert reply.success
+    for _ in range(5):
+        wrench.wait_count(len(wrench) + 100, timeout=10.0)
         reply = probe.call(ChangeState, '/hv_amplifier/change_state',
-                           ChangeState.Request(transition=Transition(id=transition)))
-        assert reply.success
+                           ChangeState.Request(transition=Transition(id=Transition.TRANSITION_ACTIVATE)))
+        if reply.success:
+            return
+    raise AssertionError('activation refused 5 times (see the hv_amplifier log)')
 
 
 def _start_both(ros_graph, board: SimBoard) -> RosProcess:
@@ -73,13 +84,13 @@ def _start_both(ros_graph, board: SimBoard) -> RosProcess:
     return hv
 
 
-def _enable_at(ros_graph, board: SimBoard, v_sig_v: float) -> tuple[Any, int]:
+def _enable_at(ros_graph, board: SimBoard, wrench, v_sig_v: float) -> tuple[Any, int]:
     """Activate the HV driver and command v_sig_v until the board's DAC holds it.
 
     Returns the command publisher and the index of the first board event after it.
     """
     probe = ros_graph.probe
-    _activate(probe)
+    _activate(probe, wrench)
     pub = probe.publisher(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
     probe.wait_for_subscribers(pub, 1, timeout=15.0)
     start = len(board.events)
@@ -146,7 +157,7 @@ def test_enable_and_v_give_the_expected_dac_code(ros_graph, board: SimBoard) -> 
     wrench.wait_count(200, timeout=30.0)
     # the driver's connection sends E 0 / V 0: still disabled
     assert board.wait_event(lambda e: e.kind == 'enable', 10.0, 'enable line').value == '0'
-    _, start = _enable_at(ros_graph, board, 2.0)
+    _, start = _enable_at(ros_graph, board, wrench, 2.0)
     # the driver may send E 1 before its first V (then the DAC still holds 0): search all
     enabled = board.wait_event(lambda e: e.kind == 'enable' and e.value == '1', 5.0,
                                'enable line high')
@@ -168,7 +179,7 @@ def test_board_watchdog_fires_when_the_driver_is_killed(ros_graph, board: SimBoa
     hv = _start_both(ros_graph, board)
     wrench = ros_graph.probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
     wrench.wait_count(200, timeout=30.0)
-    pub, _ = _enable_at(ros_graph, board, 3.0)
+    pub, _ = _enable_at(ros_graph, board, wrench, 3.0)
     board.wait_event(lambda e: e.kind == 'enable' and e.value == '1', 5.0, 'enabled')
     # keep it commanded for a while, then kill the driver: no E 0, no V 0 can be sent
     pub.publish(Float64(data=3.0))
@@ -193,7 +204,7 @@ def test_fault_line_latches_the_driver(ros_graph, board: SimBoard) -> None:
     diagnostics = probe.subscribe(DiagnosticArray, '/diagnostics', 10)
     wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
     wrench.wait_count(200, timeout=30.0)
-    pub, _ = _enable_at(ros_graph, board, 1.0)
+    pub, _ = _enable_at(ros_graph, board, wrench, 1.0)
     # current monitor: 4 V on A1 = 12 V monitor output (3:1) = 1200 uA > the 1 mA limit
     count = len(board.events)
     board.set_adc_mv(1, 4000)

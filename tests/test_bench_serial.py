@@ -62,7 +62,8 @@ def test_serial_load_cell_publishes_clean_forces_and_counts_garbage(ros_graph, l
     diagnostics.wait_for(lambda _m: int(_status(diagnostics, 'load_cell')[1].get('rejected', 0)) >= 10,
                          10.0, 'rejected lines counted')
     _, values = _status(diagnostics, 'load_cell')
-    assert int(values['rejected_malformed']) + int(values['rejected_non_ascii']) > 0
+    # a reason that never occurred has no key: garbage is counted as one or the other
+    assert int(values.get('rejected_malformed', 0)) + int(values.get('rejected_non_ascii', 0)) > 0
     assert int(values['rejected_out_of_order']) > 0
 
     # unplugged: the stream stops, diagnostics say so, the node lives on

@@ -70,3 +70,27 @@ def test_the_drive_lag_delays_the_force_and_keeps_its_static_value():
     rigid.step(4.0, True)
     assert f_mech - rigid.state.force_n == pytest.approx(final, rel=1e-6)  # DC gain 1
     assert DEFAULT_PARAMETERS.film_drive_tau_s == 0.0  # off by default: no other figure changes
+
+
+def test_the_slow_pair_and_the_clamp_pair_are_told_apart():
+    """LoopPoint.slow is the loop's own ring below half the mode's frequency, .clamp the 40 Hz mode's pair."""
+    gains = pid_from_config().gains
+    for f in (4.0, 3.1):
+        point = loop_point(gains, f)
+        assert 30.0 < abs(point.clamp.imag) / (2 * math.pi) < 45.0
+        assert point.slow_frequency_hz < 20.0
+        assert point.clamp_damping_ratio == pytest.approx(-point.clamp.real / abs(point.clamp))
+    # today's PID (drive lag off) takes the clamp mode to about zero damping at 3.4 N (delay 1) ...
+    assert loop_point(gains, 3.4).clamp_damping_ratio < 0.01
+    # ... a 50 ms drive lag ahead of the mode cuts the loop gain at 40 Hz about 12x: with the PID that
+    # tune_gains finds for that plant at 4.0 N the mode is more damped than on its own at every level
+    lagged = DEFAULT_PARAMETERS.replace(film_drive_tau_s=0.05)
+    tuned = PidGains(kp=5.045, ti_s=0.1736, td_s=0.03516, derivative_filter_s=0.003516)
+    for delay in (0, 1, 2):
+        points = pole_sweep(tuned, PAPER_STAIRCASE.levels_n, lagged, LoopElements(delay_samples=delay))
+        assert all(p.clamp_damping_ratio > 0.02 for p in points)
+        # and its slow pair loses damping and gains frequency as the force falls, but stays damped
+        zeta = [p.slow_damping_ratio for p in points]
+        freq = [p.slow_frequency_hz for p in points]
+        assert all(b < a for a, b in zip(zeta, zeta[1:])) and min(zeta) > 0.5, zeta
+        assert all(b > a for a, b in zip(freq, freq[1:])), freq

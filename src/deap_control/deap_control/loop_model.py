@@ -44,6 +44,10 @@ from .closed_loop import LoopElements
 from .laws.pid import PidGains
 
 
+def _zeta(p: complex) -> float:
+    return -p.real / abs(p) if abs(p) > 0 else math.nan
+
+
 def _mul(*polys: np.ndarray) -> np.ndarray:
     out = np.array([1.0])
     for p in polys:
@@ -76,6 +80,11 @@ class LoopPoint:
         dominant: the oscillatory pole with the largest real part (NaN if none) [rad/s].
         slew_amplitude_v: the largest high-voltage amplitude the amplifier's slew limit
             allows at the dominant pole's frequency [V].
+        slow: the least damped oscillatory pole below half the clamp mode's frequency
+            (below 20 Hz without a mode): the loop's own ring, the one of Fig. 8 (NaN if
+            none) [rad/s].
+        clamp: the oscillatory pole nearest the clamp mode's open-loop pole (NaN without a
+            mode) [rad/s].
     """
 
     setpoint_n: float
@@ -84,6 +93,8 @@ class LoopPoint:
     poles: np.ndarray
     dominant: complex
     slew_amplitude_v: float
+    slow: complex = complex(math.nan, math.nan)
+    clamp: complex = complex(math.nan, math.nan)
 
     @property
     def frequency_hz(self) -> float:
@@ -94,6 +105,21 @@ class LoopPoint:
     def damping_ratio(self) -> float:
         """ζ = -Re / |p| of the dominant pole (< 0: the loop is unstable) [-]."""
         return -self.dominant.real / abs(self.dominant) if abs(self.dominant) > 0 else math.nan
+
+    @property
+    def slow_frequency_hz(self) -> float:
+        """Damped frequency of the slow pole pair, |Im| / 2π [Hz]."""
+        return abs(self.slow.imag) / (2 * math.pi)
+
+    @property
+    def slow_damping_ratio(self) -> float:
+        """ζ of the slow pole pair [-]."""
+        return _zeta(self.slow)
+
+    @property
+    def clamp_damping_ratio(self) -> float:
+        """ζ of the clamp mode's closed-loop pole pair [-]."""
+        return _zeta(self.clamp)
 
     @property
     def stable(self) -> bool:
@@ -143,8 +169,18 @@ def loop_point(gains: PidGains, setpoint_n: float, params: Parameters = DEFAULT_
     dominant = complex(osc[np.argmax(osc.real)]) if len(osc) else complex(math.nan, math.nan)
     w = abs(dominant.imag)
     slew = params.amplifier_slew_v_per_s / w if w > 0 else math.inf
+    nan = complex(math.nan, math.nan)
+    w_mode = 2 * math.pi * params.clamp_mode_frequency_hz
+    upper = osc[osc.imag > 0]
+    below = upper[upper.imag < (0.5 * w_mode if w_mode > 0 else 2 * math.pi * 20.0)]
+    slow = complex(min(below, key=_zeta)) if len(below) else nan
+    clamp = nan
+    if w_mode > 0 and len(upper):
+        zm = params.clamp_mode_damping_ratio
+        open_pole = complex(-zm * w_mode, w_mode * math.sqrt(max(0.0, 1 - zm * zm)))
+        clamp = complex(upper[np.argmin(np.abs(upper - open_pole))])
     return LoopPoint(setpoint_n=setpoint_n, voltage_v=v0, plant_gain_n_per_v=gain, poles=poles,
-                     dominant=dominant, slew_amplitude_v=slew)
+                     dominant=dominant, slew_amplitude_v=slew, slow=slow, clamp=clamp)
 
 
 def pole_sweep(gains: PidGains, setpoints_n: Sequence[float], params: Parameters = DEFAULT_PARAMETERS,

@@ -162,6 +162,15 @@ def start_closed_loop(graph: RosGraph, controller_params: dict | None = None, *,
     return bench, controller, states, setpoint
 
 
+def diagnostic_status(inbox: Inbox, name: str):
+    """The newest ``/diagnostics`` status named ``name`` and its values as a dict, or (None, {})."""
+    for array in reversed(inbox.snapshot()[0]):
+        for status in array.status:
+            if status.name == name:
+                return status, {kv.key: kv.value for kv in status.values}
+    return None, {}
+
+
 def mean_force(inbox: Inbox, since_s: float) -> float:
     """Mean force.y of the wrenches received after monotonic time ``since_s``."""
     messages, times = inbox.snapshot()

@@ -17,6 +17,7 @@ from std_msgs.msg import Float64
 
 from deap_driver.fake_board import FakeAmplifier, FakeLoadCell
 from deap_driver.protocol import EnableCommand, VoltageCommand
+from benchgraph import diagnostic_status
 from deap_sim import rosutil
 
 FORCE_N = 3.25
@@ -38,14 +39,6 @@ def amplifier_board(tmp_path):
     board.close()
 
 
-def _status(inbox, name):
-    for array in reversed(inbox.snapshot()[0]):
-        for status in array.status:
-            if status.name == name:
-                return status, {kv.key: kv.value for kv in status.values}
-    return None, {}
-
-
 def test_serial_load_cell_publishes_clean_forces_and_counts_garbage(ros_graph, load_cell_board):
     probe = ros_graph.probe
     wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
@@ -59,9 +52,9 @@ def test_serial_load_cell_publishes_clean_forces_and_counts_garbage(ros_graph, l
     assert max(abs(f - FORCE_N) for f in forces) < 1e-3      # counts quantise at ~nN
     assert all(m.header.frame_id == 'load_cell' for m in messages[-10:])
     # the injected faults were counted and skipped
-    diagnostics.wait_for(lambda _m: int(_status(diagnostics, 'load_cell')[1].get('rejected', 0)) >= 10,
+    diagnostics.wait_for(lambda _m: int(diagnostic_status(diagnostics, 'load_cell')[1].get('rejected', 0)) >= 10,
                          10.0, 'rejected lines counted')
-    _, values = _status(diagnostics, 'load_cell')
+    _, values = diagnostic_status(diagnostics, 'load_cell')
     # a reason that never occurred has no key: garbage is counted as one or the other
     assert int(values.get('rejected_malformed', 0)) + int(values.get('rejected_non_ascii', 0)) > 0
     assert int(values['rejected_out_of_order']) > 0
@@ -70,8 +63,8 @@ def test_serial_load_cell_publishes_clean_forces_and_counts_garbage(ros_graph, l
     load_cell_board.stop_streaming()
     load_cell_board.port.unplug()
     diagnostics.wait_for(
-        lambda _m: _status(diagnostics, 'load_cell')[0] is not None
-        and _status(diagnostics, 'load_cell')[0].message in ('device disconnected', 'no samples'),
+        lambda _m: diagnostic_status(diagnostics, 'load_cell')[0] is not None
+        and diagnostic_status(diagnostics, 'load_cell')[0].message in ('device disconnected', 'no samples'),
         10.0, 'the unplug reported')
     assert ros_graph.processes[0].alive()
 
@@ -164,6 +157,6 @@ def test_unplugged_load_cell_stops_the_loop_and_zeroes_the_amplifier(
     after = amplifier_board.commands()[count:]
     assert EnableCommand(False) in after
     diagnostics.wait_for(
-        lambda _m: _status(diagnostics, 'hv_amplifier')[1].get('fault_code') == 'SENSOR_STALE',
+        lambda _m: diagnostic_status(diagnostics, 'hv_amplifier')[1].get('fault_code') == 'SENSOR_STALE',
         10.0, 'SENSOR_STALE reported')
     assert controller.alive()

@@ -30,6 +30,7 @@ from std_msgs.msg import Float64
 from deap_driver.fake_board import LoadCellCalibration
 from deap_sim import rosutil
 from firmware_build import build_firmware
+from benchgraph import diagnostic_status
 from rosgraph import RosProcess
 from sim_board import SimBoard
 
@@ -47,14 +48,6 @@ def board(tmp_path: Path) -> Iterator[SimBoard]:
     sim = SimBoard(build.sim, build.elf, tmp_path / 'dev')
     yield sim
     sim.close()
-
-
-def _status(inbox, name):
-    for array in reversed(inbox.snapshot()[0]):
-        for status in array.status:
-            if status.name == name:
-                return status, {kv.key: kv.value for kv in status.values}
-    return None, {}
 
 
 def _activate(probe, wrench) -> None:
@@ -107,10 +100,10 @@ def _load_cell_samples_at(diagnostics, board: SimBoard) -> tuple[int, float]:
     """The driver's sample count from its next diagnostics message, and the board's
     simulated time right then (the count lags it by the pipeline's few ms)."""
     count = len(diagnostics)
-    diagnostics.wait_for(lambda m: len(m) > count and _status(diagnostics, 'load_cell')[0],
+    diagnostics.wait_for(lambda m: len(m) > count and diagnostic_status(diagnostics, 'load_cell')[0],
                          10.0, 'load_cell diagnostics')
     sim_s = board.stats().sim_s
-    _, values = _status(diagnostics, 'load_cell')
+    _, values = diagnostic_status(diagnostics, 'load_cell')
     return int(values['samples']), sim_s
 
 
@@ -138,7 +131,7 @@ def test_stream_at_1khz_with_increasing_stamps(ros_graph, board: SimBoard) -> No
           f'in {sim_1 - sim_0:.3f} s of board time: {rate:.0f} Hz; the probe got {wall_rate:.0f} '
           f'wrench messages per wall second')
     assert rate == pytest.approx(1000.0, rel=0.02)
-    _, values = _status(diagnostics, 'load_cell')
+    _, values = diagnostic_status(diagnostics, 'load_cell')
     # nothing rejected but the partial line at the connection
     assert int(values['rejected']) == int(values.get('rejected_partial_at_connect', 0)) <= 1
     messages = wrench.snapshot()[0][-1000:]
@@ -210,7 +203,7 @@ def test_fault_line_latches_the_driver(ros_graph, board: SimBoard) -> None:
     board.set_adc_mv(1, 4000)
     board.wait_event(lambda e: e.kind == 'enable' and e.value == '0', 5.0, 'OC trip', after=count)
     diagnostics.wait_for(
-        lambda _m: _status(diagnostics, 'hv_amplifier')[1].get('fault_code') == 'OVER_CURRENT',
+        lambda _m: diagnostic_status(diagnostics, 'hv_amplifier')[1].get('fault_code') == 'OVER_CURRENT',
         10.0, 'OVER_CURRENT latched')
     board.set_adc_mv(1, 0)
     # the driver stays latched: commands keep coming but it never enables the board again
@@ -222,5 +215,5 @@ def test_fault_line_latches_the_driver(ros_graph, board: SimBoard) -> None:
         reenabled = board.event_within(lambda e: e.kind == 'enable' and e.value == '1', 0.05,
                                        after=latched)
         assert reenabled is None, reenabled
-    _, values = _status(diagnostics, 'hv_amplifier')
+    _, values = diagnostic_status(diagnostics, 'hv_amplifier')
     assert values.get('fault_code') == 'OVER_CURRENT'

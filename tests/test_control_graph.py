@@ -90,7 +90,9 @@ def test_gains_retuned_and_law_switched_live(ros_graph):
 
 
 def test_silent_load_cell_commands_zero_until_data_and_new_setpoint(ros_graph):
-    bench, states, setpoint = start_loop(ros_graph, 'pid', {'sensor_timeout_s': 0.05})
+    # 0.1 s, below the default 0.15 s: with 0.05 s a 56 ms hiccup of the resumed load cell on
+    # a loaded 2-core VM faulted the controller again before the new set point
+    bench, states, setpoint = start_loop(ros_graph, 'pid', {'sensor_timeout_s': 0.1})
     commands = bench.probe.subscribe(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
     hold(setpoint, 4.2, states, 1.0)
     assert states.last().command_v > 0.5
@@ -99,7 +101,7 @@ def test_silent_load_cell_commands_zero_until_data_and_new_setpoint(ros_graph):
     commands.wait_for(lambda m: m and m[-1].data == 0.0, 2.0, 'a zero command')
     zero_after = commands.times[-1] - stopped
     print(f'load cell silent: controller commands 0 after {zero_after * 1e3:.0f} ms')
-    assert zero_after < 0.05 + 0.05
+    assert zero_after < 0.1 + 0.05
     fault = states.wait_for(lambda m: m[-1].fault, 2.0, 'the fault reported')[-1]
     assert 'silent' in fault.fault_reason
     bench.load_cell.signal(__import__('signal').SIGCONT)   # data returns ...

@@ -124,12 +124,16 @@ def test_stream_at_1khz_with_increasing_stamps(ros_graph, board: SimBoard) -> No
         diagnostics.wait_for(lambda m, n=len(diagnostics): len(m) > n, 10.0, 'diagnostics')
     samples_1, sim_1 = _load_cell_samples_at(diagnostics, board)
     after = board.stats()
-    rate = (samples_1 - samples_0) / (sim_1 - sim_0)
+    # the rate on the board's own clock: the wrench stamps are the board's t_us (the driver's
+    # counts and the harness's clock are read at different moments, up to a diagnostics
+    # period apart)
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in wrench.snapshot()[0][count_0:]]
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
     speed = (after.sim_s - before.sim_s) / (after.wall_s - before.wall_s)
     wall_rate = (len(wrench) - count_0) / (after.wall_s - before.wall_s)
     print(f'simavr at {speed:.2f}x real time; the driver took {samples_1 - samples_0} samples '
-          f'in {sim_1 - sim_0:.3f} s of board time: {rate:.0f} Hz; the probe got {wall_rate:.0f} '
-          f'wrench messages per wall second')
+          f'in about {sim_1 - sim_0:.3f} s of board time; {len(stamps)} wrenches at {rate:.0f} Hz '
+          f'of board time; the probe got {wall_rate:.0f} wrench messages per wall second')
     assert rate == pytest.approx(1000.0, rel=0.02)
     _, values = diagnostic_status(diagnostics, 'load_cell')
     # nothing rejected but the partial line at the connection

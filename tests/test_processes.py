@@ -199,7 +199,8 @@ def test_children_get_sigterm_when_the_parent_is_killed(tmp_path):
     assert alive_pid(node_pid)
     parent.signal(signal.SIGKILL)
     assert parent.wait(10.0) == -signal.SIGKILL
-    while not marker.exists() and time.monotonic() < deadline + 10.0:
+    # the child creates the file, then writes it: wait for the text, not the file
+    while not (marker.exists() and marker.read_text()) and time.monotonic() < deadline + 10.0:
         time.sleep(0.01)
     assert marker.read_text() == 'SIGTERM'
 

@@ -77,6 +77,14 @@ class SimBench:
                     return None if code == 'NONE' else code
         return None
 
+    def hv_fault_reason(self) -> str:
+        """The HV driver's latched fault reason from its last diagnostics ('' without one)."""
+        for array in reversed(self.diagnostics.snapshot()[0]):
+            for status in array.status:
+                if status.name == 'hv_amplifier':
+                    return {kv.key: kv.value for kv in status.values}.get('fault_reason', '')
+        return ''
+
     def wait_fault(self, code: str, timeout: float = 5.0) -> None:
         self.diagnostics.wait_for(lambda _m: self.hv_fault() == code, timeout,
                                   f'hv_amplifier fault {code}')

@@ -66,9 +66,14 @@ def test_command_timeout_zeroes_output(ros_graph):
     last_command = time.monotonic()
     zero_at = bench.wait_output(lambda v: v == 0.0, 2.0, 'to fall to 0')
     latency = zero_at - last_command
-    print(f'command timeout 0.2 s: output 0 after {latency * 1e3:.0f} ms')
-    assert 0.15 < latency < 0.2 + 0.1
     bench.wait_fault('COMMAND_TIMEOUT')
+    # the driver's own measure of the silence it latched on (its clock, not the probe's)
+    silent_s = float(re.search(r'no command for ([0-9.]+) s', bench.hv_fault_reason()).group(1))
+    print(f'command timeout 0.2 s: latched after {silent_s * 1e3:.0f} ms of silence, '
+          f'output 0 seen by the probe {latency * 1e3:.0f} ms after the last command')
+    assert 0.2 <= silent_s < 0.2 + 0.05       # within a diagnostics tick of the timeout
+    # the probe's view adds its own delivery delay (tens of ms on a busy 2-core machine)
+    assert 0.15 < latency < 0.2 + 0.3
     _drive(bench, pub, HOLD_V, 0.3)  # latched: new commands do nothing
     assert bench.output_v() == 0.0
     reply = bench.probe.call(Trigger, '/hv_amplifier/reset', Trigger.Request())

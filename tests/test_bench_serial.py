@@ -17,7 +17,7 @@ from std_msgs.msg import Float64
 
 from deap_driver.fake_board import FakeAmplifier, FakeLoadCell
 from deap_driver.protocol import EnableCommand, VoltageCommand
-from benchgraph import diagnostic_status
+from benchgraph import HV_TEST_DEFAULTS, diagnostic_status
 from deap_sim import rosutil
 
 FORCE_N = 3.25
@@ -77,7 +77,10 @@ def test_serial_amplifier_needs_explicit_activation_and_ramps_down(
         'backend': 'serial', 'serial.port': load_cell_board.port.link_path})
     hv = ros_graph.launch('deap_driver', 'hv_amplifier', params={
         'backend': 'serial', 'serial.port': amplifier_board.port.link_path,
-        'auto_activate': True, 'command_timeout_s': 5.0})
+        'auto_activate': True, 'command_timeout_s': 5.0,
+        # the fake board streams from this test's process, which a busy machine can
+        # hold up for 0.1-0.2 s; the sensor watchdog is tested elsewhere, the ramp here
+        **HV_TEST_DEFAULTS})
     wrench.wait_count(500, timeout=30.0)
     pub = probe.publisher(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
     probe.wait_for_subscribers(pub, 1, timeout=15.0)

@@ -219,8 +219,9 @@ def run(tmp_path_factory):
                          20.0, 'the recorders subscribed')
         # a parameter changed while recording (after the configuration was stored), as
         # `ros2 param set` does
-        probe.wait_until(lambda: has_record(bag, 'deap_bench.config'), 30.0,
-                         'the configuration record in the bag', poll_s=0.1)
+        probe.wait_until(lambda: has_record(bag, 'deap_bench.config')
+                         and has_record(bag_killed, 'deap_bench.config'), 30.0,
+                         'the configuration record in both bags', poll_s=0.1)
         phase('recorders subscribed, configuration stored')
         result, = probe.set_parameters('/hv_amplifier', {'slew_rate_v_per_s': '8.5'})
         assert result.successful, result.reason

@@ -156,6 +156,35 @@ def test_report_from_synthetic_runs(tmp_path):
     assert json.loads((out / 'metrics.json').read_text())['table'][0]['paper'] == '26.7 mN'
 
 
+def test_report_puts_the_laws_side_by_side_offline_and_on_the_graph(tmp_path):
+    from deap_bench.analysis.synthetic import write_staircase_run
+    from deap_bench.report_writer import ReportInputs, RunRecord, write_report
+    from deap_control.closed_loop import Staircase
+    steps = ((1.0, 4.0), (2.0, 3.7))
+    runs = {name: RunRecord(name, write_staircase_run(tmp_path / name, duration_s=3.0, rate_hz=500.0,
+                                                      initial_n=4.3, steps=steps, kind='first_order',
+                                                      tau_s=tau, controller_type=name))
+            for name, tau in (('pid', 0.1), ('nonlinear', 0.05), ('feedforward', 0.02))}
+    report = write_report(tmp_path / 'report', ReportInputs(
+        pid=runs['pid'], nonlinear=runs['nonlinear'], laws={'feedforward': runs['feedforward']},
+        offline_staircase=Staircase((4.3, 4.0, 3.7), 1.0, 1.0), offline_hold_s=1.0))
+    rows = report.metrics['laws']
+    assert [(r['law'], r['source']) for r in rows] == [
+        (law, where) for law in ('pid', 'nonlinear', 'feedforward') for where in ('offline', 'graph')]
+    graph = {r['law']: r for r in rows if r['source'] == 'graph'}
+    # first order: 1 % settling after tau ln(100), the same on every level
+    for law, tau in (('pid', 0.1), ('nonlinear', 0.05), ('feedforward', 0.02)):
+        assert graph[law]['mean_settling_s'] == pytest.approx(tau * math.log(100), abs=0.004), law
+        assert graph[law]['levels'] == 2 and graph[law]['max_overshoot_pct'] == pytest.approx(0.0, abs=0.01)
+    offline = [r for r in rows if r['source'] == 'offline']
+    assert all(r['levels'] == 2 and r['hold_i_term_drift_mv'] is not None for r in offline)
+    readme = report.path.read_text()
+    assert '### The control laws side by side, offline and on the graph' in readme
+    assert readme.count('| feedforward | ') == 2 and '### feedforward' in readme
+    assert 'feedforward.png' in {p.name for p in report.figures}
+    assert '- feedforward: `' in readme  # listed with the runs
+
+
 def test_report_says_what_is_missing(tmp_path):
     from deap_bench.report_writer import ReportInputs, RunRecord, write_report
     report = write_report(tmp_path / 'r', ReportInputs(pid=RunRecord('pid', tmp_path / 'no_such_bag')))
@@ -182,6 +211,27 @@ def test_breakdown_cuts_the_run():
     assert breakdown_time_s(intact) is None
 
 
+def test_demo_refuses_bad_laws_before_starting_anything(capsys):
+    from deap_bench.demo import main
+    assert main(['--laws', 'pid,bogus']) == 2
+    assert 'unknown law bogus; installed: pid, nonlinear' in capsys.readouterr().err
+    assert main(['--laws', 'pid,pid']) == 2
+    assert 'named twice' in capsys.readouterr().err
+    assert main(['--laws', ' , ']) == 2
+    assert main(['--thread-priority', '120']) == 2
+    assert '--thread-priority: a SCHED_FIFO priority is 0-99 or auto' in capsys.readouterr().err
+
+
+def test_the_offline_law_runs_play_the_demo_staircase():
+    from deap_bench.demo import _profile_args, offline_staircase
+    stairs = offline_staircase(_profile_args('staircase', 1.0)[0])
+    assert stairs.levels_n == (4.3, 4.0, 3.7, 3.4, 3.1, 2.8)
+    assert (stairs.dwell_s, stairs.lead_in_s) == (5.0, 5.0)
+    quick = offline_staircase(_profile_args('staircase', 0.25)[0])
+    assert (quick.dwell_s, quick.lead_in_s) == (1.25, 1.25)
+    assert offline_staircase(_profile_args('voltage_ramp', 1.0)[0]) is None
+
+
 # ---------------------------------------------------------------- end to end
 def processes_on_domain(domain_id: int) -> list[int]:
     """PIDs of live processes (not this one) whose environment has ROS_DOMAIN_ID=domain_id."""
@@ -203,14 +253,15 @@ def processes_on_domain(domain_id: int) -> list[int]:
 def test_demo_quick_writes_the_report_and_leaves_no_process(ros_graph, tmp_path):
     out, runs = tmp_path / 'report', tmp_path / 'runs'
     demo = ros_graph.launch('deap_bench', 'demo', '--quick', '--out', str(out), '--runs', str(runs))
-    code = demo.wait(180.0)  # about 60 s on an idle 2-core machine; the cap leaves room for a busy one
+    code = demo.wait(300.0)  # about 90 s on an idle 2-core machine; the cap leaves room for a busy one
     log = demo.output()
     assert code == 0, log
     assert processes_on_domain(ros_graph.domain_id) == []
 
     # one progress line per phase, with the elapsed time
     for phase in ('bench up', '(a) open-loop ramp: breakdown', '(b) standard PID staircase',
-                  '(c) nonlinear staircase', '(d) Ogden fit', 'report written'):
+                  '(c) nonlinear staircase', '(e) feedforward staircase', '(e) creep_compensated staircase',
+                  '(d) Ogden fit', 'report written'):
         assert re.search(r'\[demo +\d+\.\d s\] ' + re.escape(phase), log), phase
 
     readme = (out / 'README.md').read_text()
@@ -231,12 +282,17 @@ def test_demo_quick_writes_the_report_and_leaves_no_process(ros_graph, tmp_path)
     metrics = json.loads((out / 'metrics.json').read_text())
     assert metrics['open_loop']['breakdown_v'] == pytest.approx(7500.0, abs=300.0)
     assert metrics['ogden']['max_relative_error'] < 0.037
-    for key in ('pid', 'nonlinear'):  # 6 levels, 5 steps (fewer if the film broke down)
+    laws = ('pid', 'nonlinear', 'feedforward', 'creep_compensated')
+    for key in laws:  # 6 levels, 5 steps (fewer if the film broke down)
         n = len(metrics[key]['steps'])
         assert n == 5 if metrics[key]['breakdown_s'] is None else 1 <= n <= 5, (key, metrics[key])
+    # the four laws side by side, offline and on the graph, in one table
+    assert [(r['law'], r['source']) for r in metrics['laws']] == [
+        (law, where) for law in laws for where in ('offline', 'graph')]
+    assert '### The control laws side by side, offline and on the graph' in readme
     # each run has its own closed bag
     run_dir, = [p for p in runs.iterdir() if p.is_dir()]
-    for name in ('open_loop', 'pid', 'nonlinear'):
+    for name in ('open_loop', *laws):
         assert (run_dir / name / 'metadata.yaml').is_file(), name
 
 

@@ -122,3 +122,16 @@ def test_reset_on_fork_starts_children_on_the_normal_scheduler():
     policy, child = _in_thread(run_child)
     assert policy == ('SCHED_FIFO', 20)
     assert int(child) == os.SCHED_OTHER
+
+
+def test_auto_is_the_lab_priority_where_permitted_else_off(monkeypatch):
+    permitted = scheduling.fifo_permitted(scheduling.RECOMMENDED_PRIORITY)
+    assert scheduling.resolve_priority('auto') == (scheduling.RECOMMENDED_PRIORITY if permitted else 0)
+    assert scheduling.current_policy() == ('SCHED_OTHER', 0)   # the check left no trace here
+    monkeypatch.setattr(scheduling, 'fifo_permitted', lambda _p=50: False)
+    assert scheduling.resolve_priority(' AUTO ') == 0
+    assert scheduling.resolve_priority('40') == 40 and scheduling.resolve_priority('0') == 0
+    for bad in ('100', '-1', 'high', ''):
+        with pytest.raises(ValueError, match='0-99 or auto'):
+            scheduling.resolve_priority(bad)
+    assert not scheduling.fifo_permitted(0) and not scheduling.fifo_permitted(100)

@@ -13,10 +13,16 @@ c. the **same staircase with the nonlinear controller** (Figs. 9 and 11),
    through ``rcl_interfaces/srv/SetParameters`` (what ``ros2 param set`` does);
 d. the **Ogden fit** of a simulated stretch test (Sec. 5.1, Figs. 5-6; pure
    computation, no ROS),
+e. the **same staircase with each further law** of ``--laws`` (by default
+   ``feedforward`` and ``creep_compensated``, the laws of
+   :mod:`deap_control.laws`), switched the same way,
 
 each run recorded to its own bag ``RUNS/<date-time>/<run>``; then it writes the
 report (:mod:`deap_bench.report_writer`): ``OUT/README.md`` with the figures, the
-paper's numbers beside ours, and per-step tables.
+paper's numbers beside ours, per-step tables, and every law side by side on
+the graph and offline (:mod:`deap_bench.law_table`; the offline runs use the
+same staircase, then hold its last level for a minute, scaled like the
+profiles).
 
 Each run starts its recorder, then its experiment node (waiting for
 ``/experiment/start``), and only then prepares the bench: a node's start-up is
@@ -66,7 +72,14 @@ from deap_bench.experiment_node import (BREAKDOWN_FAULTS, EXIT_ABORTED, EXIT_BEN
 from deap_bench.processes import DomainLease, NodeProcess, ProcessGroup, dds_env, ros_env
 from deap_bench.profiles import Profile, builtin_profile_names
 from deap_bench.report_writer import ReportInputs, RunRecord, write_report
+from deap_control.closed_loop import Staircase
+from deap_sim.scheduling import resolve_priority
+from deap_control.comparison import HOLD_S as OFFLINE_HOLD_S
 
+#: The laws the demo runs on the staircase by default, in order.
+DEFAULT_LAWS = ('pid', 'nonlinear', 'feedforward', 'creep_compensated')
+#: Phase and report label of a law (other laws: phase (e), their name).
+LAW_PHASES = {'pid': ('(b)', 'standard PID'), 'nonlinear': ('(c)', 'nonlinear')}
 #: HV limit of the demo: the open-loop ramp must reach breakdown (~7.5 kV).
 HV_LIMIT_V = 10000.0
 #: Time scale of ``--quick``.
@@ -128,7 +141,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--staircase-profile', default='staircase', metavar='NAME|FILE',
                    help='closed-loop set-point profile (default: staircase)')
     p.add_argument('--skip-open-loop', action='store_true', help='skip (a), the open-loop ramp')
-    p.add_argument('--skip-closed-loop', action='store_true', help='skip (b) and (c), the staircases')
+    p.add_argument('--skip-closed-loop', action='store_true', help='skip (b), (c) and (e), the staircases')
+    p.add_argument('--laws', default=','.join(DEFAULT_LAWS), metavar='NAME,...',
+                   help='the control laws to run on the staircase, in order (default: '
+                        f'{",".join(DEFAULT_LAWS)}; pid and nonlinear are the paper\'s (b) and (c))')
+    p.add_argument('--skip-offline-laws', action='store_true',
+                   help='leave the offline runs of the laws out of the report\'s law table')
     p.add_argument('--skip-ogden', action='store_true', help='skip (d), the Ogden fit')
     p.add_argument('--load-cell-lowpass', type=float, default=None, metavar='HZ',
                    help='set the load-cell driver\'s low-pass (lowpass_cutoff_hz, 0 = off; default: its own '
@@ -144,6 +162,11 @@ def _parser() -> argparse.ArgumentParser:
                         'process (ros2 run deap_bench bench --controller), recorder and experiment each '
                         'their own, the arrangement the benchmarks favour (README, Performance); '
                         'processes: each node its own process')
+    p.add_argument('--thread-priority', default='auto', metavar='N|auto',
+                   help='SCHED_FIFO priority of the loop nodes (thread_priority; the recorders 10 lower), '
+                        'as on a lab PC (README, Real-time scheduling): what keeps the 1 kHz loop beside a busy '
+                        'process. auto (default): 50 where this user may (root, or an rtprio limit), else 0 '
+                        '(the normal scheduler)')
     p.add_argument('--bench-timeout', type=float, default=60.0, metavar='S',
                    help='longest wait for a node or the bench to come up (default 60 s)')
     return p
@@ -174,6 +197,20 @@ def _name_values(items: Sequence[str]) -> dict[str, Any]:
             raise ValueError('controller_type is the demo\'s to switch')
         out[name.strip()] = yaml.safe_load(text)
     return out
+
+
+def _law_names(text: str) -> tuple[str, ...]:
+    """``'pid,nonlinear'`` as installed law names, checked against ``deap_control.laws``."""
+    from deap_control.settings import LAWS
+    names = tuple(n.strip() for n in text.split(',') if n.strip())
+    if not names:
+        raise ValueError('name at least one law')
+    unknown = [n for n in names if n not in LAWS.names]
+    if unknown:
+        raise ValueError(f'unknown law {", ".join(unknown)}; installed: {", ".join(LAWS.names)}')
+    if len(set(names)) != len(names):
+        raise ValueError(f'a law is named twice in {text!r}')
+    return names
 
 
 def _log_time_s(process: NodeProcess, text: str) -> float:
@@ -230,17 +267,22 @@ class Demo:
                 raise DemoError(f'{process.name} exited with code {process.returncode}; its log '
                                 f'({process.log_path}) ends with:\n{process.tail(15)}')
 
+    def _priority(self, offset: int = 0) -> dict[str, Any]:
+        """``thread_priority`` for a node (``offset`` below the loop's), or nothing at 0."""
+        p = self.args.thread_priority
+        return {'thread_priority': max(p - offset, 1)} if p else {}
+
     def _hv_params(self) -> dict[str, Any]:
-        return {'auto_activate': True, 'v_kv_max_v': HV_LIMIT_V}
+        return {'auto_activate': True, 'v_kv_max_v': HV_LIMIT_V, **self._priority()}
 
     def _load_cell_params(self) -> dict[str, Any]:
         return ({} if self.args.load_cell_lowpass is None
-                else {'lowpass_cutoff_hz': float(self.args.load_cell_lowpass)})
+                else {'lowpass_cutoff_hz': float(self.args.load_cell_lowpass)}) | self._priority()
 
     def _controller_args(self) -> tuple[Path, dict[str, Any]]:
         from ament_index_python.packages import get_package_share_directory
         params_file = Path(get_package_share_directory('deap_control')) / 'config' / 'force_controller.yaml'
-        return params_file, {**self.args.controller_params, 'controller_type': 'pid'}
+        return params_file, {**self.args.controller_params, 'controller_type': 'pid', **self._priority()}
 
     def start_bench(self) -> None:
         """Start the bench (composed: with the controller) and wait until the HV driver is armed."""
@@ -251,7 +293,7 @@ class Demo:
             # the amplifier's input to the open-loop ramp
             params_file, controller = self._controller_args()
             sections = {'hv_amplifier': self._hv_params(), 'load_cell': self._load_cell_params(),
-                        'force_controller': controller}
+                        'force_controller': controller, 'plant': self._priority()}
             self.controller = run('deap_bench', 'bench', '--controller', name='bench',
                                   params_file=params_file, params={
                                       f'{node}:{name}': value for node, values in sections.items()
@@ -259,7 +301,7 @@ class Demo:
             self.bench_procs.append(self.controller)
         else:
             self.bench_procs += [
-                run('deap_sim', 'plant'),
+                run('deap_sim', 'plant', params=self._priority() or None),
                 run('deap_driver', 'load_cell', params=self._load_cell_params() or None),
                 run('deap_driver', 'hv_amplifier', params=self._hv_params()),
             ]
@@ -362,7 +404,8 @@ class Demo:
         bag = self.run_dir / name
         shutil.rmtree(bag, ignore_errors=True)  # a previous attempt's
         wrench_subs = self.bench.subscriber_count('/load_cell/wrench')
-        recorder = self.group.run('deap_bench', 'recorder', params={'bag': str(bag)}, name=f'recorder-{name}')
+        recorder = self.group.run('deap_bench', 'recorder', params={'bag': str(bag), **self._priority(10)},
+                                  name=f'recorder-{name}')
         try:
             try:
                 self.bench.wait_subscribers('/load_cell/wrench', wrench_subs + 1, self.args.bench_timeout)
@@ -534,18 +577,40 @@ def _report_only(args: argparse.Namespace) -> int:
     if not run_dir.is_dir():
         print(f'demo: error: --report-from: {run_dir} is not a folder', file=sys.stderr)
         return 2
-    records = {name: RunRecord(name=name, bag=run_dir / name)
-               for name in ('open_loop', 'pid', 'nonlinear') if (run_dir / name).is_dir()}
+    names = ('open_loop', *args.laws)
+    records = {name: RunRecord(name=name, bag=run_dir / name) for name in names if (run_dir / name).is_dir()}
     if not records:
-        print(f'demo: error: --report-from: {run_dir} holds none of open_loop/, pid/, nonlinear/', file=sys.stderr)
+        print(f'demo: error: --report-from: {run_dir} holds none of {", ".join(f"{n}/" for n in names)}',
+              file=sys.stderr)
         return 2
-    report = write_report(args.out, ReportInputs(
-        open_loop=records.get('open_loop'), pid=records.get('pid'), nonlinear=records.get('nonlinear'),
-        stretch=None if args.skip_ogden else run_stretch_fit(),
+    stair_profile, _ = _profile_args(args.staircase_profile, args.time_scale)
+    report = write_report(args.out, _report_inputs(
+        records, args, stair_profile, stretch=None if args.skip_ogden else run_stretch_fit(),
         meta={'date': datetime.now().isoformat(timespec='seconds'), 'runs': str(run_dir),
               'git revision': _git_revision(), 'note': 'report written from existing bags (--report-from)'}))
     print(f'report written: {report.path} ({len(report.figures)} figures)')
     return 0
+
+
+def offline_staircase(profile: Profile) -> Staircase | None:
+    """``profile`` as the offline simulator's staircase, or None if it is not one (equal holds)."""
+    segs = profile.segments
+    if len(segs) < 2 or any(s.start != s.end for s in segs) \
+            or any(abs(s.duration_s - segs[1].duration_s) > 1e-9 for s in segs[1:]):
+        return None
+    return Staircase(tuple(s.end for s in segs), segs[1].duration_s, segs[0].duration_s)
+
+
+def _report_inputs(records: dict[str, RunRecord], args: argparse.Namespace, stair_profile: Profile,
+                   **kwargs: Any) -> ReportInputs:
+    """The report's inputs: the runs by name, and the offline law comparison unless skipped."""
+    staircase = None if args.skip_offline_laws or args.skip_closed_loop else offline_staircase(stair_profile)
+    return ReportInputs(
+        open_loop=records.get('open_loop'), pid=records.get('pid'), nonlinear=records.get('nonlinear'),
+        laws={k: v for k, v in records.items() if k not in ('open_loop', 'pid', 'nonlinear')},
+        offline_staircase=staircase,
+        offline_hold_s=OFFLINE_HOLD_S * min(args.time_scale, 1.0) if staircase is not None else None,
+        **kwargs)
 
 
 def _raise_interrupt(_signum: int, _frame: Any) -> None:
@@ -557,6 +622,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
     if args.time_scale is None:
         args.time_scale = QUICK_TIME_SCALE if args.quick else 1.0
+    try:
+        args.laws = _law_names(args.laws)
+    except ValueError as exc:
+        print(f'demo: error: --laws: {exc}', file=sys.stderr)
+        return 2
+    try:
+        args.thread_priority = resolve_priority(args.thread_priority)
+    except ValueError as exc:
+        print(f'demo: error: --thread-priority: {exc}', file=sys.stderr)
+        return 2
     try:
         args.controller_params = _name_values(args.controller_param)
     except ValueError as exc:
@@ -608,8 +683,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 records['open_loop'] = demo.open_loop()
             if not args.skip_closed_loop:
                 demo.start_controller()
-                records['pid'] = demo.closed_loop('pid', '(b)', 'pid', 'standard PID')
-                records['nonlinear'] = demo.closed_loop('nonlinear', '(c)', 'nonlinear', 'nonlinear')
+                for law in args.laws:
+                    phase, label = LAW_PHASES.get(law, ('(e)', law))
+                    records[law] = demo.closed_loop(law, phase, law, label)
             phases.begin()
         if group.processes:
             phases.end('stop', f'all {len(group.processes)} processes stopped')
@@ -642,6 +718,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         'arrangement': ('composed: plant, load_cell, hv_amplifier and force_controller in one process '
                         '(`ros2 run deap_bench bench --controller`); recorder and experiment each their own'
                         if args.arrangement == 'composed' else 'processes: each node its own process'),
+        'scheduling': (f'SCHED_FIFO {args.thread_priority} for the loop nodes, {max(args.thread_priority - 10, 1)} '
+                       'for the recorders (--thread-priority)' if args.thread_priority else
+                       'the normal scheduler (--thread-priority 0, or SCHED_FIFO not permitted)'),
         'DDS': f'DEAP_DDS={os.environ.get("DEAP_DDS", "user")} (profile '
                f'{Path(os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", "none")).name}, '
                f'ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "unset")})',
@@ -657,9 +736,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if code:
         meta['status'] = 'FAILED before the end (see Problems and the logs in the runs folder)'
     try:
-        report = write_report(args.out, ReportInputs(
-            open_loop=records.get('open_loop'), pid=records.get('pid'), nonlinear=records.get('nonlinear'),
-            stretch=stretch, meta=meta, phases=phases.done))
+        report = write_report(args.out, _report_inputs(
+            records, args, stair_profile, stretch=stretch, meta=meta, phases=phases.done))
     except KeyboardInterrupt:
         phases.say('interrupted while writing the report')
         return 130

@@ -40,9 +40,12 @@ from deap_bench.playback import Playback
 from deap_bench.topic_qos import Policies, message_class, publisher_policies
 from deap_sim import rosutil
 from deap_sim.params import ParamSpec
+from deap_sim.scheduling import thread_priority_param
 
 NODE_PARAMS = (
     ParamSpec('bag', '', 'Bag folder (or .mcap file) to play', read_only=True),
+    thread_priority_param(0, '40 on a lab PC whose loop runs at 50, like the recorder: the '
+                          'replay keeps its timing on a busy machine'),
     ParamSpec('rate', 1.0, 'Speed factor of the replay (2 = twice as fast); may be changed '
               'while playing', '', min=0.01, max=100.0),
     ParamSpec('start_offset_s', 0.0, 'Bag time skipped from the first message', 's',

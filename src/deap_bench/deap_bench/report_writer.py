@@ -7,12 +7,15 @@
   ``deap_sim.model``, Eqs. 1-9 with the Ogden pre-stress, tabulated on a fine
   voltage grid), and the breakdown voltage;
 * the step metrics of the PID and the nonlinear staircase (Sec. 5.3,
-  Figs. 8-11). On the simulated bench they are computed on the plant's true
+  Figs. 8-11), and of any other law the demo ran on the same staircase
+  (``feedforward``, ``creep_compensated``). On the simulated bench they are computed on the plant's true
   force (``/sim/actuator_state``, 100 Hz) when the bag has it, as
   ``analyze BAG --force true`` does, else on the measured force; the band is
   max(1 % of the step, 3 σ of the steady force before the step)
   (``deap_bench.analysis.metrics``);
-* the Ogden fit of the simulated stretch test (Sec. 5.1, Figs. 5-6).
+* the Ogden fit of the simulated stretch test (Sec. 5.1, Figs. 5-6);
+* the laws side by side, offline and on the graph, in one table
+  (:mod:`deap_bench.law_table`, issue 12).
 
 Each run is shown and analysed from ``LEAD_S`` before its profile started to
 ``LEAD_S`` after its end (the film's preparation is left out) when the run's
@@ -43,8 +46,12 @@ from deap_bench.profiles import Profile
 from deap_bench.stretch_fit import StretchFit, figure_stretch_fit
 from deap_sim.model import DEFAULT_PARAMETERS, Parameters, prestretched_film, static_force_n
 
+from deap_bench import law_table
+from deap_control.closed_loop import Staircase
 from deap_bench.loop_report import closed_loop_model_section, identified_open_loop
 
+#: Report titles of the laws' runs (other laws go by their name).
+CLOSED_LOOP_LABELS = {'pid': 'standard PID', 'nonlinear': 'nonlinear'}
 #: Voltages at which the static force model is tabulated for the open-loop comparison.
 MODEL_GRID_POINTS = 4000
 #: A run is shown and analysed from this long before its profile started to this long after its end [s].
@@ -55,7 +62,7 @@ LEAD_S = 1.0
 class RunRecord:
     """One recorded run of the demo."""
 
-    name: str  #: ``open_loop``, ``pid`` or ``nonlinear``
+    name: str  #: ``open_loop``, or the law: ``pid``, ``nonlinear``, ``feedforward`` ...
     bag: Path
     profile: Profile | None = None
     exit_code: int | None = None  #: of the experiment node
@@ -76,6 +83,12 @@ class ReportInputs:
     open_loop: RunRecord | None = None
     pid: RunRecord | None = None
     nonlinear: RunRecord | None = None
+    #: further laws on the same staircase, by law name (``feedforward``, ``creep_compensated``)
+    laws: Mapping[str, RunRecord] = field(default_factory=dict)
+    #: the staircase of the offline law comparison (the runs' own); None = no offline comparison
+    offline_staircase: Staircase | None = None
+    #: how long the offline runs hold the last level [s]
+    offline_hold_s: float | None = None
     stretch: StretchFit | None = None
     meta: Mapping[str, str] = field(default_factory=dict)  #: shown as a list at the top
     phases: Sequence[tuple[str, float]] = ()  #: (phase, wall time [s])
@@ -298,14 +311,18 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
 
     # --- Sec. 5.3: closed loop
     closed: dict[str, tuple[RunData, RunReport]] = {}
+    broke_down: set[str] = set()
     force_used = ''
-    for key, label in (('pid', 'standard PID'), ('nonlinear', 'nonlinear')):
-        rec = getattr(inputs, key)
+    runs = {'pid': inputs.pid, 'nonlinear': inputs.nonlinear, **inputs.laws}
+    for key, rec in runs.items():
+        label = CLOSED_LOOP_LABELS.get(key, key)
         run = _load(rec, problems)
         if run is None:
             continue
         report, force_used, t_bd = analyze_closed_loop(run, label)
         closed[key] = (run, report)
+        if t_bd is not None:
+            broke_down.add(key)
         if t_bd is None:  # after a breakdown a step cut short is expected, and said below
             problems += [f'{key}: skipped a step: {msg}' for msg in report.skipped_steps]
         path = save_png(figure_run(run, f'{label}: force, set point and voltage against time'),
@@ -333,7 +350,9 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                   '(Figs. 8-11)', '',
                   'The same set-point staircase, first with the standard PID (Eqs. 10-11), then with the '
                   'nonlinear controller (Eqs. 16-19), switched on the running controller with a parameter '
-                  'set (`controller_type:=nonlinear`), each on a new film. Step metrics on the '
+                  'set (`controller_type:=nonlinear`), each on a new film'
+                  + (f'; then, the same way, {", ".join(f"`{k}`" for k in inputs.laws)}'
+                     if inputs.laws else '') + '. Step metrics on the '
                   f'{force_used}, definitions in `deap_bench.analysis.metrics`: rise 10-90 %, overshoot '
                   'past the new set point, settling into the band max(1 % of the step size, 3 σ of the steady force '
                   'before the step) for the rest of the step, steady-state error over the last 10 % of the step, '
@@ -345,6 +364,28 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                   'tens of ms was disturbed by the machine running the graph, not by the law.']
         at = next(i for i, s in enumerate(sections) if s.startswith('### '))
         sections.insert(at, '\n'.join(header))
+    law_rows: list[law_table.LawRow] = []
+    offline_names = [k for k in runs if k in closed]
+    if inputs.offline_staircase is not None and offline_names:
+        from deap_control.comparison import compare_laws
+        law_rows += [law_table.offline_row(f) for f in
+                     compare_laws(offline_names, params=inputs.params, seed=0, profile=inputs.offline_staircase,
+                                  hold_s=inputs.offline_hold_s)]
+    law_rows += [law_table.graph_row(key, run, report, broke_down=key in broke_down)
+                 for key, (run, report) in closed.items()]
+    law_rows.sort(key=lambda r: (list(runs).index(r.law) if r.law in runs else len(runs), r.source != 'offline'))
+    if law_rows:
+        metrics['laws'] = [r.to_dict() for r in law_rows]
+        sections.append('\n'.join([
+            '### The control laws side by side, offline and on the graph', '',
+            'Each law with its default parameters (`config/force_controller.yaml`) on the same staircase. '
+            '*offline*: `deap_control.comparison` (the film\'s force, 1 % band of the step, the last level '
+            + (f'then held {inputs.offline_hold_s:g} s' if inputs.offline_hold_s is not None else 'not held')
+            + ', plant parameters of this report, load-cell noise seed 0); *graph*: the run above on the '
+            'ROS graph, read back from its bag (the metrics of the step tables). Command and integral '
+            'drift: RMS about the mean over the last 60 % of each level, averaged over the levels '
+            '(`deap_bench.law_table`).', '',
+            law_table.table_markdown(law_rows)]))
     if 'pid' in closed and 'nonlinear' in closed:
         path = save_png(figure_comparison(closed['pid'][0], closed['nonlinear'][0],
                                           ['standard PID', 'nonlinear']),
@@ -385,7 +426,7 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
     if problems:
         doc += ['', '**Problems:**', ''] + [f'- {p}' for p in problems]
     doc += [''] + ['\n\n'.join(sections)] + ['']
-    bags = [r for r in (inputs.open_loop, inputs.pid, inputs.nonlinear) if r is not None]
+    bags = [r for r in (inputs.open_loop, inputs.pid, inputs.nonlinear, *inputs.laws.values()) if r is not None]
     if bags:
         doc += ['## Runs', '', 'Each run is a rosbag2 bag (MCAP) that `ros2 bag info`, Foxglove and '
                 'PlotJuggler open; analyse one again with `ros2 run deap_bench analyze BAG` '

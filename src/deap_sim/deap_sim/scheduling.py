@@ -85,6 +85,39 @@ def configure_sched_fifo(priority: int, *, whole_process: bool = True,
     return None
 
 
+def fifo_permitted(priority: int = RECOMMENDED_PRIORITY) -> bool:
+    """Whether this process may put a thread on ``SCHED_FIFO`` at ``priority`` (tried on a
+    short-lived thread of its own, which ends on the normal scheduler)."""
+    import threading
+    if not hasattr(os, 'sched_setscheduler') or not 1 <= priority <= 99:
+        return False
+    result: list[bool] = []
+
+    def attempt() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError:
+            result.append(False)
+            return
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        result.append(True)
+    thread = threading.Thread(target=attempt, name='fifo-check')
+    thread.start()
+    thread.join()
+    return bool(result and result[0])
+
+
+def resolve_priority(text: str, default: int = RECOMMENDED_PRIORITY) -> int:
+    """A priority setting as text: a number 0-99, or ``auto`` (``default`` if
+    :func:`fifo_permitted`, else 0). Raises ValueError for anything else."""
+    text = text.strip().lower()
+    if text == 'auto':
+        return default if fifo_permitted(default) else 0
+    if not text.isdigit() or not 0 <= int(text) <= 99:
+        raise ValueError(f'a SCHED_FIFO priority is 0-99 or auto, got {text!r}')
+    return int(text)
+
+
 def restore_normal_scheduling() -> None:
     """Every thread of this process back on the normal scheduler (undoes :func:`configure_sched_fifo`)."""
     for tid in _thread_ids():

@@ -20,7 +20,6 @@ localhost. What this module adds for tests:
 
 from __future__ import annotations
 
-import os
 import sys
 import threading
 import time
@@ -32,17 +31,6 @@ from typing import Any
 import yaml
 
 from deap_bench.processes import DomainLease, NodeProcess, resolve_executable, ros_args, ros_env
-from deap_sim.scheduling import configure_sched_fifo, resolve_priority
-
-#: ``DEAP_TEST_THREAD_PRIORITY`` (``scripts/test.sh`` sets ``auto``): 50 runs the graph as
-#: a lab PC does (README, Real-time scheduling): every loop node launched at SCHED_FIFO 50
-#: (``thread_priority``; the recorder and the player 10 lower), and the test's own probe
-#: 5 lower, so that the observer keeps up with what it observes; the processes a test
-#: starts otherwise (CLI calls, scripts) stay on the normal scheduler. ``auto``: 50 where
-#: this user may, else 0. 0 or unset: the normal scheduler everywhere.
-LOOP_EXECUTABLES = frozenset({'plant', 'load_cell', 'hv_amplifier', 'force_controller', 'bench'})
-LOGGING_EXECUTABLES = frozenset({'recorder', 'player'})
-TEST_THREAD_PRIORITY = resolve_priority(os.environ.get('DEAP_TEST_THREAD_PRIORITY', '0') or '0')
 
 RosProcess = NodeProcess  # the tests' name for a started node
 
@@ -132,27 +120,17 @@ class Probe:
         from rclpy.context import Context
         from rclpy.experimental import EventsExecutor
         self._rclpy = rclpy
-        if TEST_THREAD_PRIORITY:
-            # the probe's threads (its DDS participant's and its spin thread, which inherit
-            # the policy of the thread that creates them) on SCHED_FIFO, the test's own not
-            why = configure_sched_fifo(max(TEST_THREAD_PRIORITY - 5, 1), whole_process=False,
-                                       reset_on_fork=True)
-            assert why is None, f'DEAP_TEST_THREAD_PRIORITY: {why}'
-        try:
-            self.context = Context()
-            rclpy.init(context=self.context, domain_id=domain_id)
-            self.node = rclpy.create_node(name, context=self.context)
-            # the EventsExecutor takes a quarter of the SingleThreadedExecutor's CPU
-            # at 1 kHz, which the nodes under test need; spun with timeouts only
-            self.executor = EventsExecutor(context=self.context)
-            self.executor.add_node(self.node)
-            self._clients: dict = {}
-            self._stop = threading.Event()
-            self._thread = threading.Thread(target=self._spin, name='probe-spin', daemon=True)
-            self._thread.start()
-        finally:
-            if TEST_THREAD_PRIORITY:
-                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        # the EventsExecutor takes a quarter of the SingleThreadedExecutor's CPU
+        # at 1 kHz, which the nodes under test need; spun with timeouts only
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._clients: dict = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name='probe-spin', daemon=True)
+        self._thread.start()
 
     def _spin(self) -> None:
         while not self._stop.is_set() and self.context.ok():
@@ -229,7 +207,13 @@ class Probe:
             futures.append(future)
             future.add_done_callback(lambda _f: done.set())
             left = deadline - time.monotonic()
-            if done.wait(min(left, resend_after_s) if resend_after_s else left):
+            until = time.monotonic() + (min(left, resend_after_s) if resend_after_s else left)
+            # polled as well: rclpy hands a future's done callbacks to its executor as tasks
+            # when it has one, and the EventsExecutor never runs them (BenchClient._call)
+            while not done.wait(0.01) and time.monotonic() < until:
+                if any(f.done() for f in futures):
+                    done.set()
+            if done.is_set():
                 return next(f for f in futures if f.done()).result()
             if time.monotonic() >= deadline:
                 raise AssertionError(f'service {service} did not answer within {timeout:g} s '
@@ -287,10 +271,6 @@ class RosGraph:
                remap: Mapping[str, str] | None = None, name: str | None = None,
                env: Mapping[str, str] | None = None) -> RosProcess:
         """Start ``ros2 run package executable args --ros-args ...`` as a process."""
-        if TEST_THREAD_PRIORITY and executable in LOOP_EXECUTABLES | LOGGING_EXECUTABLES \
-                and not (params and 'thread_priority' in params):
-            priority = TEST_THREAD_PRIORITY - (10 if executable in LOGGING_EXECUTABLES else 0)
-            params = {**(params or {}), 'thread_priority': priority}
         argv = [resolve_executable(package, executable), *args,
                 *ros_args(params=params, params_file=params_file, remap=remap, node_name=name)]
         tag = name or executable

@@ -266,9 +266,12 @@ class BenchClient:
         if not client.wait_for_service(timeout_sec=timeout_s):
             raise BenchError(f'service {service} not available after {timeout_s:g} s')
         future = client.call_async(request)
-        done = threading.Event()
-        future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout_s):
+        # polled: rclpy hands a future's done callbacks to its executor as tasks when it has
+        # one, and the EventsExecutor never runs them (a reply would look lost)
+        deadline = time.monotonic() + timeout_s
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        if not future.done():
             raise BenchError(f'service {service} did not answer within {timeout_s:g} s')
         return future.result()
 

@@ -162,11 +162,10 @@ def _parser() -> argparse.ArgumentParser:
                         'process (ros2 run deap_bench bench --controller), recorder and experiment each '
                         'their own, the arrangement the benchmarks favour (README, Performance); '
                         'processes: each node its own process')
-    p.add_argument('--thread-priority', default='auto', metavar='N|auto',
+    p.add_argument('--thread-priority', default='0', metavar='N|auto',
                    help='SCHED_FIFO priority of the loop nodes (thread_priority; the recorders 10 lower), '
-                        'as on a lab PC (README, Real-time scheduling): what keeps the 1 kHz loop beside a busy '
-                        'process. auto (default): 50 where this user may (root, or an rtprio limit), else 0 '
-                        '(the normal scheduler)')
+                        'as on a lab PC (README, Real-time scheduling). 0 (default): the normal scheduler; '
+                        'auto: 50 where this user may (root, or an rtprio limit), else 0')
     p.add_argument('--bench-timeout', type=float, default=60.0, metavar='S',
                    help='longest wait for a node or the bench to come up (default 60 s)')
     return p

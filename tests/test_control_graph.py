@@ -100,7 +100,8 @@ def test_silent_load_cell_commands_zero_until_data_and_new_setpoint(ros_graph):
     bench.load_cell.signal(__import__('signal').SIGSTOP)   # the load cell goes silent
     stopped = time.monotonic()
     commands.wait_for(lambda m: m and m[-1].data == 0.0, 2.0, 'a zero command')
-    zero_after = commands.times[-1] - stopped
+    messages, times = commands.snapshot()
+    zero_after = next(t for m, t in zip(messages, times) if t >= stopped and m.data == 0.0) - stopped
     fault = states.wait_for(lambda m: m[-1].fault, 2.0, 'the fault reported')[-1]
     assert 'silent' in fault.fault_reason
     # the controller's own measure of the silence it acted on (its clock, not the probe's)

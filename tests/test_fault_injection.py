@@ -12,6 +12,7 @@ bad parameters (``test_fault_parameters.py``), serial garbage and unplugging
 from __future__ import annotations
 
 import math
+import re
 import signal
 import time
 from pathlib import Path
@@ -47,11 +48,15 @@ def test_controller_killed_output_zero_within_command_timeout(ros_graph):
     killed = time.monotonic()
     zero_at = bench.wait_output(lambda v: v == 0.0, COMMAND_TIMEOUT_S + 2.0, '0 after the controller died')
     latency = zero_at - killed
-    print(f'controller SIGKILL: output 0 after {latency * 1e3:.0f} ms '
-          f'(command timeout {COMMAND_TIMEOUT_S:g} s)')
-    # the last command may have left up to one controller period before the kill
-    assert latency < COMMAND_TIMEOUT_S + 0.1
     bench.wait_fault('COMMAND_TIMEOUT')
+    # the driver's own measure of the silence it latched on (its clock, not the probe's)
+    silent_s = float(re.search(r'no command for ([0-9.]+) s', bench.hv_fault_reason()).group(1))
+    print(f'controller SIGKILL: latched after {silent_s * 1e3:.0f} ms without a command, output 0 '
+          f'seen by the probe {latency * 1e3:.0f} ms after the kill (command timeout {COMMAND_TIMEOUT_S:g} s)')
+    assert COMMAND_TIMEOUT_S <= silent_s < COMMAND_TIMEOUT_S + 0.05
+    # the probe's view adds its own delivery delay, and the last command may have left up
+    # to one controller period before the kill
+    assert latency < COMMAND_TIMEOUT_S + 0.5
     assert bench.enable.last().data < wires.ENABLE_THRESHOLD_V  # amplifier disabled too
     # latched: a new controller commanding does not re-energise without a reset
     ros_graph.launch('deap_control', 'force_controller')

@@ -5,6 +5,9 @@ player:
   ros__parameters:
     # Bag folder (or .mcap file) to play; required. Start-up only.
     bag: ''
+    # SCHED_FIFO priority (1-99) of the process; 0 = the normal scheduler; 40 on a lab
+    # PC whose loop runs at 50, like the recorder. Start-up only.
+    thread_priority: 0
     # Topics to play; not set or [] = all of the bag's. Start-up only.
     # topics: [/load_cell/wrench, /hv_amplifier/voltage]
     # Speed factor of the replay (2 = twice as fast); may be changed while playing.

@@ -79,6 +79,16 @@ def test_offline_row_and_the_table():
     assert row.to_dict()['max_loop_gap_ms'] is None
 
 
+def test_a_settling_time_of_zero_gives_no_spread():
+    t = np.arange(2000) / 1000.0
+    run = _run(2.0, np.ones_like(t), np.ones_like(t), t)
+    report = RunReport(path='x', label='x', controller_type='pid', complete=True, duration_s=2.0,
+                       settling_band=0.01, band_basis='step',
+                       steps=[_step(0, 0.0, 4.0, 0.5, 0.0, 0.01), _step(1, 1.0, 3.7, 1.0, 0.1, 0.02)])
+    row = graph_row('feedforward', run, report)
+    assert row.mean_settling_s == pytest.approx(0.05) and math.isnan(row.settling_spread)
+
+
 def test_rows_are_plain_data():
     row = LawRow('x', 'graph', 0, math.nan, math.inf, math.inf, 0.0, math.nan, math.nan)
     assert row.to_dict()['mean_settling_s'] is None

@@ -57,9 +57,11 @@ class LawRow:
 
 
 def _spread(times: Sequence[float]) -> float:
-    if not times or not all(math.isfinite(t) and t > 0 for t in times):
+    """max/min of the settling times: inf if one never settles, NaN if one is 0 (a step
+    whose band already held the force when it began: no ratio to take)."""
+    if not times or not all(math.isfinite(t) for t in times):
         return math.inf
-    return max(times) / min(times)
+    return max(times) / min(times) if min(times) > 0 else math.nan
 
 
 def _mean_finite(values: Sequence[float]) -> float:

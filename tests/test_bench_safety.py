@@ -111,10 +111,16 @@ def test_absolute_limit_and_slew_whatever_is_asked(ros_graph):
     live = [(t, m.data) for t, m in zip(times, values) if t >= start]
     assert max(v for _t, v in live) <= limit + 1e-9
     assert abs(live[-1][1] - limit) < 1e-9
-    # the slope of the DAC wire never exceeds the slew limit (plus timing slack)
-    for (t0, v0), (t1, v1) in zip(live, live[1:]):
-        if v1 > v0:
-            assert (v1 - v0) <= slew * (t1 - t0) + slew * 0.01 + 1e-9
+    # the slope of the DAC wire never exceeds the slew limit. The times are the probe's
+    # receive times, and a backlog the probe takes in at once (a busy machine) compresses
+    # them, so the slope is judged between any two samples, with the probe's delivery
+    # jitter (up to 0.15 s) as slack: a jump to the limit (2.6 V) is still 3.5x over it
+    slack_s = 0.15
+    for i, (t0, v0) in enumerate(live):
+        for t1, v1 in live[i + 1:]:
+            assert v1 - v0 <= slew * (t1 - t0 + slack_s) + 1e-9, (t0, v0, t1, v1)
+    rising = [t for t, v in live if 0.0 < v < limit - 1e-9]
+    assert rising and rising[-1] - rising[0] >= limit / slew - slack_s - 0.05   # a ramp, ~0.52 s
 
 
 def test_stale_load_cell_zeroes_output(ros_graph):

@@ -247,6 +247,9 @@ def run(tmp_path_factory):
         for topic in (WRENCH, ACTUATOR):
             inbox[topic].wait_for(lambda m: m and stamp_ns(m[-1]) > stopped_ns, 30.0,
                                   'the probe to catch up')
+        # the HV monitor has no stamps to wait on: 4 s more of it (100 Hz), past Fast DDS's
+        # 3 s heartbeat, after which a reliable sample lost on the way has been sent again
+        inbox[VOLTAGE].wait_count(len(inbox[VOLTAGE]) + 400, timeout=30.0)
         probe_messages = {topic: box.snapshot()[0] for topic, box in inbox.items()}
         data = {
             'bag': bag, 'bag_killed': bag_killed, 'probe': probe_messages,
@@ -292,10 +295,9 @@ def test_every_sample_of_the_window_is_recorded_in_order(run):
     stamps = [stamp_ns(m) for m in bag_raw(run['bag'], WRENCH)]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     # the HV monitor (100 Hz, unstamped): the bag and the probe agree message for message
-    # over at least a second (-1 = they disagree). The overlap is not the whole recording:
-    # without stamps the probe cannot be told to catch up on it, and it lags behind the
-    # bag by up to seconds on a busy machine (103 of ~500 seen)
-    assert common_run(bag_raw(run["bag"], VOLTAGE), probe[VOLTAGE]) > 100
+    # over the whole recording (-1 = they disagree)
+    voltage = bag_raw(run["bag"], VOLTAGE)
+    assert len(voltage) > 150 and common_run(voltage, probe[VOLTAGE]) == len(voltage)
 
 
 def test_late_topic_latched_profile_and_commands_are_recorded(run):
@@ -426,9 +428,11 @@ def test_killed_recording_is_recovered_up_to_the_flush_bound(run):
     assert len(raw) > 500
     ours, theirs = same_window(raw, run['probe'][WRENCH])
     assert ours == theirs  # nothing missing before the end
-    # every sample the load cell stamped (and published) up to 100 ms before the kill is
-    # in the bag
-    cutoff_ns = run['kill_ns'] - NS // 10
+    # every sample the load cell stamped (and published) up to 0.3 s before the kill is in
+    # the bag: the recorder's 100 ms flush bound (bench/recorder_throughput.py measures it:
+    # 47 ms at most) plus the delivery to a recorder at the normal priority on a busy
+    # 2-core machine (a sample 0.1-0.2 s late was seen)
+    cutoff_ns = run['kill_ns'] - 3 * NS // 10
     due = [m for m in run['probe'][WRENCH] if stamp_ns(raw[0]) <= stamp_ns(m) <= cutoff_ns]
     assert len(due) > 400 and set(due) <= set(raw)
     lost_ms = (run['kill_ns'] - stamp_ns(raw[-1])) * 1e-6

@@ -112,6 +112,12 @@ class Inbox:
         return self.wait_for(lambda m: len(m) >= count, timeout, f'{count} messages')
 
 
+#: A parameter request without a reply this long is sent again (idempotent requests only):
+#: a reply the server sent before it had matched the client's reply reader is lost. Long
+#: enough that a slow reply is not doubled (a recorder records each set it sees).
+RESEND_AFTER_S = 5.0
+
+
 class Probe:
     """The test's own node, in its own context on the test's domain."""
 
@@ -240,7 +246,7 @@ class Probe:
             else:
                 request.parameters.append(RclpyParameter(name, value=value).to_parameter_msg())
         response = self.call(SetParameters, f'{node}/set_parameters', request, timeout,
-                             resend_after_s=2.0)
+                             resend_after_s=RESEND_AFTER_S)
         return list(response.results)
 
     def get_parameters(self, node: str, names: list[str], timeout: float = 10.0) -> dict:
@@ -248,7 +254,7 @@ class Probe:
         from rclpy.parameter import parameter_value_to_python
         request = GetParameters.Request(names=names)
         response = self.call(GetParameters, f'{node}/get_parameters', request, timeout,
-                             resend_after_s=2.0)
+                             resend_after_s=RESEND_AFTER_S)
         return {n: parameter_value_to_python(v) for n, v in zip(names, response.values)}
 
 

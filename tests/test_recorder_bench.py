@@ -209,11 +209,19 @@ def run(tmp_path_factory):
         t0 = time.monotonic()
         sent_commands: list[float] = []
 
-        def stream() -> None:  # 100 Hz command stream, 1.0 +- 0.5 V at 0.5 Hz
-            value = 1.0 + 0.5 * math.sin(math.pi * (time.monotonic() - t0))
-            command.publish(Float64(data=value))
-            sent_commands.append(value)
-        probe.node.create_timer(0.01, stream)
+        streaming = threading.Event()
+
+        def stream() -> None:  # 100 Hz command stream, 1.0 +- 0.5 V at 0.5 Hz, in a thread of
+            # its own: the probe's executor falls behind on a busy machine, and its timers with it
+            next_s = time.monotonic()
+            while not streaming.is_set():
+                value = 1.0 + 0.5 * math.sin(math.pi * (time.monotonic() - t0))
+                command.publish(Float64(data=value))
+                sent_commands.append(value)
+                next_s += 0.01
+                streaming.wait(max(0.0, next_s - time.monotonic()))
+        streamer = threading.Thread(target=stream, name='command-stream', daemon=True)
+        streamer.start()
         probe.wait_until(lambda: recorder_subscribed(probe, 'recorder', [WRENCH, EVENTS, PROFILE, COMMAND])
                          and recorder_subscribed(probe, 'recorder_killed', [WRENCH]),
                          20.0, 'the recorders subscribed')
@@ -250,6 +258,8 @@ def run(tmp_path_factory):
         # the HV monitor has no stamps to wait on: 4 s more of it (100 Hz), past Fast DDS's
         # 3 s heartbeat, after which a reliable sample lost on the way has been sent again
         inbox[VOLTAGE].wait_count(len(inbox[VOLTAGE]) + 400, timeout=30.0)
+        streaming.set()
+        streamer.join(timeout=5.0)
         probe_messages = {topic: box.snapshot()[0] for topic, box in inbox.items()}
         data = {
             'bag': bag, 'bag_killed': bag_killed, 'probe': probe_messages,
@@ -296,8 +306,10 @@ def test_every_sample_of_the_window_is_recorded_in_order(run):
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     # the HV monitor (100 Hz, unstamped): the bag and the probe agree message for message
     # over the whole recording (-1 = they disagree)
+    # (not common_run: the monitor repeats values, 0 V before arming and after a fault, and
+    # an early stretch of zeros would align with a late one)
     voltage = bag_raw(run["bag"], VOLTAGE)
-    assert len(voltage) > 150 and common_run(voltage, probe[VOLTAGE]) == len(voltage)
+    assert len(voltage) > 150 and find_run(probe[VOLTAGE], voltage) >= 0
 
 
 def test_late_topic_latched_profile_and_commands_are_recorded(run):

@@ -46,7 +46,10 @@ def test_step_settles_within_one_percent_at_high_force(ros_graph, controller_typ
         result, = bench.probe.set_parameters('/force_controller', {'controller_type': controller_type})
         assert result.successful, result.reason
         states.wait_for(lambda m: m[-1].controller_type == controller_type, 5.0, 'the switch')
-    messages = hold(setpoint, HIGH_N, states, 3.0)
+    # 5 s: on a busy 2-core machine the graph drops samples (the plant's ticks come late) and
+    # feedforward's integral then rang for ~2 s, 60 mN at worst, in one run of six; judged
+    # on the last second
+    messages = hold(setpoint, HIGH_N, states, 5.0)
     assert {m.controller_type for m in messages} == {controller_type}
     assert all(not m.fault for m in messages)
     assert settled_within(messages, HIGH_N, 0.01)

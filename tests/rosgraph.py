@@ -215,7 +215,7 @@ class Probe:
             left = deadline - time.monotonic()
             until = time.monotonic() + (min(left, resend_after_s) if resend_after_s else left)
             # polled as well: rclpy hands a future's done callbacks to its executor as tasks
-            # when it has one, and the EventsExecutor never runs them (BenchClient._call)
+            # when it has one, and the EventsExecutor was seen not to run them (BenchClient._call)
             while not done.wait(0.01) and time.monotonic() < until:
                 if any(f.done() for f in futures):
                     done.set()

@@ -267,7 +267,7 @@ class BenchClient:
             raise BenchError(f'service {service} not available after {timeout_s:g} s')
         future = client.call_async(request)
         # polled: rclpy hands a future's done callbacks to its executor as tasks when it has
-        # one, and the EventsExecutor never runs them (a reply would look lost)
+        # one, and the EventsExecutor was seen not to run them (a reply looked lost)
         deadline = time.monotonic() + timeout_s
         while not future.done() and time.monotonic() < deadline:
             time.sleep(0.005)

@@ -369,7 +369,7 @@ class _Bench:
     def __init__(self, observer: Observer) -> None:
         from std_msgs.msg import Float64
 
-        from deap_sim import rosutil, wires
+        from deap_common import rosutil, wires
         self._float64, self._threshold = Float64, wires.ENABLE_THRESHOLD_V
         self.enable_v, self.disarmed = 0.0, 0
         observer.node.create_subscription(Float64, wires.AMPLIFIER_ENABLE, self._on_enable, rosutil.RELIABLE_QOS)

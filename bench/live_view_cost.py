@@ -138,7 +138,7 @@ def measure(seconds: float, rate_hz: float) -> dict[str, Any]:
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64
 
-    from deap_sim import rosutil
+    from deap_common import rosutil
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.RELIABLE)
     port = _free_port()
     with bench_graph() as (group, domain):

@@ -56,17 +56,17 @@ def ponger_main(out_path: Path) -> int:
     from rclpy.node import Node
     from std_msgs.msg import Float64
 
-    from deap_sim import rosutil
-    from deap_sim.scheduling import THREAD_PRIORITY_PARAM
+    from deap_common import rosutil
+    from deap_common.scheduling import THREAD_PRIORITY_PARAM
 
     class Ponger(Node):
         def __init__(self) -> None:
             super().__init__('bench_ponger')
-            # scheduled as the controller is (thread_priority, deap_sim.scheduling)
+            # scheduled as the controller is (thread_priority, deap_common.scheduling)
             rosutil.ParameterBinding(self, (THREAD_PRIORITY_PARAM,))
             self.samples: list[tuple[int, int]] = []
             self._pub = self.create_publisher(Float64, PONG_TOPIC, rosutil.RELIABLE_QOS)
-            # taken raw and decoded, as the controller takes the load cell (deap_sim.cdr)
+            # taken raw and decoded, as the controller takes the load cell (deap_common.cdr)
             rosutil.subscribe_decoded(self, WrenchStamped, PING_TOPIC, self._on_ping,
                                       rosutil.SENSOR_SUB_QOS)
 
@@ -91,7 +91,7 @@ def run_floor(duration_s: float = 20.0, rate_hz: float = 1000.0, *, warmup_s: fl
     from geometry_msgs.msg import WrenchStamped
     from std_msgs.msg import Float64
 
-    from deap_sim import rosutil
+    from deap_common import rosutil
 
     if duration_s <= 0 or rate_hz <= 0 or warmup_s < 0:
         raise ValueError('duration_s and rate_hz must be > 0 and warmup_s >= 0')

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / 'src' / 'deap_sim'))
+sys.path[:0] = [str(REPO / 'src' / 'deap_sim'), str(REPO / 'src' / 'deap_common')]
 
 from deap_sim.model import DEFAULT_PARAMETERS, Plant  # noqa: E402
 

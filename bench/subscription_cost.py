@@ -2,7 +2,7 @@
 """Benchmark: what one 1 kHz message costs an rclpy process here, taken as objects or raw.
 
 Not a test. One process, one node, one EventsExecutor spun with timeouts (as
-``deap_sim.rosutil.spin`` does), a 1 kHz timer that publishes a
+``deap_common.rosutil.spin`` does), a 1 kHz timer that publishes a
 ``geometry_msgs/WrenchStamped`` as the load cell does, and, per case, a
 subscription to it in the same process:
 
@@ -11,7 +11,7 @@ subscription to it in the same process:
 * ``objects``: publishing, and subscribed the usual way (rclpy builds the
   message's Python objects for every sample);
 * ``raw``: publishing, and subscribed raw, the few numbers read with
-  ``deap_sim.cdr`` (``rosutil.subscribe_decoded``, what the loop's nodes do).
+  ``deap_common.cdr`` (``rosutil.subscribe_decoded``, what the loop's nodes do).
 
 Each case runs in a fresh process for ``--seconds`` after a 1.5 s warm-up;
 its CPU (user + system, of every thread) is divided by the wall time. The
@@ -47,7 +47,7 @@ def _run_case(case: str, seconds: float) -> dict:
     from geometry_msgs.msg import WrenchStamped
     from rclpy.experimental import EventsExecutor
 
-    from deap_sim import rosutil
+    from deap_common import rosutil
 
     rclpy.init()
     node = rclpy.create_node('bench_subscription_cost')

@@ -19,7 +19,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from std_msgs.msg import Float64
 
-from deap_sim import rosutil, wires
+from deap_common import rosutil, wires
 from rosgraph import Inbox, RosGraph, RosProcess
 
 
@@ -114,7 +114,7 @@ def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
     reads 0): a test of the loop's timing keeps its own observer light, since
     on two cores every 1 kHz subscription of the test process takes CPU from
     the graph it measures. ``wrench_decoded=True`` takes the wrench raw too: its
-    inbox then holds :class:`deap_sim.cdr.Wrench` tuples (a tenth of the cost).
+    inbox then holds :class:`deap_common.cdr.Wrench` tuples (a tenth of the cost).
     """
     probe = graph.probe
     wrench = (probe.subscribe_decoded if wrench_decoded else probe.subscribe)(

@@ -161,8 +161,8 @@ class Probe:
         return inbox
 
     def subscribe_decoded(self, msg_type, topic: str, qos: Any = 10) -> Inbox:
-        """Like :meth:`subscribe`, taken raw and decoded (deap_sim.cdr tuples): a light observer."""
-        from deap_sim import rosutil
+        """Like :meth:`subscribe`, taken raw and decoded (deap_common.cdr tuples): a light observer."""
+        from deap_common import rosutil
         inbox = Inbox(topic)
         rosutil.subscribe_decoded(self.node, msg_type, topic, inbox._add, qos)
         return inbox

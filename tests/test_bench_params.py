@@ -8,7 +8,7 @@ import pytest
 from rcl_interfaces.msg import ParameterType
 
 from benchgraph import start_sim_bench
-from deap_sim import rosutil  # noqa: F401  (the environment is importable)
+from deap_common import rosutil  # noqa: F401  (the environment is importable)
 from rosgraph import parameter_value
 
 

@@ -16,11 +16,11 @@ from deap_msgs.msg import WireSample
 
 from benchgraph import start_sim_bench
 from deap_driver.load_cell_logic import PAPER_C2_V_PER_N
-from deap_sim import rosutil, wires
+from deap_common import rosutil, wires
 
 STEP_NS = 1_000_000      # the plant's step at its default 1 kHz
 #: a stamp is moved through two pairs of clock readings (sim backend, load cell node), each
-#: good to tens of microseconds (deap_sim.clocks): far less than a step
+#: good to tens of microseconds (deap_common.clocks): far less than a step
 MATCH_NS = 250_000
 
 

@@ -18,7 +18,7 @@ from std_msgs.msg import Float64
 from deap_driver.fake_board import FakeAmplifier, FakeLoadCell
 from deap_driver.protocol import EnableCommand, VoltageCommand
 from benchgraph import HV_TEST_DEFAULTS, diagnostic_status
-from deap_sim import rosutil
+from deap_common import rosutil
 
 FORCE_N = 3.25
 

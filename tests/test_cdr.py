@@ -1,4 +1,4 @@
-"""The raw decoders of the loop's 1 kHz messages (deap_sim.cdr) against rclpy's serialization.
+"""The raw decoders of the loop's 1 kHz messages (deap_common.cdr) against rclpy's serialization.
 
 rclpy serializes as every node does (little-endian here); the big-endian
 copies are rebuilt field by field the way CDR lays them out, so that a
@@ -15,7 +15,7 @@ from std_msgs.msg import Float64, String
 
 from deap_msgs.msg import WireSample
 
-from deap_sim import cdr
+from deap_common import cdr
 
 
 def _wrench(frame_id: str, sec: int, nanosec: int, values: tuple[float, ...]) -> WrenchStamped:

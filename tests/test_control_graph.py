@@ -11,7 +11,7 @@ import pytest
 from std_msgs.msg import Float64
 
 from benchgraph import start_closed_loop
-from deap_sim import rosutil
+from deap_common import rosutil
 from rosgraph import Inbox
 
 HIGH_N = 4.0

@@ -206,7 +206,7 @@ class LabNan(LabGain):
 
     @classmethod
     def param_specs(cls):
-        from deap_sim.params import ParamSpec
+        from deap_common.params import ParamSpec
         return LabGain.param_specs() + (ParamSpec('good_steps', 100, 'samples before NaN', min=0),)
 
     @classmethod

@@ -19,7 +19,7 @@ import pytest
 from std_msgs.msg import Float64
 
 from benchgraph import start_closed_loop
-from deap_sim import rosutil
+from deap_common import rosutil
 from test_control_law_interface import write_lab_package
 
 NODE = '/force_controller'

@@ -1,4 +1,4 @@
-"""Tests of the driver settings' parameter specs (deap_sim.params) and the driver's YAML defaults."""
+"""Tests of the driver settings' parameter specs (deap_common.params) and the driver's YAML defaults."""
 
 import dataclasses
 import math
@@ -11,7 +11,7 @@ from deap_driver.backends.serial_amplifier import SerialAmplifierSettings
 from deap_driver.backends.serial_load_cell import SerialLoadCellSettings
 from deap_driver.hv_safety import HV_SAFETY_PARAMS, HvSafetySettings
 from deap_driver.load_cell_logic import LOAD_CELL_PARAMS, LoadCellSettings
-from deap_sim.params import (
+from deap_common.params import (
     ParamSpec,
     param_specs,
     settings_from_mapping,

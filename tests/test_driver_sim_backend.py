@@ -1,4 +1,4 @@
-"""The sim load cell's sample times (deap_sim.clocks, deap_driver.backends.sim), no ROS graph.
+"""The sim load cell's sample times (deap_common.clocks, deap_driver.backends.sim), no ROS graph.
 
 A bridge sample's time is when the plant took it (the wire's stamp), moved onto
 the monotonic clock by its age at arrival: a backlog delivered at once keeps
@@ -14,7 +14,7 @@ from rclpy.serialization import serialize_message
 from deap_msgs.msg import WireSample
 
 from deap_driver.backends import sim
-from deap_sim import clocks
+from deap_common import clocks
 
 NS = 1_000_000_000
 
@@ -64,7 +64,7 @@ class _FakeNode:
         self.clock_ns = clock_ns
 
     def create_subscription(self, _msg_type, _topic, callback, _qos, *, raw=False):
-        assert raw, 'the bridge is a 1 kHz stream: taken raw (deap_sim.cdr)'
+        assert raw, 'the bridge is a 1 kHz stream: taken raw (deap_common.cdr)'
         self.deliver = callback  # what the executor would call with the serialized bytes
         return object()
 

@@ -21,7 +21,7 @@ from benchgraph import start_sim_bench
 from deap_bench.experiment_node import (EXIT_ABORTED, EXIT_BAD_CONFIG, EXIT_BENCH_NOT_UP, EXIT_DONE,
                                         EXIT_INTERRUPTED)
 from deap_bench.profiles import profile_from_yaml
-from deap_sim import rosutil
+from deap_common import rosutil
 
 
 def write_profile(tmp_path: Path, data: dict, name: str = 'profile.yaml') -> Path:

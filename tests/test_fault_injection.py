@@ -21,7 +21,7 @@ from std_msgs.msg import Float64
 
 from benchgraph import start_closed_loop, start_sim_bench
 from deap_driver.hv_safety import HvSafetySettings
-from deap_sim import rosutil, wires
+from deap_common import rosutil, wires
 from rosgraph import RosGraph
 
 SETPOINT_N = 4.2

@@ -28,7 +28,7 @@ from lifecycle_msgs.srv import ChangeState
 from std_msgs.msg import Float64
 
 from deap_driver.fake_board import LoadCellCalibration
-from deap_sim import rosutil
+from deap_common import rosutil
 from firmware_build import build_firmware
 from benchgraph import diagnostic_status
 from rosgraph import RosProcess

@@ -22,7 +22,7 @@ from rosgraph import Inbox
 from deap_bench.bag.schemas import bench_typestore
 from deap_bench.live import LIVE_TOPICS, channel_schema
 from deap_bench.live_client import FoxgloveClient, MessageData
-from deap_sim import rosutil
+from deap_common import rosutil
 
 ALL_TOPICS = [t.topic for t in LIVE_TOPICS]
 TYPES = {t.topic: t.msgtype for t in LIVE_TOPICS}

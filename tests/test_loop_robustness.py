@@ -29,7 +29,7 @@ from std_msgs.msg import Float64
 from benchgraph import start_sim_bench
 from deap_control.settings import CONTROLLER_PARAMS
 from deap_driver.hv_safety import HvSafetySettings
-from deap_sim import rosutil
+from deap_common import rosutil
 
 SETPOINT_N = 3.5
 FORCE_BAND_N = 0.020

@@ -38,7 +38,7 @@ from benchgraph import start_sim_bench
 from deap_driver.hv_safety import HvSafetySettings
 from deap_bench.bag import BagReader
 from deap_bench.topic_qos import message_class
-from deap_sim import rosutil
+from deap_common import rosutil
 from rosgraph import Inbox, RosGraph
 
 WRENCH = '/load_cell/wrench'

@@ -13,7 +13,7 @@ from std_msgs.msg import Float64, String
 
 from deap_bench.bag import BagReader
 from deap_bench.bag.run_config import config_from_record
-from deap_sim import rosutil
+from deap_common import rosutil
 
 PEER = """
 import time, rclpy

@@ -1,4 +1,4 @@
-"""SCHED_FIFO for a loop node's executor thread (deap_sim.scheduling), no ROS graph.
+"""SCHED_FIFO for a loop node's executor thread (deap_common.scheduling), no ROS graph.
 
 Each check runs in a thread of its own: the policy is per thread, and the
 test process's own threads must stay on the normal scheduler.
@@ -9,7 +9,7 @@ import threading
 
 import pytest
 
-from deap_sim import scheduling
+from deap_common import scheduling
 
 
 def _in_thread(fn):

@@ -11,6 +11,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>deap_msgs</exec_depend>
+  <exec_depend>deap_common</exec_depend>
   <exec_depend>deap_sim</exec_depend>
   <exec_depend>deap_control</exec_depend>
   <exec_depend>deap_driver</exec_depend>

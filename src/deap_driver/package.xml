@@ -15,7 +15,7 @@
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>deap_msgs</exec_depend>
   <exec_depend>python3-serial</exec_depend>
-  <exec_depend>deap_sim</exec_depend>
+  <exec_depend>deap_common</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

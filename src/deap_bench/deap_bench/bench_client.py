@@ -26,7 +26,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from deap_bench.experiment_node import HvStatus, hv_status
-from deap_sim import rosutil
+from deap_common import rosutil
 
 
 class BenchError(RuntimeError):

@@ -31,7 +31,7 @@ from collections.abc import Callable
 
 from rclpy.node import Node
 
-from deap_sim import rosutil
+from deap_common import rosutil
 
 #: The nodes of the composed bench, in the order they are built.
 BENCH_NODES = ('plant', 'load_cell', 'hv_amplifier')

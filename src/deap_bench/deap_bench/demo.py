@@ -73,7 +73,7 @@ from deap_bench.processes import DomainLease, NodeProcess, ProcessGroup, dds_env
 from deap_bench.profiles import Profile, builtin_profile_names
 from deap_bench.report_writer import ReportInputs, RunRecord, write_report
 from deap_control.closed_loop import Staircase
-from deap_sim.scheduling import resolve_priority
+from deap_common.scheduling import resolve_priority
 from deap_control.comparison import HOLD_S as OFFLINE_HOLD_S
 
 #: The laws the demo runs on the staircase by default, in order.

@@ -63,8 +63,8 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 from deap_bench.profiles import VOLTAGE, Profile, builtin_profile_names, load_builtin_profile, load_profile
-from deap_sim import rosutil
-from deap_sim.params import ParamSpec
+from deap_common import rosutil
+from deap_common.params import ParamSpec
 
 PROFILE_TOPIC = '/experiment/profile'
 

@@ -36,8 +36,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from deap_bench.live import (DEFAULT_HOST, DEFAULT_PORT, DEFAULT_RATE_HZ, LIVE_TOPICS, Decimator,
                              channel_schemas, port_in_use_message)
 from deap_bench.topic_qos import message_class
-from deap_sim import rosutil
-from deap_sim.params import ParamSpec
+from deap_common import rosutil
+from deap_common.params import ParamSpec
 
 NODE_PARAMS = (
     ParamSpec('host', DEFAULT_HOST, 'Address the Foxglove WebSocket server listens on '

@@ -38,9 +38,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from deap_bench.bag import BagReader
 from deap_bench.playback import Playback
 from deap_bench.topic_qos import Policies, message_class, publisher_policies
-from deap_sim import rosutil
-from deap_sim.params import ParamSpec
-from deap_sim.scheduling import thread_priority_param
+from deap_common import rosutil
+from deap_common.params import ParamSpec
+from deap_common.scheduling import thread_priority_param
 
 NODE_PARAMS = (
     ParamSpec('bag', '', 'Bag folder (or .mcap file) to play', read_only=True),

@@ -47,7 +47,7 @@ from typing import Any
 
 import yaml
 
-from deap_sim.checks import require_finite, require_non_negative, require_positive
+from deap_common.checks import require_finite, require_non_negative, require_positive
 
 #: Set-point profiles drive the closed loop on this topic [N].
 SETPOINT = 'setpoint'

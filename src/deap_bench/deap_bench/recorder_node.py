@@ -67,9 +67,9 @@ from deap_bench.run_info import (BENCH_NODES, CONTROLLER_NODE, DEFAULT_TOPICS, P
                                  STATS_RECORD, RunConfig, TopicStats, parameter_changes,
                                  software_versions, stats_lines, stats_record)
 from deap_bench.topic_qos import Policies, incompatible, message_class, subscription_policies
-from deap_sim import rosutil
-from deap_sim.params import ParamSpec
-from deap_sim.scheduling import thread_priority_param
+from deap_common import rosutil
+from deap_common.params import ParamSpec
+from deap_common.scheduling import thread_priority_param
 
 NODE_PARAMS = (
     ParamSpec('bag', '', 'Bag folder to create (must not exist yet); empty = '

@@ -46,7 +46,7 @@ DEFAULT_TOPICS: tuple[str, ...] = tuple(spec.topic for spec in BENCH_TOPICS.valu
 STATS_RECORD = 'deap_bench.recorder_stats'
 #: Distributions whose versions go into ``software``.
 SOFTWARE_DISTRIBUTIONS: tuple[str, ...] = (
-    'deap_sim', 'deap_driver', 'deap_control', 'rclpy', 'numpy', 'scipy', 'pyyaml')
+    'deap_common', 'deap_sim', 'deap_driver', 'deap_control', 'rclpy', 'numpy', 'scipy', 'pyyaml')
 
 
 def software_versions(distributions: Iterable[str] = SOFTWARE_DISTRIBUTIONS) -> dict[str, str]:

@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
-from deap_sim.checks import require_finite, require_non_negative, require_positive
+from deap_common.checks import require_finite, require_non_negative, require_positive
 from deap_sim.model import DEFAULT_PARAMETERS, Parameters, Plant
 
 from .laws.base import ControlLaw

@@ -44,11 +44,11 @@ from deap_control import settings
 from deap_control.laws import ControlLaw, ControlOutput
 from deap_control.laws.film_model import thickness_table
 from deap_control.laws.filters import FirstOrderLowPass
-from deap_sim import rosutil
-from deap_sim.cdr import Wrench
+from deap_common import rosutil
+from deap_common.cdr import Wrench
 from deap_sim.model import DEFAULT_PARAMETERS, load_parameters_yaml
-from deap_sim.params import ParamSpec
-from deap_sim.scheduling import THREAD_PRIORITY_PARAM
+from deap_common.params import ParamSpec
+from deap_common.scheduling import THREAD_PRIORITY_PARAM
 
 NODE_PARAMS = (
     ParamSpec('film_params_file', '', 'Plant parameter file (deap_sim config/plant.yaml format) '
@@ -98,7 +98,7 @@ class ForceControllerNode(Node):
         self._command, self._state = Float64(), ControllerState()  # re-used by _publish
         self._clock_ns = rosutil.clock_ns(self)
         rosutil.subscribe_decoded(self, WrenchStamped, '/load_cell/wrench', self._on_wrench,
-                                  rosutil.SENSOR_SUB_QOS)  # 1 kHz: taken raw (deap_sim.cdr)
+                                  rosutil.SENSOR_SUB_QOS)  # 1 kHz: taken raw (deap_common.cdr)
         self.create_subscription(Float64, '/force_setpoint', self._on_setpoint,
                                  rosutil.RELIABLE_QOS)
         self.create_timer(0.01, self._watch_sensor)

@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from deap_sim.params import ParamSpec
+from deap_common.params import ParamSpec
 
 #: Both drivers' ``backend`` parameter.
 BACKEND_PARAM = ParamSpec('backend', 'sim', 'I/O backend: sim (plant wire topics) or serial '

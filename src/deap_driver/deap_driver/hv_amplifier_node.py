@@ -34,10 +34,10 @@ from std_srvs.srv import Trigger
 from deap_driver import diagnostics
 from deap_driver.backends.base import AmplifierBackend
 from deap_driver.hv_safety import HV_SAFETY_PARAMS, FaultCode, HvSafety, HvSafetySettings
-from deap_sim import rosutil
-from deap_sim.cdr import Wrench
-from deap_sim.params import ParamSpec, settings_from_mapping, with_prefix
-from deap_sim.scheduling import THREAD_PRIORITY_PARAM
+from deap_common import rosutil
+from deap_common.cdr import Wrench
+from deap_common.params import ParamSpec, settings_from_mapping, with_prefix
+from deap_common.scheduling import THREAD_PRIORITY_PARAM
 
 NODE_PARAMS = (
     diagnostics.BACKEND_PARAM,
@@ -76,7 +76,7 @@ class HvAmplifierNode(LifecycleNode):
         self._hv_pub = self.create_publisher(Float64, '/hv_amplifier/voltage',
                                              rosutil.SENSOR_PUB_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        # the two 1 kHz streams are taken raw and decoded (deap_sim.cdr)
+        # the two 1 kHz streams are taken raw and decoded (deap_common.cdr)
         rosutil.subscribe_decoded(self, Float64, '/hv_amplifier/command', self._on_command,
                                   rosutil.RELIABLE_QOS)
         rosutil.subscribe_decoded(self, WrenchStamped, '/load_cell/wrench', self._on_wrench,

@@ -70,7 +70,7 @@ from collections import deque
 from dataclasses import dataclass
 from enum import Enum, IntEnum
 
-from deap_sim.params import param_specs, setting, validate_settings
+from deap_common.params import param_specs, setting, validate_settings
 
 # Eq. 12 fit of the paper: V_kv = C10 * V_sig + C11.
 PAPER_C10_V_PER_V = 1071.0

@@ -32,7 +32,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from deap_sim.params import param_specs, setting, validate_settings
+from deap_common.params import param_specs, setting, validate_settings
 
 #: Rated capacity of the paper's load cell [N] (5 lbf).
 RATED_CAPACITY_N = 22.24

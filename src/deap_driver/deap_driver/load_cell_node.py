@@ -28,10 +28,10 @@ from std_srvs.srv import Trigger
 from deap_driver import diagnostics
 from deap_driver.backends.base import LoadCellBackend, Sample
 from deap_driver.load_cell_logic import LOAD_CELL_PARAMS, LoadCellLogic, LoadCellSettings
-from deap_sim import rosutil
-from deap_sim.clocks import read_clock_pair
-from deap_sim.scheduling import THREAD_PRIORITY_PARAM
-from deap_sim.params import ParamSpec, settings_from_mapping, with_prefix
+from deap_common import rosutil
+from deap_common.clocks import read_clock_pair
+from deap_common.scheduling import THREAD_PRIORITY_PARAM
+from deap_common.params import ParamSpec, settings_from_mapping, with_prefix
 
 NODE_PARAMS = (
     diagnostics.BACKEND_PARAM,

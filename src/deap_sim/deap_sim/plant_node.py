@@ -4,7 +4,7 @@
 Eq. 12 with its dynamics, film Eqs. 1-9 with Ogden pre-stress Eq. 20 and
 viscoelastic relaxation, breakdown, load cell Eq. 14 with noise and
 quantisation) at a fixed rate from the amplifier input it receives on its
-wire topic to the bridge signal it publishes (``deap_sim.wires``), and
+wire topic to the bridge signal it publishes (``deap_common.wires``), and
 publishes the ground truth on ``/sim/actuator_state``. Each bridge sample
 (deap_msgs/WireSample) is stamped with when it was taken: the end of the
 physics step it is the output of, on the node's ROS clock; the ground truth
@@ -34,12 +34,12 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from deap_sim import rosutil, wires
-from deap_sim.clocks import clock_stamp_ns, read_clock_pair
+from deap_common import rosutil, wires
+from deap_common.clocks import clock_stamp_ns, read_clock_pair
 from deap_sim.stepping import WallClockStepper
 from deap_sim.model import Parameters, Plant, parameter_specs
-from deap_sim.params import ParamSpec
-from deap_sim.scheduling import THREAD_PRIORITY_PARAM
+from deap_common.params import ParamSpec
+from deap_common.scheduling import THREAD_PRIORITY_PARAM
 
 NODE_PARAMS = (
     ParamSpec('rate_hz', 1000.0, 'Rate at which the physics is stepped and the bridge published',

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 
-from deap_sim.checks import require_positive
+from deap_common.checks import require_positive
 
 
 class WallClockStepper:

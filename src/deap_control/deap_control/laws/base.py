@@ -4,7 +4,7 @@ A law is a pure class (no rclpy) that the ``force_controller`` node finds by
 name in the entry-point group ``deap_control.laws`` (:mod:`.registry`):
 
 * it declares its own tunables, :meth:`ControlLaw.param_specs`, as
-  :class:`~deap_sim.params.ParamSpec` named *without* a prefix; the node
+  :class:`~deap_common.params.ParamSpec` named *without* a prefix; the node
   declares them as ROS parameters under ``<entry-point name>.``;
 * :meth:`ControlLaw.from_params` builds it from those values (unprefixed)
   and a :class:`LawContext` (the settings every law shares: command limits,
@@ -25,9 +25,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from deap_sim.checks import require_finite, require_positive
+from deap_common.checks import require_finite, require_positive
 from deap_sim.model import DEFAULT_PARAMETERS, Parameters
-from deap_sim.params import ParamSpec
+from deap_common.params import ParamSpec
 
 from .limits import OutputLimits
 

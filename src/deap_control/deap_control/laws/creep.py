@@ -37,9 +37,9 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from deap_sim.checks import require_finite, require_non_negative
+from deap_common.checks import require_finite, require_non_negative
 from deap_sim.model import HereditaryFilter, Parameters, PronyKernel, prony_series
-from deap_sim.params import ParamSpec
+from deap_common.params import ParamSpec
 
 from .base import LawContext
 from .film_model import FilmInverse

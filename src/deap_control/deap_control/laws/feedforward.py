@@ -38,8 +38,8 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from deap_sim.checks import require_non_negative
-from deap_sim.params import ParamSpec
+from deap_common.checks import require_non_negative
+from deap_common.params import ParamSpec
 
 from .base import LawContext
 from .creep import CREEP_GAIN_SPEC, CreepCompensatedController, CreepPredictor, creep_kernel

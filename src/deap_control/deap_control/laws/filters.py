@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from deap_sim.checks import require_finite, require_non_negative
+from deap_common.checks import require_finite, require_non_negative
 
 
 class FirstOrderLowPass:

@@ -2,14 +2,14 @@
 
 The laws run once per load-cell sample (1 kHz), so everything here is plain
 Python floats; no numpy in the hot path. Their argument checks are
-:mod:`deap_sim.checks`.
+:mod:`deap_common.checks`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from deap_sim.checks import require_finite, require_non_negative, require_positive
+from deap_common.checks import require_finite, require_non_negative, require_positive
 
 
 @dataclass(frozen=True)

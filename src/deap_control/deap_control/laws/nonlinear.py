@@ -75,9 +75,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
-from deap_sim.checks import require_finite, require_non_negative, require_positive
+from deap_common.checks import require_finite, require_non_negative, require_positive
 from deap_sim.model import pretension_force_n
-from deap_sim.params import ParamSpec
+from deap_common.params import ParamSpec
 
 from .base import LawContext
 from .limits import OutputLimits

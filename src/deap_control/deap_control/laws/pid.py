@@ -68,8 +68,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from deap_sim.checks import require_finite, require_non_negative
-from deap_sim.params import ParamSpec
+from deap_common.checks import require_finite, require_non_negative
+from deap_common.params import ParamSpec
 
 from .base import ControlLaw, LawContext
 from .limits import OutputLimits

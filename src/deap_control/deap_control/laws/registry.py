@@ -25,7 +25,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from deap_sim.params import ParamSpec
+from deap_common.params import ParamSpec
 
 from .base import ControlLaw, LawContext
 

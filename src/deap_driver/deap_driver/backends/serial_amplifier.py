@@ -36,7 +36,7 @@ from deap_driver.protocol import (
     format_enable_command,
     format_voltage_command,
 )
-from deap_sim.params import param_specs, setting, validate_settings
+from deap_common.params import param_specs, setting, validate_settings
 
 
 @dataclass(frozen=True)

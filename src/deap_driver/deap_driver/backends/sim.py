@@ -1,14 +1,14 @@
 """``sim`` backends: the drivers' I/O over the plant node's wire topics.
 
 They stand where the acquisition board stands on the real bench: the load
-cell's bridge signal arrives on a wire (``deap_sim.wires.LOAD_CELL_BRIDGE``),
+cell's bridge signal arrives on a wire (``deap_common.wires.LOAD_CELL_BRIDGE``),
 the amplifier's input, enable line and monitor outputs are wires too. The
 drivers above them are the same as with the ``serial`` backends.
 
 Times are the host's monotonic clock, as for the serial backends. A bridge
 sample's time is when the plant took it, as the serial backend's is the
 board's ``t_us``: the wire's stamp (the plant's ROS clock) moved onto the
-monotonic clock by its age at arrival (:mod:`deap_sim.clocks`), so that a
+monotonic clock by its age at arrival (:mod:`deap_common.clocks`), so that a
 backlog delivered at once (a stalled process) keeps the 1 ms spacing of its
 samples. The monitor readings are stamped on arrival.
 """
@@ -25,9 +25,9 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from deap_driver.backends.base import AmplifierBackend, AmplifierMonitor, LoadCellBackend, Sample
-from deap_sim import rosutil, wires
-from deap_sim.cdr import WireValue
-from deap_sim.clocks import monotonic_stamp_s, read_clock_pair
+from deap_common import rosutil, wires
+from deap_common.cdr import WireValue
+from deap_common.clocks import monotonic_stamp_s, read_clock_pair
 
 
 class SimLoadCell(LoadCellBackend):

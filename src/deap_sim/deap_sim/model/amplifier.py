@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-from ..checks import require_finite, require_non_negative, require_positive
+from deap_common.checks import require_finite, require_non_negative, require_positive
 
 
 def amplifier_output_v(v_sig_v: float, gain_c10: float, offset_c11_v: float, max_output_v: float) -> float:

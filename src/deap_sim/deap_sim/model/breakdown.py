@@ -23,7 +23,7 @@ fraction of the mechanical pre-tension until it is reset.
 
 from __future__ import annotations
 
-from ..checks import require_at_least, require_finite, require_non_negative, require_positive
+from deap_common.checks import require_at_least, require_finite, require_non_negative, require_positive
 
 
 def breakdown_field_v_per_m(area_stretch: float, field_unstretched_v_per_m: float, exponent: float) -> float:

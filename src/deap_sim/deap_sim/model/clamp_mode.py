@@ -66,7 +66,7 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from ..checks import require_finite, require_non_negative, require_positive
+from deap_common.checks import require_finite, require_non_negative, require_positive
 
 
 def clamp_mode_transition(frequency_hz: float, damping_ratio: float, dt_s: float

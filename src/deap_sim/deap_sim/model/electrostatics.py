@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from scipy.constants import epsilon_0
 
-from ..checks import require_finite, require_positive
+from deap_common.checks import require_finite, require_positive
 
 VACUUM_PERMITTIVITY_F_PER_M: float = float(epsilon_0)
 """ε₀, the permittivity of free space [F/m] (CODATA, from ``scipy.constants``)."""

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import random
 
-from ..checks import require_finite, require_non_negative, require_positive
+from deap_common.checks import require_finite, require_non_negative, require_positive
 
 
 def load_cell_signal_v(force_n: float, sensitivity_v_per_n: float) -> float:

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from ..checks import require_finite, require_in_range, require_positive
+from deap_common.checks import require_finite, require_in_range, require_positive
 
 
 def ogden_stress_pa(stretch: ArrayLike, mu1_pa: float, alpha1: float, mu2_pa: float, alpha2: float):

@@ -46,7 +46,7 @@ import math
 import random
 from dataclasses import dataclass
 
-from ..checks import require_positive
+from deap_common.checks import require_positive
 from .amplifier import HighVoltageAmplifier
 from .clamp_mode import ClampMode
 from .electrostatics import VACUUM_PERMITTIVITY_F_PER_M

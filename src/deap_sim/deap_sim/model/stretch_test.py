@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..checks import require_non_negative, require_positive
+from deap_common.checks import require_non_negative, require_positive
 from .film import ogden_model, prony_series
 from .parameters import DEFAULT_PARAMETERS, Parameters
 from .viscoelastic import hereditary_response

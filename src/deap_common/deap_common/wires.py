@@ -12,7 +12,7 @@ board stamps its samples with its own clock. A process that stalls delivers
 a backlog of samples at once; their stamps still say when each was taken, so
 a load cell stamping its forces from them does not compress a stall into a
 force jump (the plant puts its monotonic step time on its ROS clock, the
-``sim`` load cell takes it back: :mod:`deap_sim.clocks`).
+``sim`` load cell takes it back: :mod:`deap_common.clocks`).
 """
 
 #: DAC output into the amplifier input, V_sig of Eq. 12 [V], 0-10 V.

@@ -4,7 +4,7 @@ Kept out of the pure modules (``deap_sim.model``, the control laws, the
 driver logic): only node modules import this.
 
 * :class:`ParameterBinding` declares a node's parameters from
-  :class:`deap_sim.params.ParamSpec` tuples, each with a
+  :class:`deap_common.params.ParamSpec` tuples, each with a
   ``ParameterDescriptor`` (description with unit, range, read-only), and
   refuses NaN, infinite, out-of-range, wrongly typed and otherwise invalid
   values with a reason that ``ros2 param set`` prints. Accepted changes reach
@@ -16,9 +16,9 @@ driver logic): only node modules import this.
   (the HV driver ramps to 0), and always destroys the nodes and the context.
   :func:`run` and :func:`run_nodes` are a node process's whole life. The
   process runs on SCHED_FIFO when a node asks for it (``thread_priority``,
-  :mod:`deap_sim.scheduling`).
+  :mod:`deap_common.scheduling`).
 * :func:`subscribe_decoded` takes a 1 kHz stream raw and decodes the few
-  numbers a loop reads (:mod:`deap_sim.cdr`).
+  numbers a loop reads (:mod:`deap_common.cdr`).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
                        qos_profile_sensor_data)
 from rclpy.signals import SignalHandlerOptions
 
-from deap_sim.params import ParamSpec
+from deap_common.params import ParamSpec
 
 #: History kept by the publishers of streams and commands: 1 s of a 1 kHz stream. A
 #: subscriber that takes every sample (the recorder, a test's observer) at the normal
@@ -218,8 +218,8 @@ def spin(nodes: Node | Sequence[Node], *,
 
 
 def _schedule_process(nodes: Sequence[Node]) -> None:
-    """SCHED_FIFO for this process at the highest ``thread_priority`` of ``nodes`` (deap_sim.scheduling)."""
-    from deap_sim import scheduling
+    """SCHED_FIFO for this process at the highest ``thread_priority`` of ``nodes`` (deap_common.scheduling)."""
+    from deap_common import scheduling
     name = scheduling.THREAD_PRIORITY_PARAM.name
     wanted = [(node.get_parameter(name).value, node) for node in nodes if node.has_parameter(name)]
     if not wanted:
@@ -310,16 +310,16 @@ def clock_ns(node: Node, *, recheck_s: float = 1.0) -> Callable[[], int]:
 
 def subscribe_decoded(node: Node, msg_type: type, topic: str, callback: Callable[[Any], None],
                       qos: QoSProfile) -> Any:
-    """Subscribe to ``topic`` taking its messages raw and decoding them with :mod:`deap_sim.cdr`.
+    """Subscribe to ``topic`` taking its messages raw and decoding them with :mod:`deap_common.cdr`.
 
     For the loop's 1 kHz streams: ``callback`` gets the decoded tuple
-    (:class:`deap_sim.cdr.Wrench`, a float, ...) instead of a generated
+    (:class:`deap_common.cdr.Wrench`, a float, ...) instead of a generated
     message object, at a fraction of the cost. A message that does not decode
     (a publisher with another definition under the same type name) is
     dropped with an error in the log, as a lost one: a driver's watchdog then
     sees the stream fall silent, where an exception would stop its node.
     """
-    from deap_sim import cdr
+    from deap_common import cdr
     decode = cdr.decoder_for(msg_type)
     logger = node.get_logger()
 

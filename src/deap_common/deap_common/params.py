@@ -17,7 +17,7 @@ tunables are plain :class:`ParamSpec` tuples. From that single declaration
   from flat ``{name: value}`` dictionaries (with an optional ``prefix`` such
   as ``"serial."``), e.g. the parameters a node has read.
 
-There is no rclpy here; ``deap_sim.rosutil`` turns specs into declared ROS
+There is no rclpy here; ``deap_common.rosutil`` turns specs into declared ROS
 parameters.
 """
 

@@ -20,7 +20,7 @@ update loop (its ``thread_priority`` parameter, 50 there, realtime_tools'
   ``ulimit -r`` 0), the node says so once and runs at the normal priority.
 
 This module is pure (no rclpy): :func:`configure_sched_fifo` is called by
-:func:`deap_sim.rosutil.spin` with the highest ``thread_priority`` of the
+:func:`deap_common.rosutil.spin` with the highest ``thread_priority`` of the
 nodes it spins, before it spins them.
 """
 
@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import os
 
-from deap_sim.params import ParamSpec
+from deap_common.params import ParamSpec
 
 def thread_priority_param(default: int = 0, why: str = '') -> ParamSpec:
     """The ``thread_priority`` parameter; read once, when the node's executor starts."""

@@ -1,0 +1,87 @@
+"""The drivers install without the simulator (issue 15, item 3).
+
+``deap_driver`` depends on ``deap_common`` (the node plumbing), not on
+``deap_sim``: a real bench builds ``--packages-up-to deap_driver`` and gets
+deap_msgs, deap_common and deap_driver only, and the nodes import with no
+trace of the simulator on the path.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SRC = REPO / 'src'
+WORKSPACE_INSTALL = REPO / 'ros2_ws' / 'install'
+SITE = Path('lib') / f'python{sys.version_info.major}.{sys.version_info.minor}' / 'site-packages'
+COLCON = shutil.which('colcon')
+
+pytestmark = pytest.mark.skipif(COLCON is None, reason='colcon is not on PATH (run through scripts/in-env)')
+
+
+def _clean_env() -> dict[str, str]:
+    """This environment without the workspace: only the venv (the ROS prefix) stays."""
+    env = dict(os.environ)
+    for var in ('PYTHONPATH', 'AMENT_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'LD_LIBRARY_PATH'):
+        kept = [p for p in env.get(var, '').split(os.pathsep) if p and not p.startswith(str(REPO / 'ros2_ws'))]
+        env[var] = os.pathsep.join(kept)
+    return env
+
+
+def _colcon(args: list[str], cwd: Path, timeout_s: float = 300.0) -> str:
+    done = subprocess.run([COLCON, '--log-base', str(cwd / 'log'), *args], cwd=cwd, env=_clean_env(),
+                          capture_output=True, text=True, timeout=timeout_s)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return done.stdout
+
+
+def test_the_drivers_need_neither_the_simulator_nor_the_controller(tmp_path):
+    names = _colcon(['list', '--base-paths', str(SRC), '--packages-up-to', 'deap_driver', '--names-only'],
+                    tmp_path).split()
+    assert sorted(names) == ['deap_common', 'deap_driver', 'deap_msgs']
+    # the controller keeps the film model of deap_sim (physics, not plumbing)
+    names = _colcon(['list', '--base-paths', str(SRC), '--packages-up-to', 'deap_control', '--names-only'],
+                    tmp_path).split()
+    assert sorted(names) == ['deap_common', 'deap_control', 'deap_msgs', 'deap_sim']
+
+
+def test_the_drivers_build_and_import_in_a_scratch_workspace_without_deap_sim(tmp_path):
+    # deap_msgs, the interface package (it depends on no package of ours), is the one the
+    # workspace built, linked in as built: its rosidl build would take most of a minute
+    msgs_prefix = WORKSPACE_INSTALL / 'deap_msgs'
+    assert (msgs_prefix / SITE / 'deap_msgs').is_dir(), 'build the workspace first (scripts/setup.sh)'
+    install = tmp_path / 'install'
+    install.mkdir()
+    (install / 'deap_msgs').symlink_to(msgs_prefix, target_is_directory=True)
+    out = _colcon(['build', '--base-paths', str(SRC), '--build-base', 'build', '--install-base', 'install',
+                   '--packages-up-to', 'deap_driver', '--packages-skip', 'deap_msgs',
+                   '--event-handlers', 'console_cohesion-', 'summary-', 'status-'], tmp_path)
+    built = sorted(p.name for p in install.iterdir() if p.is_dir() and not p.is_symlink())
+    assert built == ['deap_common', 'deap_driver'], out
+    for exe in ('load_cell', 'hv_amplifier'):  # where `ros2 run deap_driver EXE` looks
+        assert os.access(install / 'deap_driver' / 'lib' / 'deap_driver' / exe, os.X_OK), exe
+
+    env = _clean_env()
+    prefixes = [install / 'deap_driver', install / 'deap_common', msgs_prefix]
+    env['PYTHONPATH'] = os.pathsep.join([*(str(p / SITE) for p in prefixes), env['PYTHONPATH']]).strip(os.pathsep)
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join([*(str(p) for p in prefixes), sysconfig.get_paths()['data']])
+    probe = (
+        'import importlib.util, sys\n'
+        'assert importlib.util.find_spec("deap_sim") is None, "deap_sim is importable"\n'
+        'import deap_driver.load_cell_node, deap_driver.hv_amplifier_node\n'
+        'import deap_driver.backends.sim, deap_driver.backends.serial_load_cell, '
+        'deap_driver.backends.serial_amplifier\n'
+        'from ament_index_python.packages import get_package_prefix\n'
+        'assert "deap_sim" not in sys.modules\n'
+        'print(get_package_prefix("deap_driver"))\n'
+    )
+    done = subprocess.run([sys.executable, '-c', probe], env=env, capture_output=True, text=True, timeout=60.0)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == str(install / 'deap_driver')

@@ -1,0 +1,69 @@
+"""The README and docs/ agree with the code and with themselves (issue 15).
+
+* the parameter tables of docs/topics-and-parameters.md are what
+  tools/param_table.py generates from the nodes' ``ParamSpec`` tables;
+* the README stays a page a newcomer reads (at most 10 KB), and links every page of docs/;
+* every relative link of the README and docs/ reaches a file.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+README = REPO / 'README.md'
+DOCS = REPO / 'docs'
+PAGES = sorted(DOCS.glob('*.md'))
+LINK = re.compile(r'!?\[[^\]]*\]\(([^)\s]+)(?:\s+"[^"]*")?\)')
+
+
+def _param_table():
+    spec = importlib.util.spec_from_file_location('param_table', REPO / 'tools' / 'param_table.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_parameter_page_is_what_the_code_declares():
+    tool = _param_table()
+    text = tool.PAGE.read_text(encoding='utf-8')
+    assert text == tool.page_with_tables(text, tool.tables()), (
+        'docs/topics-and-parameters.md disagrees with the code: scripts/in-env python tools/param_table.py --write')
+    # every declared parameter of every node has its row
+    for specs in tool.NODES.values():
+        for spec in specs:
+            assert f'| `{spec.name}` |' in text, spec.name
+
+
+def test_the_generator_refuses_a_page_without_its_markers():
+    tool = _param_table()
+    with pytest.raises(ValueError, match='BEGIN'):
+        tool.page_with_tables('# a page\n', tool.tables())
+    with pytest.raises(ValueError):
+        tool.page_with_tables(f'{tool.END}\n{tool.BEGIN}\n', tool.tables())
+
+
+def test_the_readme_is_short_and_links_every_page():
+    text = README.read_text(encoding='utf-8')
+    assert len(text.encode('utf-8')) <= 10 * 1024
+    assert 'bash scripts/demo.sh' in text and 'bash scripts/test.sh' in text
+    assert PAGES, 'docs/ has no page'
+    for page in PAGES:
+        assert f'](docs/{page.name})' in text, f'the README does not link docs/{page.name}'
+
+
+@pytest.mark.parametrize('page', [README, *PAGES], ids=lambda p: p.relative_to(REPO).as_posix())
+def test_every_relative_link_reaches_a_file(page):
+    text = page.read_text(encoding='utf-8')
+    text = re.sub(r'```.*?```', '', text, flags=re.S)  # links in code blocks are not links
+    lines = [line for line in text.splitlines() if line.startswith('#')]
+    assert lines and lines[0].startswith('# '), 'a page starts with its title'
+    for target in LINK.findall(text):
+        if re.match(r'[a-z]+:', target) or target.startswith('#'):
+            continue
+        path = (page.parent / target.split('#', 1)[0]).resolve()
+        assert path.exists(), f'{page.name}: {target} does not exist'

@@ -284,8 +284,11 @@ def test_demo_quick_writes_the_report_and_leaves_no_process(ros_graph, tmp_path)
     assert metrics['ogden']['max_relative_error'] < 0.037
     laws = ('pid', 'nonlinear', 'feedforward', 'creep_compensated')
     for key in laws:  # 6 levels, 5 steps (fewer if the film broke down)
-        n = len(metrics[key]['steps'])
-        assert n == 5 if metrics[key]['breakdown_s'] is None else 1 <= n <= 5, (key, metrics[key])
+        run = metrics[key]
+        n = len(run['steps'])
+        seen = [(round(s['t_start_s'], 2), s['from_n'], s['to_n']) for s in run['steps']]
+        assert n == 5 if run['breakdown_s'] is None else 1 <= n <= 5, (
+            key, run['exit_code'], run['note'], run['retries'], seen)
     # the four laws side by side, offline and on the graph, in one table
     assert [(r['law'], r['source']) for r in metrics['laws']] == [
         (law, where) for law in laws for where in ('offline', 'graph')]

@@ -59,6 +59,7 @@ class BenchClient:
                                       rosutil.SENSOR_SUB_QOS)
         self._setpoint_pub = self.node.create_publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
         self._hold_timer = None
+        self._hold_msg: Float64 | None = None  # what the hold timer publishes; None: it publishes nothing
         self._clients: dict[str, Any] = {}
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
@@ -290,8 +291,9 @@ class BenchClient:
         self.release_setpoint()
         msg = Float64(data=float(setpoint_n))
         self._setpoint_pub.publish(msg)
+        self._hold_msg = msg
         self._hold_timer = self._in_spin_thread(
-            lambda: self.node.create_timer(1.0 / rate_hz, lambda: self._setpoint_pub.publish(msg)))
+            lambda: self.node.create_timer(1.0 / rate_hz, self._publish_held))
 
         def there() -> bool:
             c = self.controller
@@ -317,8 +319,20 @@ class BenchClient:
         self.wait_until(lambda: self.node.count_subscribers(topic) >= count, timeout_s,
                         f'{count} subscriber(s) on {topic}')
 
+    def _publish_held(self) -> None:
+        msg = self._hold_msg
+        if msg is not None:
+            self._setpoint_pub.publish(msg)
+
     def release_setpoint(self) -> None:
-        """Stop publishing the set point of :meth:`hold_setpoint`."""
+        """Stop publishing the set point of :meth:`hold_setpoint`, at once.
+
+        The timer stops publishing when this is called, not when the executor's
+        thread gets to destroy it: an experiment publishing its own set points
+        from now on must not see the held one interleaved with them (a busy
+        machine can delay the executor's tasks by more than a level lasts).
+        """
+        self._hold_msg = None
         timer, self._hold_timer = self._hold_timer, None
         if timer is not None:
             self._in_spin_thread(lambda: self.node.destroy_timer(timer))

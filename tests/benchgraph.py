@@ -1,8 +1,10 @@
-"""The simulated bench as separate processes, for the integration tests.
+"""The simulated bench for the integration tests.
 
-:func:`start_sim_bench` starts ``plant``, ``load_cell`` and ``hv_amplifier``
-(each ``ros2 run``-resolved) on the test's domain and waits, on received
-messages, until the load cell streams and the amplifier is armed. The
+:func:`start_sim_bench` starts ``plant``, ``load_cell`` and ``hv_amplifier`` on the
+test's domain -- as the composed bench (``ros2 run deap_bench bench``, one process,
+the arrangement the demo uses) unless a test signals one of them on its own, then
+each ``ros2 run``-resolved as its own process -- and waits, on received messages,
+until the load cell streams and the amplifier is armed. The
 :class:`Wires` inbox set watches what the HV driver really writes to the
 amplifier (the DAC wire and the enable line) — the ground truth for every
 "output went to 0" assertion.
@@ -11,6 +13,7 @@ amplifier (the DAC wire and the enable line) — the ground truth for every
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 
@@ -98,14 +101,23 @@ HV_TEST_DEFAULTS = {'sensor_timeout_s': 1.0}
 CONTROLLER_TEST_DEFAULTS = {'sensor_timeout_s': 1.0}
 
 
+#: The arrangement of :func:`start_sim_bench` when a test does not choose: the composed
+#: bench, about half the CPU of one process per node (docs/performance.md), which is what
+#: lets the graph tests keep their loops beside a busy process on 2 cores. Tests that
+#: stop or kill one node pass ``composed=False``; ``DEAP_TEST_ARRANGEMENT=processes``
+#: runs every other test that way too.
+COMPOSED_BY_DEFAULT = os.environ.get('DEAP_TEST_ARRANGEMENT', 'composed') != 'processes'
+
+
 def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
                     plant_params: dict | None = None, load_cell_params: dict | None = None,
                     auto_activate: bool = True, wait_armed: bool = True,
-                    composed: bool = False, controller_params: dict | None = None,
+                    composed: bool | None = None, controller_params: dict | None = None,
                     wrench_qos=rosutil.SENSOR_PUB_QOS, watch_dac: bool = True,
                     wrench_decoded: bool = False) -> SimBench:
-    """The sim bench, each node its own process -- or, ``composed``, ``ros2 run deap_bench
-    bench`` (one process; with ``controller_params`` not None, ``--controller`` too).
+    """The sim bench: ``composed``, ``ros2 run deap_bench bench`` (one process; with
+    ``controller_params`` not None, ``--controller`` too), or each node its own process
+    (``composed=False``); by default :data:`COMPOSED_BY_DEFAULT`.
 
     In the composed bench every node gets its parameters by name (``-p node:name:=value``),
     so ``SimBench.plant``, ``load_cell`` and ``hv`` are the same process.
@@ -126,6 +138,8 @@ def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
     actuator = probe.subscribe(ActuatorState, '/sim/actuator_state', rosutil.RELIABLE_QOS)
     diagnostics = probe.subscribe(DiagnosticArray, '/diagnostics', 10)
     hv_all = {'auto_activate': auto_activate, **HV_TEST_DEFAULTS, **(hv_params or {})}
+    if composed is None:
+        composed = COMPOSED_BY_DEFAULT
     if composed:
         sections = {'plant': plant_params, 'load_cell': load_cell_params, 'hv_amplifier': hv_all,
                     'force_controller': controller_params}
@@ -147,7 +161,7 @@ def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
 
 
 def start_closed_loop(graph: RosGraph, controller_params: dict | None = None, *,
-                      controller_env: dict | None = None):
+                      controller_env: dict | None = None, composed: bool | None = None):
     """The sim bench and a ``force_controller``; return (bench, controller, states inbox,
     set-point publisher) once the controller publishes states and hears set points.
 
@@ -155,7 +169,7 @@ def start_closed_loop(graph: RosGraph, controller_params: dict | None = None, *,
     running bench's 1 kHz loops (the HV driver arms only after a second of steady
     streaming). It runs with :data:`CONTROLLER_TEST_DEFAULTS` under ``controller_params``,
     in the graph's environment updated by ``controller_env`` (e.g. a ``PYTHONPATH`` with
-    another package's control laws).
+    another package's control laws), beside the bench of :func:`start_sim_bench` (``composed``).
     """
     from deap_msgs.msg import ControllerState
     probe = graph.probe
@@ -163,7 +177,7 @@ def start_closed_loop(graph: RosGraph, controller_params: dict | None = None, *,
     controller = graph.launch('deap_control', 'force_controller',
                               params={**CONTROLLER_TEST_DEFAULTS, **(controller_params or {})},
                               env=controller_env)
-    bench = start_sim_bench(graph)
+    bench = start_sim_bench(graph, composed=composed)
     setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
     probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
     states.wait_count(100, timeout=60.0)

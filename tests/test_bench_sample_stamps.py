@@ -30,7 +30,7 @@ def _ns(stamp) -> int:
 
 def test_wrench_stamps_are_the_plant_sample_times_through_a_stall(ros_graph):
     bridge = ros_graph.probe.subscribe(WireSample, wires.LOAD_CELL_BRIDGE, rosutil.SENSOR_PUB_QOS)
-    bench = start_sim_bench(ros_graph, auto_activate=False)
+    bench = start_sim_bench(ros_graph, auto_activate=False, composed=False)
     bridge.wait_count(100, timeout=30.0)                          # the probe hears the wire too
     start = len(bench.wrench)
     bench.wrench.wait_count(start + 1000, timeout=30.0)          # a second of streaming

@@ -17,9 +17,9 @@ from rosgraph import Inbox
 HIGH_N = 4.0
 
 
-def start_loop(ros_graph, controller_type='pid', extra=None):
+def start_loop(ros_graph, controller_type='pid', extra=None, composed=None):
     bench, _controller, states, setpoint = start_closed_loop(
-        ros_graph, {'controller_type': controller_type, **(extra or {})})
+        ros_graph, {'controller_type': controller_type, **(extra or {})}, composed=composed)
     return bench, states, setpoint
 
 
@@ -96,7 +96,7 @@ def test_gains_retuned_and_law_switched_live(ros_graph):
 def test_silent_load_cell_commands_zero_until_data_and_new_setpoint(ros_graph):
     # 0.1 s, below the default 0.15 s: with 0.05 s a 56 ms hiccup of the resumed load cell on
     # a loaded 2-core VM faulted the controller again before the new set point
-    bench, states, setpoint = start_loop(ros_graph, 'pid', {'sensor_timeout_s': 0.1})
+    bench, states, setpoint = start_loop(ros_graph, 'pid', {'sensor_timeout_s': 0.1}, composed=False)
     commands = bench.probe.subscribe(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
     hold(setpoint, 4.2, states, 1.0)
     assert states.last().command_v > 0.5

@@ -90,7 +90,7 @@ def _start(ros_graph, composed: bool):
     else:
         # the controller first: its start-up must not land on the armed bench
         controller = ros_graph.launch('deap_control', 'force_controller', params=CONTROLLER_DEFAULTS)
-        bench = start_sim_bench(ros_graph, hv_params=HV_DEFAULTS, **light)
+        bench = start_sim_bench(ros_graph, hv_params=HV_DEFAULTS, composed=False, **light)
     setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
     probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
     return bench, controller, setpoint

@@ -1,7 +1,8 @@
 """The README and docs/ agree with the code and with themselves (issue 15).
 
 * the parameter tables of docs/topics-and-parameters.md are what
-  tools/param_table.py generates from the nodes' ``ParamSpec`` tables;
+  tools/param_table.py generates from the nodes' ``ParamSpec`` tables, and its topic
+  table names every topic of the bench and of the simulator's wires with its type;
 * the README stays a page a newcomer reads (at most 10 KB), and links every page of docs/;
 * every relative link of the README and docs/ reaches a file.
 """
@@ -37,6 +38,27 @@ def test_the_parameter_page_is_what_the_code_declares():
     for specs in tool.NODES.values():
         for spec in specs:
             assert f'| `{spec.name}` |' in text, spec.name
+
+
+def test_the_topic_table_names_every_topic_with_its_type():
+    from deap_bench.bag.schemas import BENCH_TOPICS
+    from deap_common import wires
+
+    text = (DOCS / 'topics-and-parameters.md').read_text(encoding='utf-8')
+    table = text[text.index('## Topics'):text.index('## Parameters')]
+    rows = {}
+    for line in table.splitlines():
+        cells = [c.strip() for c in line.strip('|').split('|')]
+        if len(cells) >= 2 and cells[0].startswith('`'):
+            for name in re.findall(r'`(/[^`]+)`', cells[0]):
+                rows[name] = cells[1]
+    expected = {spec.topic: spec.msgtype for role, spec in BENCH_TOPICS.items() if role != 'parameter_events'}
+    expected.update({topic: 'std_msgs/msg/Float64' for topic in (
+        wires.AMPLIFIER_INPUT, wires.AMPLIFIER_ENABLE, wires.HV_MONITOR, wires.CURRENT_MONITOR)})
+    expected[wires.LOAD_CELL_BRIDGE] = 'deap_msgs/msg/WireSample'
+    for topic, msgtype in expected.items():
+        assert topic in rows, f'docs/topics-and-parameters.md does not list {topic}'
+        assert rows[topic] == msgtype.replace('/msg/', '/'), (topic, rows[topic], msgtype)
 
 
 def test_the_generator_refuses_a_page_without_its_markers():

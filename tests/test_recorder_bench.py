@@ -501,7 +501,10 @@ def _check_timing(topic: str, sent_ns: list[int], log_ns: list[int], rate: float
     # the player runs at the normal priority beside the bench's 1 kHz nodes: on a shared
     # 2-core machine one interval in ten is a few ms late (5.4 ms seen on a 54-message clip)
     assert _quantile(errors, 0.9) < 10.0, report
-    assert abs(span_error_ms) < 20.0, report
+    # no drift: the player's clock is anchored at its start, so the span error is the last
+    # message's lateness, not a sum of them; 21 ms was seen once over a 4.3 s replay (the
+    # player at the normal priority, behind for a while), where a 1 % rate error would be 43 ms
+    assert abs(span_error_ms) < 30.0, report
     return report
 
 

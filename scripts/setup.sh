@@ -30,7 +30,7 @@ if ! "$python" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 10) else 1)
 fi
 if [ "$(uname -m)" != x86_64 ]; then
   echo "error: the ROS 2 Jazzy wheels on PyPI exist for x86_64 only (this is $(uname -m));" >&2
-  echo "       on this machine use ROS 2 Jazzy from apt instead (see README)" >&2
+  echo "       on this machine use ROS 2 Jazzy from apt instead (see docs/bench-by-hand.md)" >&2
   exit 1
 fi
 

@@ -95,7 +95,7 @@ class SimBench:
 
 #: The HV driver's load-cell watchdog in tests that do not test it (those pass their own):
 #: on a 2-core machine full of 1 kHz Python nodes the simulated chain stalls for up to
-#: ~0.35 s now and then (README, Performance), which the 0.2 s default latches.
+#: ~0.35 s now and then (docs/performance.md), which the 0.2 s default latches.
 HV_TEST_DEFAULTS = {'sensor_timeout_s': 1.0}
 #: The same for the controller's own load-cell watchdog (0.15 s by default).
 CONTROLLER_TEST_DEFAULTS = {'sensor_timeout_s': 1.0}

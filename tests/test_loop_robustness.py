@@ -118,12 +118,12 @@ def _largest_stamp_gap_s(inbox, since_s: float) -> tuple[float, int]:
     return max(gaps), len(stamps)
 
 
-#: One process per node needs ~1.5 of the machine's 2 cores (README, Performance): there the
+#: One process per node needs ~1.5 of the machine's 2 cores (docs/performance.md): there the
 #: churn's start-up bursts still cost 40-60 ms of loop gap and up to 60 mN, past the bounds, in
 #: a full suite run; run it with DEAP_TEST_CHURN_PROCESSES=1 (it passes on a quiet machine).
 PROCESSES_CHURN = pytest.param(False, id='processes', marks=pytest.mark.skipif(
     not os.environ.get('DEAP_TEST_CHURN_PROCESSES'),
-    reason='one process per node overloads 2 cores under the churn (README, Performance); '
+    reason='one process per node overloads 2 cores under the churn (docs/performance.md); '
            'DEAP_TEST_CHURN_PROCESSES=1 runs it'))
 
 
@@ -148,7 +148,7 @@ def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
     messages, times = bench.actuator.snapshot()
     forces = [m.force_n for m, t in zip(messages, times) if t >= start]
     worst_n = max(abs(f - SETPOINT_N) for f in forces)
-    # one line per run, the figures the README quotes (pytest -s shows it)
+    # one line per run, the figures docs/performance.md quotes (pytest -s shows it)
     print(f'\nloop robustness [{"composed" if composed else "processes"}, '
           f'{os.environ.get("DEAP_DDS", "user")}]: {count} load-cell samples, largest stamp gap '
           f'{gap_s * 1e3:.1f} ms, worst force error {worst_n * 1e3:.1f} mN, HV fault: {first_fault}')

@@ -9,8 +9,8 @@ graph as with one ``ros2 run`` per node; every node still runs on its own too.
 
 Why: the 1 kHz chain plant -> load cell -> HV driver (and controller) then
 costs less CPU than separate processes, at a fraction of their latency (Fast
-DDS delivers within the process without a transport; README, Performance,
-"Arrangements"; ``bench/closed_loop_latency.py`` measures both side by side).
+DDS delivers within the process without a transport; docs/performance.md;
+``bench/closed_loop_latency.py`` measures both side by side).
 
 Parameters go to each node as with ``ros2 run``: a ``--params-file`` with one
 section per node name (``plant:``, ``load_cell:``, ``hv_amplifier:``,

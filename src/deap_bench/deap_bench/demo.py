@@ -160,11 +160,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--arrangement', choices=('composed', 'processes'), default='composed',
                    help='composed (default): plant, load_cell, hv_amplifier and force_controller in one '
                         'process (ros2 run deap_bench bench --controller), recorder and experiment each '
-                        'their own, the arrangement the benchmarks favour (README, Performance); '
+                        'their own, the arrangement the benchmarks favour (docs/performance.md); '
                         'processes: each node its own process')
     p.add_argument('--thread-priority', default='0', metavar='N|auto',
                    help='SCHED_FIFO priority of the loop nodes (thread_priority; the recorders 10 lower), '
-                        'as on a lab PC (README, Real-time scheduling). 0 (default): the normal scheduler; '
+                        'as on a lab PC (docs/bench-by-hand.md, Real-time scheduling). 0 (default): the normal scheduler; '
                         'auto: 50 where this user may (root, or an rtprio limit), else 0')
     p.add_argument('--bench-timeout', type=float, default=60.0, metavar='S',
                    help='longest wait for a node or the bench to come up (default 60 s)')

@@ -29,7 +29,7 @@ The DDS settings are the project's own, one Fast DDS profile per mode in
   off, unicast discovery on this machine, with
   ``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT`` so that rmw_fastrtps applies
   the profile as it is (``LOCALHOST`` would add its own shared-memory transport,
-  the cause of the bench's 0.33 s stalls; README, "DDS transport").
+  the cause of the bench's 0.33 s stalls; docs/dds.md).
 * ``network``: ``fastdds_network.xml``, UDP on every interface, shared memory off,
   ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` (plus ``ROS_STATIC_PEERS`` if set), for a
   bench spread over several hosts.

@@ -9,7 +9,7 @@ driver logic): only node modules import this.
   refuses NaN, infinite, out-of-range, wrongly typed and otherwise invalid
   values with a reason that ``ros2 param set`` prints. Accepted changes reach
   the node through one callback after they are set.
-* QoS profiles, named for what they carry (the README lists them per topic).
+* QoS profiles, named for what they carry (docs/topics-and-parameters.md lists them per topic).
 * :func:`spin` runs a node -- or several, the composed bench -- with one
   EventsExecutor, spun with timeouts (its ``spin()`` ignores SIGINT), handles
   SIGINT/SIGTERM itself so that a node can still publish while it shuts down

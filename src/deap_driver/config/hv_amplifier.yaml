@@ -21,7 +21,7 @@ hv_amplifier:
     # SCHED_FIFO priority (1-99) of the process (executor and DDS threads), as ros2_control's
     # thread_priority; 0 = the normal scheduler. Needs rtprio rights (ulimit -r); without
     # them the node warns and runs at the normal priority. Off here (0); 50 on a lab PC
-    # that runs one bench (README, Real-time scheduling). Start-up only.
+    # that runs one bench (docs/bench-by-hand.md, Real-time scheduling). Start-up only.
     thread_priority: 0
     # --- safety core (deap_driver.hv_safety.HvSafetySettings)
     # Absolute limit of the command at the amplifier input V_sig [V]. Range 0 to 10.

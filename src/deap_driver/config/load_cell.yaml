@@ -17,7 +17,7 @@ load_cell:
     # SCHED_FIFO priority (1-99) of the process (executor and DDS threads), as ros2_control's
     # thread_priority; 0 = the normal scheduler. Needs rtprio rights (ulimit -r); without
     # them the node warns and runs at the normal priority. Off here (0); 50 on a lab PC
-    # that runs one bench (README, Real-time scheduling). Start-up only.
+    # that runs one bench (docs/bench-by-hand.md, Real-time scheduling). Start-up only.
     thread_priority: 0
     # --- calibration and checks (deap_driver.load_cell_logic.LoadCellSettings)
     # Sensitivity C2 of Eq. 14, V_f = C2*F (3 mV / 22.24 N); negative to flip the sign of

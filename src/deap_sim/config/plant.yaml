@@ -25,7 +25,7 @@ plant:
     # SCHED_FIFO priority (1-99) of the process (executor and DDS threads), as ros2_control's
     # thread_priority; 0 = the normal scheduler. Needs rtprio rights (ulimit -r); without
     # them the node warns and runs at the normal priority. Off here (0); 50 on a lab PC
-    # that runs one bench (README, Real-time scheduling). Start-up only.
+    # that runs one bench (docs/bench-by-hand.md, Real-time scheduling). Start-up only.
     thread_priority: 0
     # --- physics (deap_sim.model.Parameters); all start-up only
     # number of film layers in parallel (each sees the full voltage) [-]; paper Sec. 5.2 (double-layer actuator)

@@ -7,7 +7,7 @@
   0.33 s one participant-announcement period after another process joins
   (Fast DDS 2.14: the metatraffic thread holds the writer's lock while
   SharedMemGlobal::open_port_internal waits on a named mutex). Over UDP on
-  loopback the stall is gone at the same CPU cost (README, "DDS transport").
+  loopback the stall is gone at the same CPU cost (docs/dds.md).
 
   Used with ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT, so that
   rmw_fastrtps applies this profile as it is (LOCALHOST makes rmw_fastrtps

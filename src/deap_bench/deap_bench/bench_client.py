@@ -29,6 +29,10 @@ from deap_bench.experiment_node import HvStatus, hv_status
 from deap_common import rosutil
 
 
+#: Rate at which :meth:`BenchClient.hold_setpoint` repeats the held set point [Hz].
+HOLD_RATE_HZ = 20.0
+
+
 class BenchError(RuntimeError):
     """The bench did not do what was asked in time."""
 
@@ -58,8 +62,10 @@ class BenchClient:
         self.node.create_subscription(Float64, '/hv_amplifier/voltage', self._on_hv_voltage,
                                       rosutil.SENSOR_SUB_QOS)
         self._setpoint_pub = self.node.create_publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
-        self._hold_timer = None
-        self._hold_msg: Float64 | None = None  # what the hold timer publishes; None: it publishes nothing
+        # the held set point (hold_setpoint), or None: one timer for the client's life,
+        # created before the executor spins, so holding and releasing touch no entity
+        self._hold_msg: Float64 | None = None
+        self.node.create_timer(1.0 / HOLD_RATE_HZ, self._publish_held)
         self._clients: dict[str, Any] = {}
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
@@ -276,9 +282,9 @@ class BenchClient:
             raise BenchError(f'service {service} did not answer within {timeout_s:g} s')
         return future.result()
 
-    def hold_setpoint(self, setpoint_n: float, *, max_command_v: float = math.inf, timeout_s: float = 15.0,
-                      rate_hz: float = 20.0) -> None:
-        """Keep publishing ``setpoint_n`` at ``rate_hz`` (until :meth:`release_setpoint`).
+    def hold_setpoint(self, setpoint_n: float, *, max_command_v: float = math.inf,
+                      timeout_s: float = 15.0) -> None:
+        """Keep publishing ``setpoint_n`` at :data:`HOLD_RATE_HZ` (until :meth:`release_setpoint`).
 
         Returns once the controller reports that set point and a command of at
         most ``max_command_v``. A steady stream matters: the controller drops its
@@ -288,12 +294,9 @@ class BenchClient:
         Raises:
             BenchError: the controller did not get there within ``timeout_s``.
         """
-        self.release_setpoint()
         msg = Float64(data=float(setpoint_n))
         self._setpoint_pub.publish(msg)
         self._hold_msg = msg
-        self._hold_timer = self._in_spin_thread(
-            lambda: self.node.create_timer(1.0 / rate_hz, self._publish_held))
 
         def there() -> bool:
             c = self.controller
@@ -327,15 +330,12 @@ class BenchClient:
     def release_setpoint(self) -> None:
         """Stop publishing the set point of :meth:`hold_setpoint`, at once.
 
-        The timer stops publishing when this is called, not when the executor's
-        thread gets to destroy it: an experiment publishing its own set points
-        from now on must not see the held one interleaved with them (a busy
-        machine can delay the executor's tasks by more than a level lasts).
+        An experiment publishes its own set points from now on and must not see the
+        held one interleaved with them. (A timer created and destroyed per hold, by
+        tasks on the executor's thread, was once seen publishing the held value
+        through a whole staircase after its release.)
         """
         self._hold_msg = None
-        timer, self._hold_timer = self._hold_timer, None
-        if timer is not None:
-            self._in_spin_thread(lambda: self.node.destroy_timer(timer))
 
 
 __all__ = ['BenchClient', 'BenchError']

@@ -86,6 +86,12 @@ HV_LIMIT_V = 10000.0
 QUICK_TIME_SCALE = 0.25
 #: CPU niceness of the experiment node (it only publishes at 50 Hz).
 EXPERIMENT_NICE = 10
+#: CPU niceness of each run's recorder. It takes ~25 % of a core in bursts (its start-up,
+#: chunk flushes, closing the bag) of 10 ms and more; at the bench's own priority such a
+#: burst keeps the bench's timer thread waiting on that core for up to 23 ms (seen with
+#: ``perf sched``, docs/performance.md). Niced, the bench's wake-ups preempt it; on two
+#: cores it still has the spare CPU it needs, and it loses nothing (its queues are deep).
+RECORDER_NICE = 5
 #: How often a run is tried again after a spurious (not breakdown) HV fault.
 RETRIES = 3
 #: The controller's output limit while a film is mounted and the HV driver re-armed [V].
@@ -404,7 +410,7 @@ class Demo:
         shutil.rmtree(bag, ignore_errors=True)  # a previous attempt's
         wrench_subs = self.bench.subscriber_count('/load_cell/wrench')
         recorder = self.group.run('deap_bench', 'recorder', params={'bag': str(bag), **self._priority(10)},
-                                  name=f'recorder-{name}')
+                                  name=f'recorder-{name}', nice=RECORDER_NICE)
         try:
             try:
                 self.bench.wait_subscribers('/load_cell/wrench', wrench_subs + 1, self.args.bench_timeout)
@@ -719,7 +725,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         if args.arrangement == 'composed' else 'processes: each node its own process'),
         'scheduling': (f'SCHED_FIFO {args.thread_priority} for the loop nodes, {max(args.thread_priority - 10, 1)} '
                        'for the recorders (--thread-priority)' if args.thread_priority else
-                       'the normal scheduler (--thread-priority 0, or SCHED_FIFO not permitted)'),
+                       'the normal scheduler (--thread-priority 0, or SCHED_FIFO not permitted)')
+                      + f'; recorders at nice {RECORDER_NICE}, experiments at nice {EXPERIMENT_NICE}',
         'DDS': f'DEAP_DDS={os.environ.get("DEAP_DDS", "user")} (profile '
                f'{Path(os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", "none")).name}, '
                f'ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "unset")})',

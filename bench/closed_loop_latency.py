@@ -106,7 +106,7 @@ with ``targets.<key>`` = ``{figure, value, fmt, target, met}`` as
 Usage:
     scripts/in-env python bench/closed_loop_latency.py [--duration 60] [--floor-duration 20]
         [--arrangement processes|composed|both] [--sim-bench-duration S]
-        [--no-floor] [--no-batch] [--no-loop] [--wait-load 1.5] [--keep-bags]
+        [--no-floor] [--no-batch] [--no-loop] [--wait-load 1.5] [--keep-bags] [--thread-priority 50]
     scripts/in-env python bench/closed_loop_latency.py --no-batch --no-floor --stages 15
     scripts/in-env python bench/closed_loop_latency.py --no-batch --no-floor --profile load_cell
 """
@@ -249,6 +249,18 @@ NODE_SPECS: dict[str, tuple[str, str, str, dict[str, Any]]] = {
 }
 
 
+#: SCHED_FIFO priority of the loop nodes (``--thread-priority``; the recorder 10 lower, as in the
+#: demo), 0 = the normal scheduler.
+THREAD_PRIORITY = 0
+
+
+def _priority_params(name: str) -> dict[str, Any]:
+    """``thread_priority`` for node ``name`` under :data:`THREAD_PRIORITY`, or nothing."""
+    if not THREAD_PRIORITY:
+        return {}
+    return {'thread_priority': max(THREAD_PRIORITY - 10, 1) if name == 'recorder' else THREAD_PRIORITY}
+
+
 def _controller_yaml() -> Path:
     """The controller's installed YAML (a ``force_controller:`` section)."""
     from ament_index_python.packages import get_package_share_directory
@@ -267,7 +279,7 @@ def start_node(group: Any, name: str, profile_dir: Path | None = None,
     """
     from deap_bench.processes import ros_args
     package, executable, module, own = NODE_SPECS[name]
-    params = {**own, **(params or {})}
+    params = {**own, **_priority_params(name), **(params or {})}
     if profile_dir is None:
         return group.run(package, executable, params=params, params_file=_params_file(name))
     profile_dir.mkdir(parents=True, exist_ok=True)
@@ -286,6 +298,10 @@ def start_bench(group: Any, *, controller: bool, bag: Path | None) -> Any:
     params: dict[str, Any] = {'hv_amplifier:auto_activate': True}
     if bag is not None:
         params['recorder:bag'] = str(bag)
+    nodes = ['plant', 'load_cell', 'hv_amplifier'] + (['force_controller'] if controller else []) \
+        + (['recorder'] if bag is not None else [])
+    for name in nodes:   # one process: it runs at the highest of its nodes' priorities
+        params.update({f'{name}:{k}': v for k, v in _priority_params(name).items()})
     return group.run('deap_bench', 'bench', *args, params=params,
                      params_file=_controller_yaml() if controller else None, name='bench')
 
@@ -986,6 +1002,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--sim-bench-duration', type=float, default=None, metavar='SECONDS',
                    help="seconds of the composed_sim window that measures the composed simulated bench's "
                         'CPU (default: --duration, at most 20; 0 = skip)')
+    p.add_argument('--thread-priority', type=int, default=0, metavar='N',
+                   help='SCHED_FIFO priority of the loop nodes (thread_priority; the recorder 10 '
+                        'lower), as on a lab PC; default 0, the normal scheduler')
     p.add_argument('--keep-bags', action='store_true', help="keep the recorder's bags (in the log folder)")
     p.add_argument('--wait-load', type=float, default=None, metavar='LOAD',
                    help='first wait (up to --wait-max-s) until the 1-minute load average is below LOAD')
@@ -1006,8 +1025,15 @@ def main(argv: list[str] | None = None) -> int:
         p.error('--duration and --floor-duration must be > 0')
     if args.sim_bench_duration is not None and args.sim_bench_duration < 0:
         p.error('--sim-bench-duration must be >= 0')
+    if not 0 <= args.thread_priority <= 99:
+        p.error('--thread-priority must be 0-99')
+    global THREAD_PRIORITY
+    THREAD_PRIORITY = args.thread_priority
 
     result: dict[str, Any] = {'rate_hz': RATE_HZ,
+                              'scheduling': (f'SCHED_FIFO {THREAD_PRIORITY} for the loop nodes, '
+                                             f'{max(THREAD_PRIORITY - 10, 1)} for the recorder'
+                                             if THREAD_PRIORITY else 'the normal scheduler'),
                               'targets_spec': {'lost_samples': 0, 'p99_latency_ratio_max': MAX_LATENCY_RATIO,
                                                'largest_loop_gap_ms_max': MAX_LOOP_GAP_MS,
                                                'composed_simulated_bench_cpu_pct_max': MAX_SIM_BENCH_CPU_PCT,

@@ -29,7 +29,7 @@ from std_msgs.msg import Float64
 from benchgraph import start_sim_bench
 from deap_control.settings import CONTROLLER_PARAMS
 from deap_driver.hv_safety import HvSafetySettings
-from deap_common import rosutil
+from deap_common import rosutil, scheduling
 
 SETPOINT_N = 3.5
 FORCE_BAND_N = 0.020
@@ -78,19 +78,25 @@ rclpy.shutdown()
 KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def _start(ros_graph, composed: bool):
+def _start(ros_graph, composed: bool, priority: int = 0):
+    """The bench and its controller; ``priority`` > 0 puts every node's process on
+    SCHED_FIFO at that priority (``thread_priority``)."""
     probe = ros_graph.probe
     # the observer: the load-cell stream reliable and KEEP_ALL (every sample; decoded raw, the
     # cheapest way), the 100 Hz ground truth and the diagnostics -- nothing else at 1 kHz
     light = {'wrench_qos': KEEP_ALL, 'watch_dac': False, 'wrench_decoded': True}
+    fifo = {'thread_priority': priority} if priority else {}
     if composed:
-        bench = start_sim_bench(ros_graph, hv_params=HV_DEFAULTS, composed=True,
-                                controller_params=CONTROLLER_DEFAULTS, **light)
+        bench = start_sim_bench(ros_graph, hv_params={**HV_DEFAULTS, **fifo}, composed=True,
+                                plant_params=fifo or None, load_cell_params=fifo or None,
+                                controller_params={**CONTROLLER_DEFAULTS, **fifo}, **light)
         controller = bench.hv
     else:
         # the controller first: its start-up must not land on the armed bench
-        controller = ros_graph.launch('deap_control', 'force_controller', params=CONTROLLER_DEFAULTS)
-        bench = start_sim_bench(ros_graph, hv_params=HV_DEFAULTS, composed=False, **light)
+        controller = ros_graph.launch('deap_control', 'force_controller',
+                                      params={**CONTROLLER_DEFAULTS, **fifo})
+        bench = start_sim_bench(ros_graph, hv_params={**HV_DEFAULTS, **fifo}, composed=False,
+                                plant_params=fifo or None, load_cell_params=fifo or None, **light)
     setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
     probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
     return bench, controller, setpoint
@@ -118,18 +124,25 @@ def _largest_stamp_gap_s(inbox, since_s: float) -> tuple[float, int]:
     return max(gaps), len(stamps)
 
 
-#: One process per node needs ~1.5 of the machine's 2 cores (docs/performance.md): there the
-#: churn's start-up bursts still cost 40-60 ms of loop gap and up to 60 mN, past the bounds, in
-#: a full suite run; run it with DEAP_TEST_CHURN_PROCESSES=1 (it passes on a quiet machine).
+#: One process per node needs ~1.3 of the machine's 2 cores (docs/performance.md). At the
+#: normal priority, beside a busy process and the churn's start-up bursts, that is more than
+#: the machine has: 40-60 ms of loop gap and up to 60 mN. So this arrangement runs as a lab PC
+#: that runs one process per node is advised to (docs/bench-by-hand.md, thread_priority): every node
+#: on SCHED_FIFO at the recommended priority; where the user may not (no rtprio), it is
+#: skipped. DEAP_TEST_CHURN_PROCESSES=normal runs it at the normal priority instead (it passes
+#: on a quiet machine).
+_PROCESSES_NORMAL = os.environ.get('DEAP_TEST_CHURN_PROCESSES') == 'normal'
+PROCESSES_PRIORITY = 0 if _PROCESSES_NORMAL else scheduling.RECOMMENDED_PRIORITY
 PROCESSES_CHURN = pytest.param(False, id='processes', marks=pytest.mark.skipif(
-    not os.environ.get('DEAP_TEST_CHURN_PROCESSES'),
-    reason='one process per node overloads 2 cores under the churn (docs/performance.md); '
-           'DEAP_TEST_CHURN_PROCESSES=1 runs it'))
+    not _PROCESSES_NORMAL and not scheduling.fifo_permitted(PROCESSES_PRIORITY),
+    reason=f'one process per node runs at SCHED_FIFO {PROCESSES_PRIORITY}, which this user may '
+           'not (ulimit -r); DEAP_TEST_CHURN_PROCESSES=normal runs it at the normal priority'))
 
 
 @pytest.mark.parametrize('composed', [PROCESSES_CHURN, pytest.param(True, id='composed')])
 def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
-    bench, controller, setpoint = _start(ros_graph, composed)
+    # the composed bench at the normal priority; one process per node as a lab PC runs it
+    bench, controller, setpoint = _start(ros_graph, composed, 0 if composed else PROCESSES_PRIORITY)
     stream = bench.wrench
     _hold(bench, setpoint)
     start = time.monotonic()
@@ -150,6 +163,7 @@ def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
     worst_n = max(abs(f - SETPOINT_N) for f in forces)
     # one line per run, the figures docs/performance.md quotes (pytest -s shows it)
     print(f'\nloop robustness [{"composed" if composed else "processes"}, '
+          f'{"normal priority" if composed or not PROCESSES_PRIORITY else f"SCHED_FIFO {PROCESSES_PRIORITY}"}, '
           f'{os.environ.get("DEAP_DDS", "user")}]: {count} load-cell samples, largest stamp gap '
           f'{gap_s * 1e3:.1f} ms, worst force error {worst_n * 1e3:.1f} mN, HV fault: {first_fault}')
     assert first_fault is None and bench.hv_fault() is None, bench.hv.tail(5)

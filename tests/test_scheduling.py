@@ -135,37 +135,3 @@ def test_auto_is_the_lab_priority_where_permitted_else_off(monkeypatch):
         with pytest.raises(ValueError, match='0-99 or auto'):
             scheduling.resolve_priority(bad)
     assert not scheduling.fifo_permitted(0) and not scheduling.fifo_permitted(100)
-
-
-@pytest.fixture
-def no_latency_request():
-    scheduling.release_cpu_latency()
-    yield
-    scheduling.release_cpu_latency()
-
-
-def test_cpu_latency_request_is_an_int32_held_once(no_latency_request, tmp_path):
-    device = tmp_path / 'cpu_dma_latency'
-    device.write_bytes(b'')
-    assert scheduling.hold_cpu_latency(0, str(device)) is None
-    assert scheduling.cpu_latency_held()
-    assert scheduling.hold_cpu_latency(5, str(device)) is None   # one request per process
-    assert device.read_bytes() == (0).to_bytes(4, 'little', signed=True)
-    scheduling.release_cpu_latency()
-    assert not scheduling.cpu_latency_held()
-
-
-def test_cpu_latency_request_says_why_not(no_latency_request, tmp_path):
-    assert scheduling.hold_cpu_latency(0, str(tmp_path / 'absent')) == \
-        f'no {tmp_path / "absent"} on this system'
-    assert not scheduling.cpu_latency_held()
-    with pytest.raises(ValueError, match='>= 0 us'):
-        scheduling.hold_cpu_latency(-1)
-
-
-@pytest.mark.skipif(not os.access(scheduling.CPU_LATENCY_DEVICE, os.W_OK),
-                    reason=f'{scheduling.CPU_LATENCY_DEVICE} is not writable here')
-def test_cpu_latency_request_reaches_the_kernel(no_latency_request):
-    assert scheduling.hold_cpu_latency(0) is None
-    with open(scheduling.CPU_LATENCY_DEVICE, 'rb') as f:   # the kernel's current target [us]
-        assert int.from_bytes(f.read(4), 'little', signed=True) == 0

@@ -73,7 +73,7 @@ from deap_bench.processes import DomainLease, NodeProcess, ProcessGroup, dds_env
 from deap_bench.profiles import Profile, builtin_profile_names
 from deap_bench.report_writer import ReportInputs, RunRecord, write_report
 from deap_control.closed_loop import Staircase
-from deap_common.scheduling import CPU_LATENCY_DEVICE, resolve_priority
+from deap_common.scheduling import resolve_priority
 from deap_control.comparison import HOLD_S as OFFLINE_HOLD_S
 
 #: The laws the demo runs on the staircase by default, in order.
@@ -169,10 +169,9 @@ def _parser() -> argparse.ArgumentParser:
                         'their own, the arrangement the benchmarks favour (docs/performance.md); '
                         'processes: each node its own process')
     p.add_argument('--thread-priority', default='auto', metavar='N|auto',
-                   help='SCHED_FIFO priority of the loop nodes (thread_priority; the recorders 10 lower, '
-                        'and CPU wake-up latency 0 where permitted), as on a lab PC (docs/bench-by-hand.md, '
-                        'Real-time scheduling). auto (default): 50 where this user may (root, or an rtprio '
-                        'limit), else 0; 0: the normal scheduler')
+                   help='SCHED_FIFO priority of the loop nodes (thread_priority; the recorders 10 lower), '
+                        'as on a lab PC (docs/bench-by-hand.md, Real-time scheduling). auto (default): 50 '
+                        'where this user may (root, or an rtprio limit), else 0; 0: the normal scheduler')
     p.add_argument('--bench-timeout', type=float, default=60.0, metavar='S',
                    help='longest wait for a node or the bench to come up (default 60 s)')
     return p
@@ -725,9 +724,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         '(`ros2 run deap_bench bench --controller`); recorder and experiment each their own'
                         if args.arrangement == 'composed' else 'processes: each node its own process'),
         'scheduling': (f'SCHED_FIFO {args.thread_priority} for the loop nodes, {max(args.thread_priority - 10, 1)} '
-                       'for the recorders (--thread-priority), CPU wake-up latency '
-                       + ('held at 0 us' if os.access(CPU_LATENCY_DEVICE, os.W_OK) else 'as it was (not permitted)')
-                       if args.thread_priority else
+                       'for the recorders (--thread-priority)' if args.thread_priority else
                        'the normal scheduler (--thread-priority 0, or SCHED_FIFO not permitted)')
                       + f'; recorders at nice {RECORDER_NICE}, experiments at nice {EXPERIMENT_NICE}',
         'DDS': f'DEAP_DDS={os.environ.get("DEAP_DDS", "user")} (profile '

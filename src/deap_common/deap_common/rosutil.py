@@ -230,9 +230,6 @@ def _schedule_process(nodes: Sequence[Node]) -> None:
         node.get_logger().warning(f'the process runs at the normal priority: {reason}')
     elif priority > 0:
         node.get_logger().info(f'process on SCHED_FIFO priority {priority} (thread_priority)')
-        latency = scheduling.hold_cpu_latency(0)
-        node.get_logger().info('CPU wake-up latency held at 0 us while it runs' if latency is None
-                               else f'CPU wake-up latency left as it is: {latency}')
 
 
 def init(args: list[str] | None = None) -> None:

@@ -19,16 +19,6 @@ update loop (its ``thread_priority`` parameter, 50 there, realtime_tools'
 * where the user may not (no ``rtprio`` in ``/etc/security/limits.conf``,
   ``ulimit -r`` 0), the node says so once and runs at the normal priority.
 
-A real-time process also asks the kernel to keep every CPU's wake-up latency
-at 0 while it runs (:func:`hold_cpu_latency`, Linux PM QoS through
-``/dev/cpu_dma_latency``, as ``cyclictest`` does): an idle CPU then polls
-instead of sleeping. On a virtual machine a sleeping virtual CPU is woken by
-the host, and here that took up to 20 ms: the timer thread of a SCHED_FIFO
-bench, woken on an idle CPU, waited that long (``perf sched``,
-docs/performance.md). It costs an idle CPU's power; the request ends with the
-process. Where the file is not writable (it is root's), the node says so and
-runs on.
-
 This module is pure (no rclpy): :func:`configure_sched_fifo` is called by
 :func:`deap_common.rosutil.spin` with the highest ``thread_priority`` of the
 nodes it spins, before it spins them.
@@ -37,7 +27,6 @@ nodes it spins, before it spins them.
 from __future__ import annotations
 
 import os
-import struct
 
 from deap_common.params import ParamSpec
 
@@ -94,50 +83,6 @@ def configure_sched_fifo(priority: int, *, whole_process: bool = True,
     except OSError as exc:
         return f'SCHED_FIFO priority {priority} refused: {exc}'
     return None
-
-
-#: PM QoS device: while a descriptor written with an int32 stays open, no CPU takes longer
-#: than that many microseconds to wake (Documentation/power/pm_qos_interface.rst).
-CPU_LATENCY_DEVICE = '/dev/cpu_dma_latency'
-_cpu_latency_fd: int | None = None
-
-
-def hold_cpu_latency(max_us: int = 0, device: str = CPU_LATENCY_DEVICE) -> str | None:
-    """Hold a PM QoS request of ``max_us`` wake-up latency for the rest of this process's
-    life (module docstring); None, or why not. Holding one already does nothing."""
-    global _cpu_latency_fd
-    if max_us < 0:
-        raise ValueError(f'a wake-up latency is >= 0 us, got {max_us}')
-    if _cpu_latency_fd is not None:
-        return None
-    try:
-        fd = os.open(device, os.O_WRONLY | os.O_CLOEXEC)
-    except FileNotFoundError:
-        return f'no {device} on this system'
-    except PermissionError:
-        return f'{device} is not writable by this user (it is root\'s)'
-    except OSError as exc:
-        return f'{device}: {exc}'
-    try:
-        os.write(fd, struct.pack('i', int(max_us)))
-    except OSError as exc:
-        os.close(fd)
-        return f'{device} refused {max_us} us: {exc}'
-    _cpu_latency_fd = fd
-    return None
-
-
-def release_cpu_latency() -> None:
-    """End the request of :func:`hold_cpu_latency`, if one is held."""
-    global _cpu_latency_fd
-    if _cpu_latency_fd is not None:
-        os.close(_cpu_latency_fd)
-        _cpu_latency_fd = None
-
-
-def cpu_latency_held() -> bool:
-    """Whether this process holds a wake-up latency request."""
-    return _cpu_latency_fd is not None
 
 
 def fifo_permitted(priority: int = RECOMMENDED_PRIORITY) -> bool:

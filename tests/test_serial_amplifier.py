@@ -38,8 +38,12 @@ def backend(board):
     amp.close()
 
 
-def wait_log(board, n):
-    assert board.wait_for(lambda: len(board.log) >= n, TIMEOUT_S), board.commands()
+def wait_log(board, n, backend=None):
+    """Wait until the board has received ``n`` commands; on a timeout say how many it has,
+    and (given the backend) what the link counted: a failed write or a reconnection shows."""
+    assert board.wait_for(lambda: len(board.log) >= n, TIMEOUT_S), (
+        f'{len(board.log)} of {n} commands received; last {board.commands()[-5:]}'
+        + (f'; backend {backend.stats()}' if backend is not None else ''))
 
 
 def is_energising(cmd):
@@ -218,7 +222,7 @@ def test_safety_core_drives_the_board_and_zeroes_it_on_timeout(board, backend):
     assert safety.fault_time_s == pytest.approx(1.01)       # 0.5 s + 0.5 s timeout + 1 tick
     assert max(sent) == pytest.approx(4.0)
     assert sent[-1] == 0.0 and not backend.enabled
-    wait_log(board, 2 + 1 + len(sent) + 1)
+    wait_log(board, 2 + 1 + len(sent) + 1, backend)
     cmds = board.commands()
     assert cmds[2] == EnableCommand(True)
     volts = [c.millivolts for c in cmds if isinstance(c, VoltageCommand)][1:]

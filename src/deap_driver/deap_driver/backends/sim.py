@@ -21,6 +21,7 @@ from collections import deque
 from collections.abc import Callable
 
 from deap_msgs.msg import WireSample
+from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
@@ -68,6 +69,10 @@ class SimLoadCell(LoadCellBackend):
         if self._sub is not None:
             self._node.destroy_subscription(self._sub)
             self._sub = None
+
+
+#: How long :meth:`SimAmplifier.close` waits for the final 0 V to be acknowledged [s].
+CLOSE_ACK_TIMEOUT_S = 1.0
 
 
 class SimAmplifier(AmplifierBackend):
@@ -128,11 +133,17 @@ class SimAmplifier(AmplifierBackend):
         return {'backend': 'sim'}
 
     def close(self) -> None:
+        """Send 0 V and disable, and wait (at most :data:`CLOSE_ACK_TIMEOUT_S`) until every
+        subscriber of the two wires -- the plant first -- has acknowledged them: the driver's
+        process may end right after, and a reliable sample not yet delivered then is lost
+        (seen on a busy machine: a test's subscriber missed the final 0)."""
         if self._closed:
             return
         self.write(0.0)
         self.set_enabled(False)
         self._closed = True
-        # The publishers stay until the node goes, so the last 0 is delivered.
+        for pub in (self._input_pub, self._enable_pub):
+            pub.wait_for_all_acked(Duration(seconds=CLOSE_ACK_TIMEOUT_S))
+        # The publishers stay until the node goes.
         for sub in self._subs:
             self._node.destroy_subscription(sub)

@@ -211,7 +211,6 @@ class RecorderNode(Node):
         self._config_written = False
         self._config_deadline_ns = self._start_ns + int(self.params['config_timeout_s'] * 1e9)
         self._fetches: dict[str, _ParameterFetch] = {}
-        self._check_turn = -1   # which recorded topic _discover checks next
         self.create_timer(self.params['poll_period_s'], self._writer.poll)
         self.create_timer(self.params['discovery_period_s'], self._discover)
         self.get_logger().info(f'recording {len(self._topics)} topics into {path}')
@@ -234,35 +233,23 @@ class RecorderNode(Node):
 
     # ------------------------------------------------------------ discovery
     def _discover(self) -> None:
-        """One pass of the graph poll, kept short: it runs on the executor's thread, which in
-        the composed bench (``bench --recorder``) is the 1 kHz loop's.
-
-        Every topic not yet recorded is looked up on every pass, so a new publisher is
-        subscribed at once; of the recorded ones, one per pass, in turn, is checked for the
-        publishers it cannot match. The node list is read only while a node of ``nodes``
-        has not been seen. (A full pass took 3-5 ms of the loop's thread every 0.25 s.)
-        """
         if self._closed:
             return
         now = time.monotonic_ns()
-        recorded = [t for t in self._topics if t in self._recording_subs]
-        if recorded:
-            self._check_turn = (self._check_turn + 1) % len(recorded)
-            topic = recorded[self._check_turn]
-            self._check_publishers(topic, self.get_publishers_info_by_topic(topic))
         for topic in self._topics:
-            if topic in self._unrecordable or topic in self._recording_subs:
+            if topic in self._unrecordable:
                 continue
             infos = self.get_publishers_info_by_topic(topic)
-            if infos:
+            if topic in self._recording_subs:
+                self._check_publishers(topic, infos)
+            elif infos:
                 self._subscribe(topic, infos)
-        if any(target not in self._fetches for target in self._bench_nodes):
-            present = {_full_name(n, ns) for n, ns in self.get_node_names_and_namespaces()}
-            for target in self._bench_nodes:
-                if target in present and target not in self._fetches:
-                    self._fetches[target] = _ParameterFetch(
-                        self, target, now + int(self.params['config_timeout_s'] * 1e9) + 1,
-                        self._on_node_parameters)
+        present = {_full_name(n, ns) for n, ns in self.get_node_names_and_namespaces()}
+        for target in self._bench_nodes:
+            if target in present and target not in self._fetches:
+                self._fetches[target] = _ParameterFetch(
+                    self, target, now + int(self.params['config_timeout_s'] * 1e9) + 1,
+                    self._on_node_parameters)
         for fetch in list(self._fetches.values()):
             fetch.advance(now)
         self._maybe_write_config(now)

@@ -80,16 +80,15 @@ KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPol
 
 def _start(ros_graph, composed: bool, priority: int = 0):
     """The bench and its controller; ``priority`` > 0 puts every node's process on
-    SCHED_FIFO at that priority (``thread_priority``)."""
+    SCHED_FIFO at that priority (``thread_priority``; one process per node only)."""
     probe = ros_graph.probe
     # the observer: the load-cell stream reliable and KEEP_ALL (every sample; decoded raw, the
     # cheapest way), the 100 Hz ground truth and the diagnostics -- nothing else at 1 kHz
     light = {'wrench_qos': KEEP_ALL, 'watch_dac': False, 'wrench_decoded': True}
     fifo = {'thread_priority': priority} if priority else {}
-    if composed:
-        bench = start_sim_bench(ros_graph, hv_params={**HV_DEFAULTS, **fifo}, composed=True,
-                                plant_params=fifo or None, load_cell_params=fifo or None,
-                                controller_params={**CONTROLLER_DEFAULTS, **fifo}, **light)
+    if composed:   # always at the normal priority
+        bench = start_sim_bench(ros_graph, hv_params=HV_DEFAULTS, composed=True,
+                                controller_params=CONTROLLER_DEFAULTS, **light)
         controller = bench.hv
     else:
         # the controller first: its start-up must not land on the armed bench

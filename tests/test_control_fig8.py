@@ -40,8 +40,14 @@ DELAYS = (0, 1, 2)
 #: Issue 11 item 2 is not met by today's defaults: with the drive lag off the PID's ring is
 #: the 40 Hz clamp mode (unstable from about 3.5 N at 0 samples of delay, 3.4 N at 1), and with
 #: film_drive_tau_s = 50 ms and the PID re-tuned at 4.0 N by tune_gains the clamp mode is damped
-#: at every level but no step rings (the slow pair keeps zeta >= 0.53 down to 2.5 N). These
-#: tests state the target; drop the mark when the defaults meet it.
+#: at every level but no step rings (the slow pair keeps zeta >= 0.53 down to 2.5 N). Adding the
+#: spreading strip (electrode_spread_modulus_pa = 28 MPa, 7.72 mm electrodes: dF/dV 2.1x at 3.1 N,
+#: 3.5x at 2.5 N) and the 50 ms drive lag, the PID kp 1.7, ti_s 0.07 s overshoots 1 % at 4.0 N and
+#: 9, 20, 33, 51 % down to 2.8 N, at 3.0-3.2 Hz, and breaks the film down on the step to 2.5 N;
+#: these tests then pass at 0, 1 and 2 samples of delay. But the response below 3.1 N is one
+#: rebound (extremes -150, +26, -5 mN at 2.8 N), not a ring, and the 3.1 N step sits on the
+#: three-crossing line, so the measured and the true force disagree there
+#: (test_analysis_noise). These tests state the target; drop the mark when the defaults meet it.
 NOT_YET = pytest.mark.xfail(strict=True, reason='issue 11 item 2: the PID defaults do not yet show Fig. 8')
 
 HIGH = (4.0, 3.7, 3.4)          # satisfactory: no oscillation (4.3 N is the lead-in)

@@ -205,3 +205,15 @@ def test_step_is_fast():
         plant.step(3.0, True)
     per_step = (time.perf_counter() - start) / n
     assert per_step < 30e-6  # budget 20 µs; measured ~3 µs on CPython 3.11
+
+
+def test_plant_thickness_converges_in_one_step_on_a_voltage_jump():
+    """Newton from the last z runs until converged: a jump to 4 kV on the spreading strip (5.5 % thinner)."""
+    params = P.replace(electrode_spread_modulus_pa=28e6, electrode_width_m=0.00772, load_cell_noise_rms_v=0.0,
+                       electrostatic_creep_fraction=0.0, amplifier_tau_s=0.0, amplifier_slew_v_per_s=1e9)
+    plant = Plant(params)
+    plant.step(v_sig_for_voltage(4000.0, params), True)
+    s = plant.state
+    assert s.voltage_v == pytest.approx(4000.0, rel=1e-9)
+    assert s.thickness_m == pytest.approx(thickness_m(4000.0, params), rel=1e-12)
+    assert s.force_n == pytest.approx(static_force_n(4000.0, params), rel=1e-9)

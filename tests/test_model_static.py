@@ -93,3 +93,34 @@ def test_errors_name_the_argument():
         voltage_for_electrostatic_force_v(-1.0, P)
     with pytest.raises(ValueError, match='params'):
         thickness_m(1000.0, {'layers': 2})
+
+
+# ---------------------------------------------------------------- the spreading strip (film.py)
+SPREAD = P.replace(electrode_spread_modulus_pa=28e6, electrode_width_m=0.00772)
+
+
+def test_the_spreading_strip_is_off_by_default_and_adds_to_eq_9():
+    from deap_sim.model import prestretched_film
+    from deap_sim.model.film import spread_pressure_coefficient_per_v2
+    assert P.electrode_spread_modulus_pa == 0.0
+    confined, spread = prestretched_film(P), prestretched_film(SPREAD)
+    assert spread.pressure_coefficient_per_v2 == pytest.approx(
+        confined.pressure_coefficient_per_v2 + 4.7 * EPS0 / (28e6 * Z_P ** 2), rel=1e-9)
+    assert spread_pressure_coefficient_per_v2(Z_P, 4.7, 28e6) == pytest.approx(4.7 * EPS0 / (28e6 * Z_P ** 2))
+    # the same ln u + k V²/u² = 0: pull-in where k V² = 1/(2e)
+    assert spread.pull_in_voltage_v == pytest.approx(math.sqrt(1 / (2 * math.e * spread.pressure_coefficient_per_v2)))
+
+
+def test_the_spreading_strip_thins_and_steepens_the_force_near_breakdown():
+    """28 MPa with 7.72 mm electrodes: Fig. 7's 2.7 N at 7 kV kept, pull-in just above breakdown (film.py)."""
+    from deap_control.loop_model import plant_gain_n_per_v
+    from deap_sim.model import prestretched_film
+    assert 7.55e3 < prestretched_film(SPREAD).pull_in_voltage_v < 7.7e3
+    assert breakdown_voltage_v(SPREAD) < prestretched_film(SPREAD).pull_in_voltage_v
+    assert static_force_n(7000.0, SPREAD) == pytest.approx(static_force_n(7000.0, P), abs=0.01)
+    assert 0.75 < thickness_m(7000.0, SPREAD) / Z_P < 0.8         # 23 % thinner (0.06 % confined)
+    assert thickness_m(7000.0, P) / Z_P > 0.999
+    gain = {f: plant_gain_n_per_v(f, SPREAD)[1] for f in (4.0, 3.1, 2.5)}
+    confined = {f: plant_gain_n_per_v(f, P)[1] for f in (4.0, 3.1, 2.5)}
+    assert gain[3.1] / gain[4.0] > 2.0 > 1.6 > confined[3.1] / confined[4.0]
+    assert gain[2.5] / gain[4.0] > 3.4 > 1.9 > confined[2.5] / confined[4.0]

@@ -52,6 +52,8 @@ plant:
     ogden_alpha2: 4.0
     # bulk modulus K over the small-strain shear modulus G0 [-]; DESIGN.md physics notes (VHB: K ~ 1e5 G)
     bulk_to_shear_ratio: 100000.0
+    # in-plane stiffness M_s against which the electroded strip spreads into the passive film: the Maxwell pressure thins it by a further P/M_s beyond Eq. 9 (0 = fully confined, Eq. 9 alone) [Pa]; chosen: off (the paper models the strip as fully confined, Eq. 9); see film.py
+    electrode_spread_modulus_pa: 0.0
     # uniaxial stretch at rupture in the Sec. 5.1 test [-]; paper Fig. 5 (engineering strains up to 1000 %)
     rupture_stretch: 11.0
     # Prony weight g1 of the relaxation function G(t) [-]; chosen; VHB relaxes to ~40 % within minutes (Wissler & Mazza 2007, Hossain et al. 2012)

@@ -15,6 +15,27 @@ values:
 Then Eq. 9 gives ε_z ≈ -P/(2K): the clamped film hardly thins (0.06 % at
 7.5 kV) and pull-in (130 kV) lies far above breakdown. With ν = 0.49 and
 E_z = 50 kPa instead, pull-in would come at 1.9 kV.
+
+The spreading strip (``electrode_spread_modulus_pa``, default 0 = off). Eq. 9
+takes the electroded strip as fully confined. On a bench only the electrodes
+carry the Maxwell pressure, and the strip can spread in the plane into the
+passive film around it, which gives way elastically. Lumped as a stiffness
+M_s against the strip's in-plane strain, the pressure thins the
+(incompressible) strip by a further P/M_s:
+
+    ε_z = P · ([ν²/(1-ν) - 1/2] / E_z - 1/M_s),
+
+the same form as Eq. 9, so k (:attr:`PrestretchedFilm.pressure_coefficient_per_v2`)
+gains ε_r ε₀ / (M_s z_p²) and every user of k (the static model, the plant,
+the nonlinear law's thickness table, ``identify``) sees it. This is the
+paper's 1/z of Eq. 13, which "makes the system more sensitive when close to
+breakdown voltages" (Sec. 4). For scale: M_s = 28 MPa (about 9 times the
+passive film's in-plane tangent modulus E_x) with 7.72 mm electrodes (the
+same 2.72 N at 7 kV) puts pull-in at 7.63 kV, just above the field
+breakdown (then 7.36 kV); the strip thins 5.5 % at 4 kV and 23 % at 7 kV,
+and dF/dV rises 2.1× from 4.0 to 3.1 N and 3.5× to 2.5 N, against 1.6× and
+1.9× for the fully confined film. It is off by default because it does not
+by itself give the paper's Fig. 8 (docs/controllers.md).
 """
 
 from __future__ import annotations
@@ -72,6 +93,12 @@ class PrestretchedFilm:
     prony: PronySeries
 
 
+def spread_pressure_coefficient_per_v2(prestretched_thickness_m: float, relative_permittivity: float,
+                                       spread_modulus_pa: float) -> float:
+    """The spreading term of k (module docstring): ε_z gains -P/M_s, so k gains ε_r ε₀ / (M_s z_p²) [1/V²]."""
+    return relative_permittivity * VACUUM_PERMITTIVITY_F_PER_M / (spread_modulus_pa * prestretched_thickness_m ** 2)
+
+
 def ogden_model(params: Parameters) -> OgdenModel:
     """The Ogden model of ``params``."""
     return OgdenModel(params.ogden_mu1_pa, params.ogden_alpha1, params.ogden_mu2_pa, params.ogden_alpha2)
@@ -105,6 +132,8 @@ def _prestretched_film(params: Parameters) -> PrestretchedFilm:
         raise ValueError(f'bulk_to_shear_ratio={params.bulk_to_shear_ratio} gives a Poisson ratio {nu:.4g} '
                          'outside [0, 0.5] at the pre-stretch; raise bulk_to_shear_ratio')
     k = force_control_pressure_coefficient(zp, params.relative_permittivity, ez, nu)
+    if params.electrode_spread_modulus_pa > 0.0:
+        k += spread_pressure_coefficient_per_v2(zp, params.relative_permittivity, params.electrode_spread_modulus_pa)
     return PrestretchedFilm(
         thickness_m=zp,
         area_stretch=area,

@@ -111,6 +111,10 @@ class Parameters:
     bulk_to_shear_ratio: float = _p(1.0e5, '-', 'bulk modulus K over the small-strain shear modulus G0',
                                     'DESIGN.md physics notes (VHB: K ~ 1e5 G)', minimum=0.0, maximum=1e9,
                                     exclusive_minimum=True)
+    electrode_spread_modulus_pa: float = _p(
+        0.0, 'Pa', 'in-plane stiffness M_s against which the electroded strip spreads into the passive film: the '
+        'Maxwell pressure thins it by a further P/M_s beyond Eq. 9 (0 = fully confined, Eq. 9 alone)',
+        'chosen: off (the paper models the strip as fully confined, Eq. 9); see film.py', minimum=0.0, maximum=1e12)
     rupture_stretch: float = _p(11.0, '-', 'uniaxial stretch at rupture in the Sec. 5.1 test',
                                 'paper Fig. 5 (engineering strains up to 1000 %)', minimum=1.0, maximum=100.0,
                                 exclusive_minimum=True)

@@ -6,7 +6,8 @@ enable line and returns the load cell's bridge signal [V], through:
 1. the HV amplifier (Eq. 12, saturation 0–10 kV, first-order lag, slew limit,
    enable; :class:`.HighVoltageAmplifier`);
 2. the clamped film: thickness z from Eqs. 1 + 9 by Newton's method
-   warm-started at the last z (two iterations; the bracketed solver only if
+   warm-started at the last z (until the correction is below 1e-13 of z, at
+   most four iterations; the bracketed solver only if
    Newton leaves the stable branch), the Eq. 13 force F_es, the drive lag
    (below), its viscoelastic creep (:class:`.HereditaryFilter`, creep kernel),
    and the measured force F = F_mech - F_es,creep;
@@ -226,14 +227,17 @@ class Plant:
             return self._break_down(v, dt)
         u = self._u
         if a > 0.0:
-            for _ in range(2):  # Newton on g(u) = ln u + a/u², warm-started
+            for _ in range(4):  # Newton on g(u) = ln u + a/u², warm-started, to a relative 1e-13
                 inv = 1.0 / u
                 inv2 = inv * inv
                 slope = inv - 2.0 * a * inv2 * inv
                 if slope <= 0.0:
                     u = stable_thickness_ratio(a, voltage_v=v)
                     break
-                u -= (math.log(u) + a * inv2) / slope
+                correction = (math.log(u) + a * inv2) / slope
+                u -= correction
+                if abs(correction) < 1e-13 * u:
+                    break
         else:
             u = 1.0
         z = self._zp * u

@@ -125,18 +125,16 @@ def _largest_stamp_gap_s(inbox, since_s: float) -> tuple[float, int]:
 
 #: One process per node needs ~1.3 of the machine's 2 cores (docs/performance.md). At the
 #: normal priority, beside a busy process and the churn's start-up bursts, that is more than
-#: the machine has: 40-60 ms of loop gap and up to 60 mN. On SCHED_FIFO 50, as a lab PC runs
-#: it (docs/bench-by-hand.md, thread_priority), it passed on its own (7 ms, twice), but run
-#: right after the composed case it once had a 57 ms gap, not yet explained: so it is opt-in.
-#: DEAP_TEST_CHURN_PROCESSES=fifo runs it on SCHED_FIFO 50 (where permitted), =normal at the
-#: normal priority.
-_PROCESSES_MODE = os.environ.get('DEAP_TEST_CHURN_PROCESSES', '')
+#: the machine has: 40-60 ms of loop gap and up to 60 mN. So it runs on SCHED_FIFO 50, as a lab
+#: PC runs it (docs/bench-by-hand.md, thread_priority), where that is permitted, and is skipped
+#: where not. DEAP_TEST_CHURN_PROCESSES=normal runs it at the normal priority, =off skips it.
+_PROCESSES_MODE = os.environ.get('DEAP_TEST_CHURN_PROCESSES', 'fifo')
 PROCESSES_PRIORITY = scheduling.RECOMMENDED_PRIORITY if _PROCESSES_MODE == 'fifo' else 0
 PROCESSES_CHURN = pytest.param(False, id='processes', marks=pytest.mark.skipif(
     _PROCESSES_MODE not in ('fifo', 'normal')
     or (_PROCESSES_MODE == 'fifo' and not scheduling.fifo_permitted(PROCESSES_PRIORITY)),
-    reason='one process per node is opt-in (docs/tests.md): DEAP_TEST_CHURN_PROCESSES=fifo runs it '
-           'on SCHED_FIFO 50 (rtprio needed), =normal at the normal priority'))
+    reason='one process per node runs on SCHED_FIFO 50 (docs/tests.md), which needs rtprio here; '
+           'DEAP_TEST_CHURN_PROCESSES=normal runs it at the normal priority'))
 
 
 @pytest.mark.parametrize('composed', [pytest.param(True, id='composed'), PROCESSES_CHURN])

@@ -270,6 +270,14 @@ def test_stop_all_reports_codes(tmp_path):
     assert group.alive() == []
 
 
+def test_consecutive_domain_leases_take_different_ids(tmp_path):
+    ids = []
+    for _ in range(3):
+        with DomainLease(ids=[5, 6, 7], lock_dir=tmp_path) as lease:
+            ids.append(lease.domain_id)
+    assert ids[0] != ids[1] != ids[2] and len(set(ids)) == 3
+
+
 def test_domain_leases_are_exclusive(tmp_path):
     a = DomainLease(ids=[5, 6], lock_dir=tmp_path)
     b = DomainLease(ids=[5, 6], lock_dir=tmp_path)

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import itertools
 import os
 import shutil
 import signal
@@ -181,11 +182,17 @@ def ros_env(domain_id: int | None = None, base: Mapping[str, str] | None = None,
     return env
 
 
+_LEASES_TAKEN = itertools.count()
+
+
 class DomainLease:
     """An exclusive ``ROS_DOMAIN_ID`` among cooperating runs, for as long as it is held.
 
     Usable as a context manager. Runs that do not take a lease (a user's own
-    ``ros2 run`` on the same id) are not seen.
+    ``ros2 run`` on the same id) are not seen. Each lease of a process starts
+    its search one id further on, so consecutive leases (the tests of one
+    pytest run) take different free ids: a graph never starts on the id that
+    the previous one, whose participants may still be leaving, used.
     """
 
     def __init__(self, ids: Sequence[int] | range = DOMAIN_IDS, lock_dir: str | Path | None = None) -> None:
@@ -194,7 +201,7 @@ class DomainLease:
         ordered = list(ids)
         if not ordered:
             raise ValueError('ids must not be empty')
-        start = os.getpid() % len(ordered)  # spread concurrent runs
+        start = (os.getpid() + next(_LEASES_TAKEN)) % len(ordered)  # spread concurrent and consecutive runs
         for domain_id in ordered[start:] + ordered[:start]:
             handle = open(folder / f'{domain_id}.lock', 'w')
             try:

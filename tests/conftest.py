@@ -8,6 +8,7 @@ a test fails.
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 from pathlib import Path
@@ -22,6 +23,25 @@ from deap_bench.processes import dds_env  # noqa: E402
 os.environ.update(dds_env(os.environ))
 
 from rosgraph import RosGraph  # noqa: E402
+
+
+@pytest.fixture
+def frozen_heap():
+    """The test process's heap frozen out of the garbage collector for one test (``gc.freeze``).
+
+    The fake board (``deap_driver.fake_board``) streams from threads of the test process
+    itself. A suite run grows that process's heap until a full collection takes 50-120 ms
+    (measured on the tests before ``test_bench_serial``), which stops the board's threads
+    as an unplugged board would: a driver then rightly reports a stale sensor. Frozen
+    objects are not traversed, so during the test a collection sees only what the test
+    allocated. Modules with a fake board use it (``pytestmark``).
+    """
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 @pytest.fixture

@@ -20,6 +20,9 @@ from deap_driver.protocol import EnableCommand, VoltageCommand
 from benchgraph import HV_TEST_DEFAULTS, diagnostic_status
 from deap_common import rosutil
 
+#: the fake board's threads share this process: no full collection may stop them (conftest)
+pytestmark = pytest.mark.usefixtures('frozen_heap')
+
 FORCE_N = 3.25
 
 

@@ -15,6 +15,9 @@ from deap_driver.fake_board import FakeAmplifier
 from deap_driver.hv_safety import FaultCode, HvSafety, HvSafetySettings
 from deap_driver.protocol import EnableCommand, Rejected, VoltageCommand
 
+#: the fake board's threads share this process: no full collection may stop them (conftest)
+pytestmark = pytest.mark.usefixtures('frozen_heap')
+
 TIMEOUT_S = 5.0
 SAFE = [EnableCommand(False), VoltageCommand(0)]
 

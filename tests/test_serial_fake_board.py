@@ -13,6 +13,9 @@ from deap_driver.backends.serial_load_cell import SerialLoadCell, SerialLoadCell
 from deap_driver.fake_board import FakeBoard, FakeLoadCell, LoadCellCalibration
 from deap_driver.protocol import VoltageCommand
 
+#: the fake board's threads share this process: no full collection may stop them (conftest)
+pytestmark = pytest.mark.usefixtures('frozen_heap')
+
 TIMEOUT_S = 10.0
 SRC = str(Path(deap_driver.__file__).resolve().parents[1])
 

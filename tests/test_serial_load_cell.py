@@ -15,6 +15,9 @@ from deap_driver.fake_board import FakeLoadCell
 from deap_driver.load_cell_logic import LoadCellLogic
 from deap_driver.protocol import format_load_cell_line
 
+#: the fake board's threads share this process: no full collection may stop them (conftest)
+pytestmark = pytest.mark.usefixtures('frozen_heap')
+
 TIMEOUT_S = 5.0
 # Volts per count at the bridge with the defaults: (2.5 V / 2^23) / 128.
 V_PER_COUNT = 2.5 / 8388608 / 128

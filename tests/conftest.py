@@ -30,7 +30,7 @@ def frozen_heap():
     """The test process's heap frozen out of the garbage collector for one test (``gc.freeze``).
 
     The fake board (``deap_driver.fake_board``) streams from threads of the test process
-    itself. A suite run grows that process's heap until a full collection takes 50-120 ms
+    itself. A suite run grows that process's heap until a full collection takes 50-145 ms
     (measured on the tests before ``test_bench_serial``), which stops the board's threads
     as an unplugged board would: a driver then rightly reports a stale sensor. Frozen
     objects are not traversed, so during the test a collection sees only what the test

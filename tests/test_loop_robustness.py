@@ -130,11 +130,16 @@ def _largest_stamp_gap_s(inbox, since_s: float) -> tuple[float, int]:
 #: where not. DEAP_TEST_CHURN_PROCESSES=normal runs it at the normal priority, =off skips it.
 _PROCESSES_MODE = os.environ.get('DEAP_TEST_CHURN_PROCESSES', 'fifo')
 PROCESSES_PRIORITY = scheduling.RECOMMENDED_PRIORITY if _PROCESSES_MODE == 'fifo' else 0
+if _PROCESSES_MODE not in ('fifo', 'normal'):
+    _PROCESSES_SKIP = f'DEAP_TEST_CHURN_PROCESSES={_PROCESSES_MODE}'
+elif _PROCESSES_MODE == 'fifo' and not scheduling.fifo_permitted(PROCESSES_PRIORITY):
+    _PROCESSES_SKIP = (f'one process per node runs on SCHED_FIFO {PROCESSES_PRIORITY} (docs/tests.md), which '
+                       'this user may not (ulimit -r); DEAP_TEST_CHURN_PROCESSES=normal runs it at the normal '
+                       'priority')
+else:
+    _PROCESSES_SKIP = ''
 PROCESSES_CHURN = pytest.param(False, id='processes', marks=pytest.mark.skipif(
-    _PROCESSES_MODE not in ('fifo', 'normal')
-    or (_PROCESSES_MODE == 'fifo' and not scheduling.fifo_permitted(PROCESSES_PRIORITY)),
-    reason='one process per node runs on SCHED_FIFO 50 (docs/tests.md), which needs rtprio here; '
-           'DEAP_TEST_CHURN_PROCESSES=normal runs it at the normal priority'))
+    bool(_PROCESSES_SKIP), reason=_PROCESSES_SKIP))
 
 
 @pytest.mark.parametrize('composed', [pytest.param(True, id='composed'), PROCESSES_CHURN])

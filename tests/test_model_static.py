@@ -5,9 +5,11 @@ import math
 import pytest
 
 from deap_sim.model import (DEFAULT_PARAMETERS, PullInError, breakdown_voltage_v, electrostatic_force_n,
-                            lowest_reachable_force_n, pretension_force_n, reachable_force_range_n, static_force_n,
+                            lowest_reachable_force_n, prestretched_film, pretension_force_n,
+                            reachable_force_range_n, static_force_n,
                             thickness_for_electrostatic_force_m, thickness_m, v_sig_for_voltage,
                             voltage_for_electrostatic_force_v, voltage_for_force_v)
+from deap_sim.model.film import spread_pressure_coefficient_per_v2
 
 EPS0 = 8.8541878188e-12
 P = DEFAULT_PARAMETERS
@@ -99,9 +101,13 @@ def test_errors_name_the_argument():
 SPREAD = P.replace(electrode_spread_modulus_pa=28e6, electrode_width_m=0.00772)
 
 
+def slope_n_per_v(force_n: float, params) -> float:
+    """dF/dV at the static operating point of ``force_n`` (central difference) [N/V]."""
+    v = voltage_for_force_v(force_n, params)
+    return (static_force_n(v + 1.0, params) - static_force_n(v - 1.0, params)) / 2.0
+
+
 def test_the_spreading_strip_is_off_by_default_and_adds_to_eq_9():
-    from deap_sim.model import prestretched_film
-    from deap_sim.model.film import spread_pressure_coefficient_per_v2
     assert P.electrode_spread_modulus_pa == 0.0
     confined, spread = prestretched_film(P), prestretched_film(SPREAD)
     assert spread.pressure_coefficient_per_v2 == pytest.approx(
@@ -113,14 +119,12 @@ def test_the_spreading_strip_is_off_by_default_and_adds_to_eq_9():
 
 def test_the_spreading_strip_thins_and_steepens_the_force_near_breakdown():
     """28 MPa with 7.72 mm electrodes: Fig. 7's 2.7 N at 7 kV kept, pull-in just above breakdown (film.py)."""
-    from deap_control.loop_model import plant_gain_n_per_v
-    from deap_sim.model import prestretched_film
     assert 7.55e3 < prestretched_film(SPREAD).pull_in_voltage_v < 7.7e3
     assert breakdown_voltage_v(SPREAD) < prestretched_film(SPREAD).pull_in_voltage_v
     assert static_force_n(7000.0, SPREAD) == pytest.approx(static_force_n(7000.0, P), abs=0.01)
     assert 0.75 < thickness_m(7000.0, SPREAD) / Z_P < 0.8         # 23 % thinner (0.06 % confined)
     assert thickness_m(7000.0, P) / Z_P > 0.999
-    gain = {f: plant_gain_n_per_v(f, SPREAD)[1] for f in (4.0, 3.1, 2.5)}
-    confined = {f: plant_gain_n_per_v(f, P)[1] for f in (4.0, 3.1, 2.5)}
+    gain = {f: slope_n_per_v(f, SPREAD) for f in (4.0, 3.1, 2.5)}
+    confined = {f: slope_n_per_v(f, P) for f in (4.0, 3.1, 2.5)}
     assert gain[3.1] / gain[4.0] > 2.0 > 1.6 > confined[3.1] / confined[4.0]
     assert gain[2.5] / gain[4.0] > 3.4 > 1.9 > confined[2.5] / confined[4.0]

@@ -401,6 +401,12 @@ def target_rows(results_dir: Path = RESULTS_DIR, since: float | None = None
         row('live view (Foxglove) beside the loop', None, '', '(every target)', None)
     for t in (nested_get(live, 'targets') or {}).values():
         row(f"live view: {t['figure']}", t.get('value'), t.get('fmt', '{}'), t.get('target', ''), t.get('met'))
+    source = 'wakeup_latency.json'
+    wake = load(source)
+    latest = max((c['max_ms'] for c in (nested_get(wake, 'per_cpu') or {}).values()), default=None)
+    row('machine: latest 1 kHz wake-up of a SCHED_FIFO 99 probe', latest, '{:.1f} ms', '(figure)', None)
+    row('machine: longest pause of every CPU at once', nested_get(wake, 'machine_pause_max_ms'), '{:.1f} ms',
+        '(figure)', None)
     source = 'closed_loop_latency.json'
     arrangements = nested_get(loop, 'arrangements') or {}
     for arrangement in ('processes', 'composed'):

@@ -361,7 +361,9 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                   'true` gives the same numbers, `--force measured` those of the load cell; '
                   '"max loop gap" is the largest interval between the load-cell stamps the controller '
                   'computed on during the step (1 ms when the 1 kHz loop kept up): a step with a gap of '
-                  'tens of ms was disturbed by the machine running the graph, not by the law.']
+                  'tens of ms was disturbed by the machine running the graph, not by the law '
+                  '(`scripts/in-env python bench/wakeup_latency.py --during "bash scripts/demo.sh" '
+                  '--bags runs` tells how much of each such gap the machine itself was paused).']
         at = next(i for i, s in enumerate(sections) if s.startswith('### '))
         sections.insert(at, '\n'.join(header))
     law_rows: list[law_table.LawRow] = []

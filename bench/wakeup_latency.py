@@ -229,7 +229,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               'during': args.during, 'command_rc': command_rc, 'per_cpu': summaries,
               'machine_pauses': [{'from_s': lo, 'ms': (hi - lo) * 1e3} for lo, hi in pauses],
               'machine_pause_max_ms': longest * 1e3,
-              'late_wakeups': {cpu: [{'from_s': lo, 'ms': (hi - lo) * 1e3} for lo, hi in ivs] for cpu, ivs in late.items()}}
+              'late_wakeups': {cpu: [{'from_s': lo, 'ms': (hi - lo) * 1e3} for lo, hi in ivs]
+                               for cpu, ivs in late.items()}}
     if args.bags is not None:
         gaps = loop_gaps(args.bags, args.gap_ms * 1e-3)
         print(f'\nloop gaps over {args.gap_ms:g} ms in {args.bags}: {len(gaps)}')

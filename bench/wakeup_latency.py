@@ -3,7 +3,8 @@
 
 Not a test. What ``cyclictest`` measures, for the question the demo's "max loop
 gap" column raises: was a long gap the graph's, or was the machine not running
-anything at all? One probe process per CPU, pinned to it, on ``SCHED_FIFO`` 99
+anything at all? The probes are ``deap_bench.machine_probe``'s, which the demo
+also runs. One probe process per CPU, pinned to it, on ``SCHED_FIFO`` 99
 where that is permitted (else at the normal priority, and the result says so),
 with its garbage collector off and its memory locked, sleeps to an absolute
 1 ms deadline and records every wake-up later than ``--threshold-ms`` as an
@@ -31,10 +32,6 @@ Usage:
 from __future__ import annotations
 
 import argparse
-import ctypes
-import gc
-import json
-import os
 import subprocess
 import sys
 import time
@@ -44,83 +41,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import REPO, machine_info, write_result  # noqa: E402
 
+from deap_bench.machine_probe import PROBE_PRIORITY, MachineProbe, covered_s, merge  # noqa: E402
 from deap_common.scheduling import fifo_permitted  # noqa: E402
-
-PERIOD_S = 1e-3
-PROBE_PRIORITY = 99
-_MCL_CURRENT, _MCL_FUTURE = 1, 2
-Interval = tuple[float, float]
-
-
-def probe(cpu: int, priority: int, threshold_s: float, stop_file: Path, seconds: float) -> None:
-    """In a child process: wake every 1 ms on ``cpu``; one JSON line per late wake-up, then a summary."""
-    os.sched_setaffinity(0, {cpu})
-    if priority:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    try:
-        ctypes.CDLL(None, use_errno=True).mlockall(_MCL_CURRENT | _MCL_FUTURE)
-    except (OSError, AttributeError):
-        pass
-    gc.disable()
-    out = sys.stdout
-    counts = {'1': 0, '5': 0, '20': 0}
-    worst = 0.0
-    n = 0
-    t_end = time.monotonic() + seconds
-    deadline = time.monotonic()
-    while True:
-        deadline += PERIOD_S
-        now = time.monotonic()
-        if deadline > now:
-            time.sleep(deadline - now)
-            now = time.monotonic()
-        late = now - deadline
-        n += 1
-        if late > worst:
-            worst = late
-        for key in counts:
-            if late > float(key) * 1e-3:
-                counts[key] += 1
-        if late > threshold_s:
-            wall = time.time()
-            out.write(json.dumps({'cpu': cpu, 'from_s': wall - late, 'to_s': wall}) + '\n')
-            out.flush()
-        if late > PERIOD_S:
-            deadline = now          # do not replay the periods that were missed
-        if n % 1000 == 0 and (now > t_end or stop_file.exists()):
-            break
-    out.write(json.dumps({'cpu': cpu, 'summary': {'wakeups': n, 'max_ms': worst * 1e3,
-                                                  'over_ms': counts}}) + '\n')
-
-
-def intersect(a: Sequence[Interval], b: Sequence[Interval]) -> list[Interval]:
-    """The intervals in both sorted lists ``a`` and ``b``."""
-    out, i, j = [], 0, 0
-    while i < len(a) and j < len(b):
-        lo, hi = max(a[i][0], b[j][0]), min(a[i][1], b[j][1])
-        if hi > lo:
-            out.append((lo, hi))
-        if a[i][1] < b[j][1]:
-            i += 1
-        else:
-            j += 1
-    return out
-
-
-def merge(intervals: Sequence[Interval]) -> list[Interval]:
-    """Sorted, non-overlapping union of ``intervals``."""
-    out: list[Interval] = []
-    for lo, hi in sorted(intervals):
-        if out and lo <= out[-1][1]:
-            out[-1] = (out[-1][0], max(out[-1][1], hi))
-        else:
-            out.append((lo, hi))
-    return out
-
-
-def covered_s(window: Interval, intervals: Sequence[Interval]) -> float:
-    """How much of ``window`` the sorted disjoint ``intervals`` cover [s]."""
-    return sum(max(0.0, min(hi, window[1]) - max(lo, window[0])) for lo, hi in intervals)
 
 
 def loop_gaps(bags_dir: Path, gap_s: float) -> list[dict]:
@@ -158,95 +80,61 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--bags', type=Path, help='explain the loop gaps of the bags under this folder')
     parser.add_argument('--gap-ms', type=float, default=20.0, help='loop gaps longer than this (default 20)')
     parser.add_argument('--out', type=Path, help='result JSON (default bench/results/wakeup_latency.json)')
-    parser.add_argument('--probe-cpu', type=int, help=argparse.SUPPRESS)
-    parser.add_argument('--stop-file', type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    threshold_s = args.threshold_ms * 1e-3
     if args.priority == 'auto':
         priority = PROBE_PRIORITY if fifo_permitted(PROBE_PRIORITY) else 0
     elif args.priority.isdigit() and 0 <= int(args.priority) <= 99:
         priority = int(args.priority)
     else:
         parser.error(f'--priority is 0-99 or auto, got {args.priority!r}')
-    if args.probe_cpu is not None:
-        probe(args.probe_cpu, priority, threshold_s, args.stop_file, args.seconds)
-        return 0
+    if args.threshold_ms <= 0:
+        parser.error('--threshold-ms must be > 0')
 
-    cpus = sorted(os.sched_getaffinity(0))
-    stop_file = Path(os.environ.get('TMPDIR', '/tmp')) / f'wakeup_latency_stop.{os.getpid()}'
-    stop_file.unlink(missing_ok=True)
-    limit_s = args.seconds if args.during is None else 24 * 3600.0
-    probes = [subprocess.Popen([sys.executable, __file__, '--probe-cpu', str(cpu), '--priority', str(priority),
-                                '--threshold-ms', str(args.threshold_ms), '--seconds', str(limit_s),
-                                '--stop-file', str(stop_file)], stdout=subprocess.PIPE, text=True)
-              for cpu in cpus]
-    started = time.time()
-    print(f'probing CPUs {cpus} at {"SCHED_FIFO " + str(priority) if priority else "the normal priority"}, '
+    probe = MachineProbe(priority, args.threshold_ms * 1e-3)
+    print(f'probing CPUs {probe.cpus} at {"SCHED_FIFO " + str(priority) if priority else "the normal priority"}, '
           f'wake-ups later than {args.threshold_ms:g} ms'
           + (f', during: {args.during}' if args.during else f', for {args.seconds:g} s'), flush=True)
     command_rc = None
-    try:
+    with probe:
         if args.during:
-            command_rc = subprocess.call(args.during, shell=True, cwd=Path.cwd())
-            stop_file.touch()
-        outputs = [p.communicate()[0] for p in probes]
-    finally:
-        stop_file.touch()
-        for p in probes:
-            if p.poll() is None:
-                p.wait(timeout=10)
-        stop_file.unlink(missing_ok=True)
-    duration_s = time.time() - started
+            command_rc = subprocess.call(args.during, shell=True)
+        else:
+            time.sleep(args.seconds)  # the probes measure; nothing to wait for
+    result = probe.result
+    assert result is not None
 
-    late: dict[int, list[Interval]] = {cpu: [] for cpu in cpus}
-    summaries = {}
-    for text in outputs:
-        for line in text.splitlines():
-            row = json.loads(line)
-            if 'summary' in row:
-                summaries[row['cpu']] = row['summary']
-            else:
-                late[row['cpu']].append((row['from_s'], row['to_s']))
-    pauses = merge(late[cpus[0]])
-    for cpu in cpus[1:]:
-        pauses = intersect(pauses, merge(late[cpu]))
-    pauses = [p for p in pauses if p[1] - p[0] > threshold_s]
-    any_late = merge([iv for ivs in late.values() for iv in ivs])
-
-    print(f'\n{duration_s:.0f} s' + (f', the command exited {command_rc}' if args.during else ''))
+    print(f'\n{result.duration_s:.0f} s' + (f', the command exited {command_rc}' if args.during else ''))
     print('| CPU | wake-ups | late > 1 ms | > 5 ms | > 20 ms | latest [ms] |\n| --- | --- | --- | --- | --- | --- |')
-    for cpu in cpus:
-        s = summaries.get(cpu, {'wakeups': 0, 'max_ms': float('nan'), 'over_ms': {'1': 0, '5': 0, '20': 0}})
+    for cpu in probe.cpus:
+        s = result.per_cpu.get(cpu, {'wakeups': 0, 'max_ms': float('nan'), 'over_ms': {'1': 0, '5': 0, '20': 0}})
         print(f'| {cpu} | {s["wakeups"]} | {s["over_ms"]["1"]} | {s["over_ms"]["5"]} | {s["over_ms"]["20"]} '
               f'| {s["max_ms"]:.1f} |')
-    longest = max((hi - lo for lo, hi in pauses), default=0.0)
     if not priority:
         print('(the probes ran at the normal priority: any busy thread can delay them, so a late wake-up '
               'or a "machine pause" here need not be the machine\'s; SCHED_FIFO needs root or an rtprio limit)')
+    pauses = result.pauses
     print(f'machine pauses (every CPU late at once, > {args.threshold_ms:g} ms): {len(pauses)}, '
-          f'longest {longest * 1e3:.1f} ms, {sum(1 for lo, hi in pauses if hi - lo > 0.020)} over 20 ms')
-    result = {'priority': priority, 'cpus': cpus, 'duration_s': duration_s, 'threshold_ms': args.threshold_ms,
-              'during': args.during, 'command_rc': command_rc, 'per_cpu': summaries,
-              'machine_pauses': [{'from_s': lo, 'ms': (hi - lo) * 1e3} for lo, hi in pauses],
-              'machine_pause_max_ms': longest * 1e3,
-              'late_wakeups': {cpu: [{'from_s': lo, 'ms': (hi - lo) * 1e3} for lo, hi in ivs]
-                               for cpu, ivs in late.items()}}
+          f'longest {result.longest_pause_s * 1e3:.1f} ms, {sum(1 for lo, hi in pauses if hi - lo > 0.020)} '
+          'over 20 ms')
+    doc = {'during': args.during, 'command_rc': command_rc, 'cpus': probe.cpus,
+           'machine_pause_max_ms': result.longest_pause_s * 1e3, **result.to_json()}
     if args.bags is not None:
         gaps = loop_gaps(args.bags, args.gap_ms * 1e-3)
+        any_late = merge([iv for ivs in result.late.values() for iv in ivs])
         print(f'\nloop gaps over {args.gap_ms:g} ms in {args.bags}: {len(gaps)}')
         if gaps:
             print('| bag | gap [ms] | in a machine pause [ms] | in a late wake-up of any CPU [ms] | residual [ms] |\n'
                   '| --- | --- | --- | --- | --- |')
         for g in gaps:
             window = (g['from_s'], g['to_s'])
-            g['machine_pause_ms'] = covered_s(window, pauses) * 1e3
+            g['machine_pause_ms'] = result.pause_in_s(window) * 1e3
             g['any_cpu_late_ms'] = covered_s(window, any_late) * 1e3
             g['residual_ms'] = g['gap_ms'] - g['machine_pause_ms']
             print(f'| {g["bag"]} | {g["gap_ms"]:.1f} | {g["machine_pause_ms"]:.1f} | {g["any_cpu_late_ms"]:.1f} '
                   f'| {g["residual_ms"]:.1f} |')
-        result['loop_gaps'] = gaps
-    result['machine'] = machine_info()
-    path = write_result('wakeup_latency', result, args.out)
+        doc['loop_gaps'] = gaps
+    doc['machine'] = machine_info()
+    path = write_result('wakeup_latency', doc, args.out)
     print(f'\nwrote {path.relative_to(REPO) if path.is_relative_to(REPO) else path}')
     return 0 if command_rc in (None, 0) else 1
 

@@ -297,6 +297,19 @@ def test_demo_quick_writes_the_report_and_leaves_no_process(ros_graph, tmp_path)
     run_dir, = [p for p in runs.iterdir() if p.is_dir()]
     for name in ('open_loop', *laws):
         assert (run_dir / name / 'metadata.yaml').is_file(), name
+    # the machine probe ran where SCHED_FIFO 99 is permitted, and every step says how much of its
+    # largest loop gap the machine was paused (a number then, null otherwise)
+    from deap_bench.machine_probe import PROBE_PRIORITY
+    from deap_common.scheduling import fifo_permitted
+    probed = fifo_permitted(PROBE_PRIORITY)
+    assert metrics['meta']['machine probe'].startswith('one probe per CPU' if probed else 'off'), metrics['meta']
+    assert (run_dir / 'machine_probe.json').is_file() == probed
+    for key in laws:
+        for s in metrics[key]['steps']:
+            assert 'machine_pause_s' in s and (s['machine_pause_s'] is not None) == probed, (key, s)
+            if probed:
+                assert 0.0 <= s['machine_pause_s'] <= s['max_loop_gap_s'] + 1e-6, (key, s)
+    assert '| of it, machine paused [ms] |' in readme
 
 
 def test_demo_interrupted_stops_every_process(ros_graph, tmp_path):

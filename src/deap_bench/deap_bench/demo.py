@@ -69,11 +69,12 @@ from typing import Any
 from deap_bench.bench_client import BenchClient, BenchError
 from deap_bench.experiment_node import (BREAKDOWN_FAULTS, EXIT_ABORTED, EXIT_BENCH_NOT_UP, EXIT_DONE,
                                         resolve_profile)
+from deap_bench.machine_probe import PROBE_PRIORITY, MachineProbe, ProbeResult
 from deap_bench.processes import DomainLease, NodeProcess, ProcessGroup, dds_env, ros_env
 from deap_bench.profiles import Profile, builtin_profile_names
 from deap_bench.report_writer import ReportInputs, RunRecord, write_report
 from deap_control.closed_loop import Staircase
-from deap_common.scheduling import resolve_priority
+from deap_common.scheduling import fifo_permitted, resolve_priority
 from deap_control.comparison import HOLD_S as OFFLINE_HOLD_S
 
 #: The laws the demo runs on the staircase by default, in order.
@@ -172,6 +173,12 @@ def _parser() -> argparse.ArgumentParser:
                    help='SCHED_FIFO priority of the loop nodes (thread_priority; the recorders 10 lower), '
                         'as on a lab PC (docs/bench-by-hand.md, Real-time scheduling). auto (default): 50 '
                         'where this user may (root, or an rtprio limit), else 0; 0: the normal scheduler')
+    p.add_argument('--machine-probe', choices=('auto', 'on', 'off'), default='auto',
+                   help='watch the machine itself during the runs: one 1 kHz wake-up probe per CPU on '
+                        f'SCHED_FIFO {PROBE_PRIORITY} (deap_bench.machine_probe), so that each step\'s loop gap '
+                        'says how much of it every CPU was stopped at once. auto (default): where SCHED_FIFO '
+                        f'{PROBE_PRIORITY} is permitted (at the normal priority the probe proves nothing); on: '
+                        'also at the normal priority; off: no probe')
     p.add_argument('--bench-timeout', type=float, default=60.0, metavar='S',
                    help='longest wait for a node or the bench to come up (default 60 s)')
     return p
@@ -584,6 +591,7 @@ def _report_only(args: argparse.Namespace) -> int:
         return 2
     names = ('open_loop', *args.laws)
     records = {name: RunRecord(name=name, bag=run_dir / name) for name in names if (run_dir / name).is_dir()}
+    probe = _read_probe(run_dir)
     if not records:
         print(f'demo: error: --report-from: {run_dir} holds none of {", ".join(f"{n}/" for n in names)}',
               file=sys.stderr)
@@ -591,10 +599,32 @@ def _report_only(args: argparse.Namespace) -> int:
     stair_profile, _ = _profile_args(args.staircase_profile, args.time_scale)
     report = write_report(args.out, _report_inputs(
         records, args, stair_profile, stretch=None if args.skip_ogden else run_stretch_fit(),
+        machine_pauses=None if probe is None else probe.pauses,
         meta={'date': datetime.now().isoformat(timespec='seconds'), 'runs': str(run_dir),
-              'git revision': _git_revision(), 'note': 'report written from existing bags (--report-from)'}))
+              'git revision': _git_revision(), 'note': 'report written from existing bags (--report-from)',
+              'machine probe': 'none in the run folder' if probe is None else probe.summary()}))
     print(f'report written: {report.path} ({len(report.figures)} figures)')
     return 0
+
+
+PROBE_FILE = 'machine_probe.json'
+
+
+def _read_probe(run_dir: Path) -> ProbeResult | None:
+    """The machine probe's result kept in a run folder, or None (none kept, or unreadable)."""
+    try:
+        return ProbeResult.read(run_dir / PROBE_FILE)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _machine_probe(setting: str) -> tuple[MachineProbe | None, str]:
+    """The probe ``--machine-probe`` asks for (not started), and what the report says of it."""
+    if setting == 'off':
+        return None, 'off (--machine-probe off)'
+    if setting == 'auto' and not fifo_permitted(PROBE_PRIORITY):
+        return None, f'off (SCHED_FIFO {PROBE_PRIORITY} not permitted; --machine-probe on runs it anyway)'
+    return MachineProbe(PROBE_PRIORITY if fifo_permitted(PROBE_PRIORITY) else 0), ''
 
 
 def offline_staircase(profile: Profile) -> Staircase | None:
@@ -678,7 +708,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     records: dict[str, RunRecord] = {}
     demo_cleared: list[str] = []
     code = 0
+    probe, probe_text = _machine_probe(args.machine_probe)
+    probe_result: ProbeResult | None = None
     try:
+        if probe is not None:
+            try:
+                probe.start()
+            except (OSError, RuntimeError) as exc:
+                probe, probe_text = None, f'failed to start ({exc}); the runs went on without it'
         with ProcessGroup(run_dir / 'logs', ros_env(domain_id)) as group, BenchClient(domain_id) as bench:
             demo = Demo(args, group, bench, run_dir, phases)
             demo_cleared = demo.cleared_faults
@@ -704,6 +741,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if lease is not None:
             lease.release()
+        if probe is not None:
+            probe_result = probe.stop()
+            probe_result.write(run_dir / PROBE_FILE)
+            probe_text = probe_result.summary() + f' ({run_dir / PROBE_FILE})'
 
     stretch = None
     if not args.skip_ogden:
@@ -735,6 +776,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     meta['retries'] = (', '.join(f'{name} {n}' for name, n in retried.items()) or 'none run') + (
         f'; spurious HV faults cleared outside the runs: {len(cleared)}' if (cleared := demo_cleared) else
         '; no spurious HV fault cleared outside the runs')
+    meta['machine probe'] = probe_text
     if args.controller_params:
         meta['controller parameters set'] = ', '.join(f'{k}={v}' for k, v in args.controller_params.items())
     if args.load_cell_lowpass is not None:
@@ -743,7 +785,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         meta['status'] = 'FAILED before the end (see Problems and the logs in the runs folder)'
     try:
         report = write_report(args.out, _report_inputs(
-            records, args, stair_profile, stretch=stretch, meta=meta, phases=phases.done))
+            records, args, stair_profile, stretch=stretch, meta=meta, phases=phases.done,
+            machine_pauses=None if probe_result is None else probe_result.pauses))
     except KeyboardInterrupt:
         phases.say('interrupted while writing the report')
         return 130

@@ -93,6 +93,9 @@ class ReportInputs:
     meta: Mapping[str, str] = field(default_factory=dict)  #: shown as a list at the top
     phases: Sequence[tuple[str, float]] = ()  #: (phase, wall time [s])
     params: Parameters = DEFAULT_PARAMETERS  #: model parameters of the simulated plant
+    #: the pauses of the whole machine during the runs (system time [s]), from
+    #: :mod:`deap_bench.machine_probe`; None = not probed
+    machine_pauses: Sequence[tuple[float, float]] | None = None
 
 
 @dataclass
@@ -182,7 +185,8 @@ def with_true_force(run: RunData) -> tuple[RunData, str]:
     return run, 'measured force (/load_cell/wrench)'
 
 
-def analyze_closed_loop(run: RunData, label: str) -> tuple[RunReport, str, float | None]:
+def analyze_closed_loop(run: RunData, label: str, machine_pauses: Sequence[tuple[float, float]] | None = None
+                        ) -> tuple[RunReport, str, float | None]:
     """Per-step metrics (the noise-aware band of ``deap_bench.analysis.metrics``) of a staircase run.
 
     On the true force where the run has one, as ``analyze BAG --force true`` computes
@@ -193,7 +197,7 @@ def analyze_closed_loop(run: RunData, label: str) -> tuple[RunReport, str, float
     t_bd = breakdown_time_s(run)
     source = run if t_bd is None else truncated(run, t_bd)
     force = 'true' if len(source.actuator) and 'force_n' in source.actuator.columns else 'measured'
-    report = analyze_run(source, force=force)
+    report = analyze_run(source, force=force, machine_pauses=machine_pauses)
     report.label = label
     return report, report.force_source, t_bd
 
@@ -319,7 +323,7 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
         run = _load(rec, problems)
         if run is None:
             continue
-        report, force_used, t_bd = analyze_closed_loop(run, label)
+        report, force_used, t_bd = analyze_closed_loop(run, label, inputs.machine_pauses)
         closed[key] = (run, report)
         if t_bd is not None:
             broke_down.add(key)
@@ -361,9 +365,10 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                   'true` gives the same numbers, `--force measured` those of the load cell; '
                   '"max loop gap" is the largest interval between the load-cell stamps the controller '
                   'computed on during the step (1 ms when the 1 kHz loop kept up): a step with a gap of '
-                  'tens of ms was disturbed by the machine running the graph, not by the law '
-                  '(`scripts/in-env python bench/wakeup_latency.py --during "bash scripts/demo.sh" '
-                  '--bags runs` tells how much of each such gap the machine itself was paused).']
+                  'tens of ms was disturbed by the machine running the graph, not by the law; '
+                  '"of it, machine paused" is how much of that gap every CPU of the machine was stopped '
+                  'at once (`deap_bench.machine_probe`, "machine probe" above; — where not probed), '
+                  'when nothing could run, the loop included.']
         at = next(i for i, s in enumerate(sections) if s.startswith('### '))
         sections.insert(at, '\n'.join(header))
     law_rows: list[law_table.LawRow] = []

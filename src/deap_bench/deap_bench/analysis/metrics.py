@@ -200,6 +200,10 @@ class StepMetrics:
     #: step [s] (1 ms at 1 kHz when nothing was lost or late); NaN when not known. A step
     #: with a long gap was disturbed by the machine running the loop, not by the law.
     max_loop_gap_s: float = math.nan
+    #: How much of that largest gap the whole machine was paused, every CPU at once
+    #: (:mod:`deap_bench.machine_probe`, which the demo runs where it may) [s]; NaN when
+    #: not probed. The gap minus this is what the loop itself lost.
+    machine_pause_s: float = math.nan
     #: σ of the steady force before the step (smoothed, trend removed) [N]; NaN if not measured.
     noise_sigma_n: float = math.nan
     #: The largest spectral peak after the rise over its local noise floor [-] (:mod:`.spectrum`).
@@ -228,12 +232,20 @@ def largest_gap_s(t_s: np.ndarray, stamps_s: np.ndarray, t_from_s: float, t_to_s
     ``t_s`` orders the samples (receive times); ``stamps_s`` are their sensor stamps
     on the same time base. NaN with fewer than two samples in the window.
     """
+    return largest_gap_window(t_s, stamps_s, t_from_s, t_to_s)[1]
+
+
+def largest_gap_window(t_s: np.ndarray, stamps_s: np.ndarray, t_from_s: float,
+                       t_to_s: float) -> tuple[float, float]:
+    """(the stamp that opens it, its length) of :func:`largest_gap_s`'s interval [s]; NaNs as there."""
     t_s, stamps_s = _check_xy(t_s, stamps_s)
     sel = (t_s >= t_from_s) & (t_s < t_to_s) & np.isfinite(stamps_s)
     stamps = np.sort(stamps_s[sel])
     if len(stamps) < 2:
-        return math.nan
-    return float(np.max(np.diff(stamps)))
+        return math.nan, math.nan
+    gaps = np.diff(stamps)
+    k = int(np.argmax(gaps))
+    return float(stamps[k]), float(gaps[k])
 
 
 def step_metrics(

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from .loader import RunData, Signal
-from .metrics import StepMetrics, largest_gap_s, step_metrics
+from ..machine_probe import covered_s
+from .metrics import StepMetrics, largest_gap_window, step_metrics
 from .open_loop import ForceModel, OpenLoopError, open_loop_error, ramp_samples
 from .steps import detect_steps
 
@@ -114,6 +115,7 @@ def analyze_run(
     min_hold_s: float = 0.05,
     model: ForceModel | None = None,
     force: str = 'measured',
+    machine_pauses: Sequence[tuple[float, float]] | None = None,
 ) -> RunReport:
     """Per-step metrics of a closed-loop run; the model error of an open-loop one.
 
@@ -126,6 +128,9 @@ def analyze_run(
         model: ``F(V)`` for the open-loop comparison (used when the run has no steps).
         force: ``measured`` (``/load_cell/wrench``) or ``true`` (``/sim/actuator_state``)
             for the step metrics (:func:`force_signal`).
+        machine_pauses: the pauses of the whole machine during the run, as (from, to) in
+            system time [s] (:attr:`deap_bench.machine_probe.ProbeResult.pauses`): each
+            step's ``machine_pause_s`` is how much of its largest loop gap lay in them.
     """
     run = force_signal(run, force)
     report = RunReport(
@@ -151,8 +156,11 @@ def analyze_run(
             report.skipped_steps.append(str(exc))
             continue
         if loop is not None:
-            metrics = dataclasses.replace(metrics, max_loop_gap_s=largest_gap_s(
-                loop.t_s, loop['stamp_s'], step.t_start_s, step.t_end_s))
+            opens_s, gap_s = largest_gap_window(loop.t_s, loop['stamp_s'], step.t_start_s, step.t_end_s)
+            metrics = dataclasses.replace(metrics, max_loop_gap_s=gap_s)
+            if machine_pauses is not None and math.isfinite(gap_s):
+                at_s = run.start_ns * 1e-9 + opens_s
+                metrics = dataclasses.replace(metrics, machine_pause_s=covered_s((at_s, at_s + gap_s), machine_pauses))
         report.steps.append(metrics)
     if not steps and model is not None and len(run.force) and len(run.hv_voltage):
         v, f = ramp_samples(run)
@@ -177,6 +185,7 @@ _COLUMNS = (
     ('spectral peak [Hz]', 'spectral_peak_hz', 1.0),
     ('peak amp. [mN]', 'spectral_peak_amplitude_n', 1e3),
     ('max loop gap [ms]', 'max_loop_gap_s', 1e3),
+    ('of it, machine paused [ms]', 'machine_pause_s', 1e3),
 )
 
 

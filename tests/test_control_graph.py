@@ -94,9 +94,12 @@ def test_gains_retuned_and_law_switched_live(ros_graph):
 
 
 def test_silent_load_cell_commands_zero_until_data_and_new_setpoint(ros_graph):
-    # 0.1 s, below the default 0.15 s: with 0.05 s a 56 ms hiccup of the resumed load cell on
-    # a loaded 2-core VM faulted the controller again before the new set point
-    bench, states, setpoint = start_loop(ros_graph, 'pid', {'sensor_timeout_s': 0.1}, composed=False)
+    # the controller's default sensor_timeout_s (0.15 s). Tighter ones were tried: with 0.05 s a
+    # 56 ms hiccup of the resumed load cell on a loaded 2-core VM faulted the controller again
+    # before the new set point, and with 0.1 s, beside a busy process, a 110 ms silence of the
+    # load cell's process (one process per node, normal priority) faulted it during the first hold
+    timeout_s = 0.15
+    bench, states, setpoint = start_loop(ros_graph, 'pid', {'sensor_timeout_s': timeout_s}, composed=False)
     commands = bench.probe.subscribe(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
     hold(setpoint, 4.2, states, 1.0)
     assert states.last().command_v > 0.5
@@ -111,8 +114,8 @@ def test_silent_load_cell_commands_zero_until_data_and_new_setpoint(ros_graph):
     silent_s = float(re.search(r'silent for ([0-9.]+) s', fault.fault_reason).group(1))
     print(f'load cell silent: controller commands 0 after {silent_s * 1e3:.0f} ms of silence, '
           f'seen by the probe {zero_after * 1e3:.0f} ms after the SIGSTOP')
-    assert 0.1 <= silent_s < 0.1 + 0.05
-    assert zero_after < 0.1 + 0.3   # the probe's view adds its own delivery delay
+    assert timeout_s <= silent_s < timeout_s + 0.05
+    assert zero_after < timeout_s + 0.3   # the probe's view adds its own delivery delay
     bench.load_cell.signal(__import__('signal').SIGCONT)   # data returns ...
     states.wait_for(lambda m: not math.isnan(m[-1].measured_force_n), 5.0, 'data back')
     back = states.wait_count(len(states) + 200, timeout=5.0)[-100:]

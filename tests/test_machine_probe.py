@@ -105,3 +105,23 @@ def test_the_largest_gap_window_names_where_the_gap_opens():
     opens, gap = largest_gap_window(t, stamps, 0.0, 1.0)
     assert opens == pytest.approx(0.004) and gap == pytest.approx(0.021)
     assert all(math.isnan(x) for x in largest_gap_window(t, stamps, 5.0, 6.0))
+
+
+def test_analyze_reads_the_probe_of_the_run_folder(tmp_path, capsys):
+    """``analyze BAG`` takes the demo's machine_probe.json from the run folder the bag lies in."""
+    from deap_bench.analysis.cli import main as analyze
+    from deap_bench.analysis.synthetic import write_staircase_run
+    bag = write_staircase_run(tmp_path / 'run' / 'pid', duration_s=3.0, rate_hz=500.0, initial_n=4.3,
+                              steps=((1.0, 4.0), (2.0, 3.7)), kind='first_order', tau_s=0.05)
+
+    def last_two_cells() -> list[list[str]]:
+        assert analyze([str(bag)]) == 0
+        rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith('| 0 ')
+                or line.startswith('| 1 ')]
+        return [[c.strip() for c in row.strip('|').split('|')][-2:] for row in rows]
+
+    assert last_two_cells() == [['2', '—'], ['2', '—']]       # no probe file: not probed
+    start_s = load_run(bag).start_ns * 1e-9
+    ProbeResult(priority=99, threshold_s=0.002, per_cpu={0: {'wakeups': 1, 'max_ms': 1.0, 'over_ms': {}}},
+                late={0: [(start_s - 1.0, start_s + 10.0)]}).write(tmp_path / 'run' / 'machine_probe.json')
+    assert last_two_cells() == [['2', '2'], ['2', '2']]       # the whole run inside a pause

@@ -254,9 +254,9 @@ def _probe_loop(cpu: int, priority: int, threshold_s: float, stop_file: Path, se
     worst, n = 0.0, 0
     t_end = time.monotonic() + seconds
     parent = os.getppid()
+    deadline = time.monotonic()     # before "ready": a pause from here on is counted
     out.write('{"ready": true}\n')
     out.flush()
-    deadline = time.monotonic()
     while True:
         deadline += PERIOD_S
         now = time.monotonic()

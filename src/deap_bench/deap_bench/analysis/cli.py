@@ -118,6 +118,19 @@ def _figures(run: RunData, report: RunReport, out: Path, model: ForceModel | Non
     return paths
 
 
+def _machine_pauses(bag: Path) -> list[tuple[float, float]] | None:
+    """The machine pauses the demo's probe saw, from the run folder the bag lies in (its
+    ``machine_probe.json``, :mod:`deap_bench.machine_probe`), or None where there is none."""
+    from deap_bench.machine_probe import ProbeResult
+    folder = Path(bag).resolve()
+    for run_dir in (folder.parent, folder.parent.parent):
+        try:
+            return ProbeResult.read(run_dir / 'machine_probe.json').pauses
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``analyze`` console command."""
     args = _parser().parse_args(argv)
@@ -144,7 +157,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         reports = [analyze_run(r, settling_band=args.band, band_basis=args.band_basis,
                                min_step_n=args.min_step, model=model,
-                               force=args.force) for r in runs]
+                               force=args.force, machine_pauses=_machine_pauses(path))
+                   for r, path in zip(runs, paths)]
     except ValueError as exc:
         print(f'analyze: error: {exc}', file=err)
         return 1

@@ -115,7 +115,7 @@ def test_analyze_reads_the_probe_of_the_run_folder(tmp_path, capsys):
                               steps=((1.0, 4.0), (2.0, 3.7)), kind='first_order', tau_s=0.05)
 
     def last_two_cells() -> list[list[str]]:
-        assert analyze([str(bag)]) == 0
+        assert analyze([str(bag), '--out', str(tmp_path / 'figures')]) == 0
         rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith('| 0 ')
                 or line.startswith('| 1 ')]
         return [[c.strip() for c in row.strip('|').split('|')][-2:] for row in rows]

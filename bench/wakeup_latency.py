@@ -41,8 +41,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import REPO, machine_info, write_result  # noqa: E402
 
-from deap_bench.machine_probe import PROBE_PRIORITY, MachineProbe, covered_s, merge  # noqa: E402
-from deap_common.scheduling import fifo_permitted  # noqa: E402
+from deap_bench.machine_probe import PROBE_PRIORITY, MachineProbe, covered_s, merge, permitted_priority  # noqa: E402
 
 
 def loop_gaps(bags_dir: Path, gap_s: float) -> list[dict]:
@@ -82,7 +81,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--out', type=Path, help='result JSON (default bench/results/wakeup_latency.json)')
     args = parser.parse_args(argv)
     if args.priority == 'auto':
-        priority = PROBE_PRIORITY if fifo_permitted(PROBE_PRIORITY) else 0
+        priority = permitted_priority()
     elif args.priority.isdigit() and 0 <= int(args.priority) <= 99:
         priority = int(args.priority)
     else:

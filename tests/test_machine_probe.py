@@ -62,7 +62,8 @@ def test_stopping_every_probe_at_once_is_seen_as_a_machine_pause():
     """The probes on every CPU, at the normal priority (no rights needed), stopped together for 80 ms."""
     probe = MachineProbe(priority=0, threshold_s=0.010).start()
     try:
-        pids = [p.pid for p in probe._procs]
+        procs = list(probe._procs)
+        pids = [p.pid for p in procs]
         assert len(pids) == len(probe.cpus) >= 1
         for pid in pids:
             os.kill(pid, signal.SIGSTOP)
@@ -80,7 +81,7 @@ def test_stopping_every_probe_at_once_is_seen_as_a_machine_pause():
     assert len(pauses) == 1, result.pauses
     lo, hi = pauses[0]
     assert t_stop - 0.01 <= lo and hi <= t_cont + 0.05, (t_stop, lo, hi, t_cont)
-    assert all(p.poll() is not None for p in probe._procs)   # nothing left running
+    assert all(p.poll() is not None for p in procs)   # nothing left running
 
 
 def test_a_step_says_how_much_of_its_largest_gap_the_machine_was_paused(tmp_path):

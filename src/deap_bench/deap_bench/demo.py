@@ -69,12 +69,12 @@ from typing import Any
 from deap_bench.bench_client import BenchClient, BenchError
 from deap_bench.experiment_node import (BREAKDOWN_FAULTS, EXIT_ABORTED, EXIT_BENCH_NOT_UP, EXIT_DONE,
                                         resolve_profile)
-from deap_bench.machine_probe import PROBE_PRIORITY, MachineProbe, ProbeResult
+from deap_bench.machine_probe import PROBE_PRIORITY, MachineProbe, ProbeResult, permitted_priority
 from deap_bench.processes import DomainLease, NodeProcess, ProcessGroup, dds_env, ros_env
 from deap_bench.profiles import Profile, builtin_profile_names
 from deap_bench.report_writer import ReportInputs, RunRecord, write_report
 from deap_control.closed_loop import Staircase
-from deap_common.scheduling import fifo_permitted, resolve_priority
+from deap_common.scheduling import resolve_priority
 from deap_control.comparison import HOLD_S as OFFLINE_HOLD_S
 
 #: The laws the demo runs on the staircase by default, in order.
@@ -622,9 +622,10 @@ def _machine_probe(setting: str) -> tuple[MachineProbe | None, str]:
     """The probe ``--machine-probe`` asks for (not started), and what the report says of it."""
     if setting == 'off':
         return None, 'off (--machine-probe off)'
-    if setting == 'auto' and not fifo_permitted(PROBE_PRIORITY):
+    priority = permitted_priority()
+    if setting == 'auto' and not priority:
         return None, f'off (SCHED_FIFO {PROBE_PRIORITY} not permitted; --machine-probe on runs it anyway)'
-    return MachineProbe(PROBE_PRIORITY if fifo_permitted(PROBE_PRIORITY) else 0), ''
+    return MachineProbe(priority), ''
 
 
 def offline_staircase(profile: Profile) -> Staircase | None:

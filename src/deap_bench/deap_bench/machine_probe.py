@@ -32,9 +32,9 @@ import gc
 import json
 import os
 import select
+import signal
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -53,6 +53,12 @@ Interval = tuple[float, float]
 
 
 # ------------------------------------------------------------------ intervals
+def permitted_priority() -> int:
+    """:data:`PROBE_PRIORITY` where this process may put a thread on SCHED_FIFO at it, else 0."""
+    from deap_common.scheduling import fifo_permitted
+    return PROBE_PRIORITY if fifo_permitted(PROBE_PRIORITY) else 0
+
+
 def merge(intervals: Sequence[Interval]) -> list[Interval]:
     """The sorted, non-overlapping union of ``intervals``."""
     out: list[Interval] = []
@@ -174,19 +180,14 @@ class MachineProbe:
         self.cpus = sorted(os.sched_getaffinity(0)) if cpus is None else sorted(cpus)
         self.result: ProbeResult | None = None
         self._procs: list[subprocess.Popen[str]] = []
-        self._stop_file: Path | None = None
         self._started = 0.0
 
     def start(self, ready_timeout_s: float = 10.0) -> MachineProbe:
         """Start the probes; returns when every one is in its loop. RuntimeError if one is not in time."""
-        fd, name = tempfile.mkstemp(prefix='deap_machine_probe_stop.')
-        os.close(fd)
-        self._stop_file = Path(name)
-        self._stop_file.unlink()
         self._started = time.time()
         self._procs = [subprocess.Popen(
             [sys.executable, '-m', 'deap_bench.machine_probe', '--cpu', str(cpu), '--priority', str(self.priority),
-             '--threshold-ms', repr(self.threshold_s * 1e3), '--stop-file', str(self._stop_file)],
+             '--threshold-ms', repr(self.threshold_s * 1e3)],
             stdout=subprocess.PIPE, text=True, start_new_session=True) for cpu in self.cpus]
         deadline = time.monotonic() + ready_timeout_s
         for cpu, proc in zip(self.cpus, self._procs):
@@ -202,8 +203,9 @@ class MachineProbe:
     def stop(self, timeout_s: float = 5.0) -> ProbeResult:
         """Stop the probes and collect what they saw (also :attr:`result`)."""
         result = ProbeResult(self.priority, self.threshold_s, time.time() - self._started)
-        if self._stop_file is not None:
-            self._stop_file.touch()
+        for proc in self._procs:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)        # the probe's cue to write its summary and end
         try:
             for cpu, proc in zip(self.cpus, self._procs):
                 try:
@@ -222,8 +224,6 @@ class MachineProbe:
                     elif 'from_s' in row:
                         result.late[cpu].append((row['from_s'], row['to_s']))
         finally:
-            if self._stop_file is not None:
-                self._stop_file.unlink(missing_ok=True)
             self._procs = []
         self.result = result
         return result
@@ -236,8 +236,11 @@ class MachineProbe:
             self.stop()
 
 
-def _probe_loop(cpu: int, priority: int, threshold_s: float, stop_file: Path, seconds: float) -> None:
-    """The child: wake every 1 ms on ``cpu``; a JSON line per late wake-up, a summary at the end."""
+def _probe_loop(cpu: int, priority: int, threshold_s: float, seconds: float) -> None:
+    """The child: wake every 1 ms on ``cpu``; a JSON line per late wake-up, a summary at the end
+    (on SIGTERM, after ``seconds``, or when its parent has gone)."""
+    stopped: list[int] = []
+    signal.signal(signal.SIGTERM, lambda signum, _frame: stopped.append(signum))
     os.sched_setaffinity(0, {cpu})
     if priority:
         try:
@@ -275,7 +278,7 @@ def _probe_loop(cpu: int, priority: int, threshold_s: float, stop_file: Path, se
             out.flush()
         if late > PERIOD_S:
             deadline = now          # do not replay the periods that were missed
-        if n % 250 == 0 and (now > t_end or stop_file.exists() or os.getppid() != parent):  # parent gone: stop
+        if n % 250 == 0 and (stopped or now > t_end or os.getppid() != parent):
             break
     out.write(json.dumps({'summary': {'wakeups': n, 'max_ms': worst * 1e3,
                                       'over_ms': {str(k): v for k, v in over.items()}}}) + '\n')
@@ -287,15 +290,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--cpu', type=int, required=True)
     parser.add_argument('--priority', type=int, default=PROBE_PRIORITY)
     parser.add_argument('--threshold-ms', type=float, default=DEFAULT_THRESHOLD_S * 1e3)
-    parser.add_argument('--stop-file', type=Path, required=True, help='stop when this file exists')
     parser.add_argument('--seconds', type=float, default=24 * 3600.0, help='stop after this long at the latest')
     args = parser.parse_args(argv)
-    _probe_loop(args.cpu, args.priority, args.threshold_ms * 1e-3, args.stop_file, args.seconds)
+    _probe_loop(args.cpu, args.priority, args.threshold_ms * 1e-3, args.seconds)
     return 0
 
 
 __all__ = ['DEFAULT_THRESHOLD_S', 'MachineProbe', 'PROBE_PRIORITY', 'ProbeResult', 'covered_s', 'intersect',
-           'machine_pauses', 'merge']
+           'machine_pauses', 'merge', 'permitted_priority']
 
 if __name__ == '__main__':
     sys.exit(main())

@@ -22,6 +22,11 @@ player:
     # Before playing, wait up to this long for every played topic to have a matched
     # subscriber (DDS drops what is published before the match) [s]. Start-up only.
     wait_for_subscribers_s: 0.0
+    # Then wait this long more before the first message, so that every subscriber has
+    # matched the player's publisher too: DDS matches each side on its own, and a
+    # best-effort message sent before the subscriber knows the publisher is dropped
+    # [s]. With wait_for_subscribers_s > 0 only. Range 0 to 60. Start-up only.
+    match_settle_s: 0.25
     # Period of the timer that publishes the messages due [s]. Range 0.0001 to 0.1.
     # Start-up only.
     tick_s: 0.001

@@ -14,7 +14,11 @@ Timing: a ``tick_s`` timer publishes every message whose due time
 leaves at most one tick plus the executor's latency late and the executor never
 sleeps in a callback. Before the first message the player waits up to
 ``wait_for_subscribers_s`` for every played topic to have a matched subscriber (DDS
-drops what a volatile publisher sends before it has matched). After the last message
+drops what a volatile publisher sends before it has matched), and then
+``match_settle_s`` more: DDS matches each endpoint on its own, so a subscriber that a
+publisher already counts may not know that publisher yet, and drops a best-effort
+message from it (on a busy machine the first message of a best-effort topic was lost
+so). After the last message
 it waits up to ``drain_timeout_s`` for reliable subscribers to acknowledge everything
 (DDS acknowledges in answer to the writer's periodic heartbeat -- every 3 s with Fast
 DDS's defaults -- so this takes up to ~3 s after a busy topic's last message), logs what
@@ -55,6 +59,10 @@ NODE_PARAMS = (
     ParamSpec('loop', False, 'Play the window again after its end (until stopped)'),
     ParamSpec('wait_for_subscribers_s', 0.0, 'Before playing, wait up to this long for every '
               'played topic to have a matched subscriber', 's', min=0.0, max=3600.0,
+              read_only=True),
+    ParamSpec('match_settle_s', 0.25, 'After every played topic has a matched subscriber, '
+              'wait this long before the first message, so that each subscriber has matched '
+              'the publisher too (with wait_for_subscribers_s > 0 only)', 's', min=0.0, max=60.0,
               read_only=True),
     ParamSpec('tick_s', 0.001, 'Period of the timer that publishes the messages due', 's',
               min=1e-4, max=0.1, read_only=True),
@@ -106,6 +114,7 @@ class PlayerNode(Node):
         t0 = self._now_ns()
         self._wait_until_ns = t0 + round(self.params['wait_for_subscribers_s'] * 1e9)
         self._drain_until_ns = 0
+        self._settle_until_ns = 0
         self._started_ns = 0
         self._timer = self.create_timer(self.params['tick_s'], self._tick)
         self.get_logger().info(
@@ -153,11 +162,17 @@ class PlayerNode(Node):
                     missing = [t for t, p in self._topic_pubs.items() if p.get_subscription_count() == 0]
                     if self.params['wait_for_subscribers_s'] > 0:
                         self.get_logger().warning('no subscriber on ' + ', '.join(missing))
-                self._state = 'playing'
-                self._started_ns = now
-                self._playback.start(now)
+                self._state = 'settling'
+                settle = self.params['match_settle_s'] if ready and self.params['wait_for_subscribers_s'] > 0 else 0.0
+                self._settle_until_ns = now + round(settle * 1e9)
             else:
                 return
+        if self._state == 'settling':
+            if now < self._settle_until_ns:
+                return
+            self._state = 'playing'
+            self._started_ns = now
+            self._playback.start(now)
         if self._state == 'playing':
             publishers, counts = self._topic_pubs, self._counts
             for msg in self._playback.due(now):

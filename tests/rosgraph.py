@@ -16,10 +16,16 @@ localhost. What this module adds for tests:
   guess of the type), and :meth:`Probe.set_parameters` sends it through the
   node's ``set_parameters`` service as ``ros2 param set`` does.
 * :class:`RosGraph` is the processes and the probe of one test.
+* :func:`process_state` says what a process that stopped answering is doing
+  (its state, CPU over a second, and its threads' native stacks where gdb is
+  installed), for a failure message.
 """
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
 import sys
 import threading
 import time
@@ -33,6 +39,35 @@ import yaml
 from deap_bench.processes import DomainLease, NodeProcess, resolve_executable, ros_args, ros_env
 
 RosProcess = NodeProcess  # the tests' name for a started node
+
+
+def process_state(pid: int, *, stacks: bool = True) -> str:
+    """What process ``pid`` is doing, in a few lines: for the message of a failed wait.
+
+    Its state letter and the CPU seconds it used over one second (a spin at 100 %
+    reads about 1.0) from ``/proc``, and with ``stacks`` and gdb installed, the
+    native stacks of its threads (``thread apply all bt``; an executor stuck in C++
+    shows there, not in a Python traceback).
+    """
+    def cpu() -> tuple[str, float]:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return fields[0], (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    try:
+        state, before = cpu()
+        time.sleep(1.0)  # a measurement window, not synchronisation
+        _, after = cpu()
+    except (OSError, IndexError, ValueError) as exc:
+        return f'pid {pid}: no state ({exc})'
+    lines = [f'pid {pid}: state {state}, {after - before:.2f} s of CPU in 1 s']
+    gdb = shutil.which('gdb')
+    if stacks and gdb:
+        try:
+            out = subprocess.run([gdb, '-p', str(pid), '-batch', '-ex', 'thread apply all bt 12'],
+                                 capture_output=True, text=True, timeout=30.0).stdout
+        except subprocess.TimeoutExpired:
+            out = 'gdb timed out'
+        lines.append('\n'.join(line for line in out.splitlines() if line.startswith(('#', 'Thread'))))
+    return '\n'.join(lines)
 
 
 def parameter_value(text: str):

@@ -291,3 +291,26 @@ def test_domain_leases_are_exclusive(tmp_path):
     b.release()
     with pytest.raises(ValueError, match='ids'):
         DomainLease(ids=[], lock_dir=tmp_path)
+
+
+def test_process_state_tells_a_spinning_process_from_a_sleeping_one(tmp_path):
+    """rosgraph.process_state, the failure message of a wait on a silent node."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from rosgraph import process_state
+    spin = NodeProcess([sys.executable, '-c', 'print("ready", flush=True)\nwhile True: pass'], None,
+                       tmp_path / 'spin.log')
+    idle = NodeProcess([sys.executable, '-c', 'import time; print("ready", flush=True); time.sleep(60)'], None,
+                       tmp_path / 'idle.log')
+    try:
+        spin.wait_output('ready')
+        idle.wait_output('ready')
+        busy_line = process_state(spin.pid, stacks=False)
+        idle_line = process_state(idle.pid, stacks=False)
+    finally:
+        spin.stop()
+        idle.stop()
+    assert busy_line.startswith(f'pid {spin.pid}: state R'), busy_line
+    assert float(busy_line.split(', ')[1].split()[0]) > 0.3, busy_line   # about 1.0 on a free core
+    assert idle_line.startswith(f'pid {idle.pid}: state S'), idle_line
+    assert float(idle_line.split(', ')[1].split()[0]) < 0.1, idle_line
+    assert 'no state' in process_state(2 ** 22 + 1)

@@ -14,6 +14,7 @@ from std_msgs.msg import Float64, String
 from deap_bench.bag import BagReader
 from deap_bench.bag.run_config import config_from_record
 from deap_common import rosutil
+from rosgraph import process_state
 
 PEER = """
 import time, rclpy
@@ -85,7 +86,9 @@ def test_drops_are_counted_against_the_publisher(ros_graph, tmp_path):
     finally:
         recorder.signal(signal.SIGCONT)
     send(200)
-    assert pub.wait_for_all_acked(Duration(seconds=15))
+    # a failure here (once in about ten suites, never alone) found the recorder silent after
+    # SIGCONT; say what it was doing
+    assert pub.wait_for_all_acked(Duration(seconds=15)), process_state(recorder.pid)
     stop(recorder)
     stats = stats_of(bag)['topics']['/burst']
     with BagReader(bag) as reader:

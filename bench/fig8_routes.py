@@ -18,13 +18,9 @@ Usage:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from deap_bench.analysis.metrics import StepMetrics, step_metrics
-from deap_bench.analysis.steps import Step
+from deap_bench.loop_report import staircase_metrics
 from deap_control import settings
 from deap_control.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, LoopElements, simulate
 from deap_control.laws.film_model import thickness_table
@@ -79,19 +75,6 @@ def swings_mn(run: ClosedLoopRun, index: int) -> list[float]:
     return [round(1e3 * float(x), 1) for x in out[1:]]
 
 
-def verdicts(run: ClosedLoopRun, force: np.ndarray) -> dict[float, StepMetrics]:
-    out = {}
-    starts = PAPER_STAIRCASE.step_times_s
-    for i, t0 in enumerate(starts):
-        t1 = t0 + PAPER_STAIRCASE.dwell_s
-        if run.time_s[-1] < t1 - 1e-6:
-            break
-        step = Step(index=i, t_start_s=t0, t_end_s=t1, from_n=PAPER_STAIRCASE.levels_n[i],
-                    to_n=PAPER_STAIRCASE.levels_n[i + 1])
-        out[step.to_n] = step_metrics(run.time_s, force, step, previous_start_s=starts[i - 1] if i else None)
-    return out
-
-
 def report(route: Route) -> str:
     params = DEFAULT_PARAMETERS.replace(**route.plant)
     quiet = params.replace(load_cell_noise_rms_v=0.0)
@@ -100,7 +83,7 @@ def report(route: Route) -> str:
     lines = [f'### {route.name}: kp {route.kp} V/N, ti_s {route.ti_s} s, td_s {route.td_s} s', '',
              f'- breakdown at {clean.breakdown_time_s:.2f} s (the step to 2.5 N starts at '
              f'{PAPER_STAIRCASE.step_times_s[-1]:.1f} s)']
-    first = verdicts(clean, clean.force_n)[4.0]
+    first = staircase_metrics(clean.time_s, clean.force_n, PAPER_STAIRCASE)[4.0]
     lines.append(f'- overshoot at 4.0 N: {first.overshoot_pct:.1f} %')
     for k, f in enumerate(PAPER_STAIRCASE.levels_n[1:]):
         if f in LEVELS:
@@ -113,7 +96,8 @@ def report(route: Route) -> str:
         for seed in SEEDS:
             run = simulate(pid(params, route), PAPER_STAIRCASE, params=params,
                            elements=LoopElements(delay_samples=d), seed=seed)
-            measured, true = verdicts(run, run.raw_force_n), verdicts(run, run.force_n)
+            measured = staircase_metrics(run.time_s, run.raw_force_n, PAPER_STAIRCASE)
+            true = staircase_metrics(run.time_s, run.force_n, PAPER_STAIRCASE)
             runs += 1
             for f in LEVELS:
                 om = measured[f].oscillation_amplitude_n > 0

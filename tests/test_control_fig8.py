@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deap_bench.analysis.metrics import StepMetrics, step_metrics
-from deap_bench.analysis.steps import Step
+from deap_bench.analysis.metrics import StepMetrics
+from deap_bench.loop_report import staircase_metrics
 from deap_control import settings
 from deap_control.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, LoopElements, simulate
 from deap_control.laws.film_model import thickness_table
@@ -68,17 +68,7 @@ def runs() -> dict[tuple[str, int], ClosedLoopRun]:
 
 def metrics(run: ClosedLoopRun) -> dict[float, StepMetrics]:
     """The analysis module's metrics of every step that ran to its end, by set point."""
-    out = {}
-    starts = PAPER_STAIRCASE.step_times_s
-    for i, t0 in enumerate(starts):
-        t1 = t0 + PAPER_STAIRCASE.dwell_s
-        if run.time_s[-1] < t1 - 1e-6:
-            break
-        step = Step(index=i, t_start_s=t0, t_end_s=t1, from_n=PAPER_STAIRCASE.levels_n[i],
-                    to_n=PAPER_STAIRCASE.levels_n[i + 1])
-        out[PAPER_STAIRCASE.levels_n[i + 1]] = step_metrics(run.time_s, run.raw_force_n, step,
-                                                            previous_start_s=starts[i - 1] if i else None)
-    return out
+    return staircase_metrics(run.time_s, run.raw_force_n, PAPER_STAIRCASE)
 
 
 def tail_peak_to_peak_n(run: ClosedLoopRun, level_index: int) -> float:

@@ -9,6 +9,8 @@ loop's poles against the set point beside the oscillation the graph showed.
   :mod:`deap_control.loop_model` with the standard PID's default gains at each set point of the
   staircase (the paper's "model for the closed loop"), plotted with the oscillation frequencies
   that the step metrics found on the recorded run.
+* :func:`staircase_metrics`: those step metrics on an offline run of a known staircase
+  (the Fig. 8 tests, ``bench/fig8_routes.py``).
 
 No ROS: bags and models only.
 """
@@ -23,14 +25,34 @@ from typing import Any
 import matplotlib
 import numpy as np
 
-from deap_bench.analysis import RunData, StepMetrics
+from deap_bench.analysis import RunData, StepMetrics, step_metrics
 from deap_bench.analysis.identification import Identification, IdentificationError, identify
 from deap_bench.analysis.plots import _new_figure, save_png
+from deap_bench.analysis.steps import Step
 from deap_control import settings
-from deap_control.closed_loop import LoopElements
+from deap_control.closed_loop import LoopElements, Staircase
 from deap_control.laws.pid import gains_from_params
 from deap_control.loop_model import LoopPoint, pole_sweep
 from deap_sim.model import Parameters
+
+
+def staircase_metrics(time_s: np.ndarray, force_n: np.ndarray, profile: Staircase) -> dict[float, StepMetrics]:
+    """The analysis module's metrics of every step of ``profile`` that ran to its end, by set point.
+
+    For an offline run (:func:`deap_control.closed_loop.simulate`), whose steps are
+    known and need no detection: ``force_n`` is the run's measured (``raw_force_n``)
+    or true (``force_n``) force, and a run cut short by breakdown has no metrics for
+    the steps it did not finish.
+    """
+    out = {}
+    starts = profile.step_times_s
+    for i, t0 in enumerate(starts):
+        t1 = t0 + profile.dwell_s
+        if len(time_s) == 0 or time_s[-1] < t1 - 1e-6:
+            break
+        step = Step(index=i, t_start_s=t0, t_end_s=t1, from_n=profile.levels_n[i], to_n=profile.levels_n[i + 1])
+        out[step.to_n] = step_metrics(time_s, force_n, step, previous_start_s=starts[i - 1] if i else None)
+    return out
 
 
 def identified_open_loop(run: RunData, params: Parameters) -> tuple[list[str], dict[str, Any]]:

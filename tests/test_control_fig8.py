@@ -47,7 +47,11 @@ DELAYS = (0, 1, 2)
 #: these tests then pass at 0, 1 and 2 samples of delay. But the response below 3.1 N is one
 #: rebound (extremes -150, +26, -5 mN at 2.8 N), not a ring, and the 3.1 N step sits on the
 #: three-crossing line, so the measured and the true force disagree there
-#: (test_analysis_noise). These tests state the target; drop the mark when the defaults meet it.
+#: (test_analysis_noise). Four loop structures searched since (docs/controllers.md, "Four loop
+#: structures"; bench/fig8_routes.py): with lags only the ring is gone in two cycles and the measured
+#: force gives the true force's verdict at 3.1 N in 3 of 12 noisy runs; a 60 ms dead time makes a ring
+#: that noise cannot decide, but its frequency does not rise and the bench has no such delay.
+#: These tests state the target; drop the mark when the defaults meet it.
 NOT_YET = pytest.mark.xfail(strict=True, reason='issue 11 item 2: the PID defaults do not yet show Fig. 8')
 
 HIGH = (4.0, 3.7, 3.4)          # satisfactory: no oscillation (4.3 N is the lead-in)

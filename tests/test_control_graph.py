@@ -12,6 +12,7 @@ from std_msgs.msg import Float64
 
 from benchgraph import start_closed_loop
 from deap_common import rosutil
+from deap_control import settings
 from rosgraph import Inbox
 
 HIGH_N = 4.0
@@ -94,11 +95,11 @@ def test_gains_retuned_and_law_switched_live(ros_graph):
 
 
 def test_silent_load_cell_commands_zero_until_data_and_new_setpoint(ros_graph):
-    # the controller's default sensor_timeout_s (0.15 s). Tighter ones were tried: with 0.05 s a
+    # the controller's default sensor_timeout_s (0.15 s), as declared. Tighter ones were tried: with 0.05 s a
     # 56 ms hiccup of the resumed load cell on a loaded 2-core VM faulted the controller again
     # before the new set point, and with 0.1 s, beside a busy process, a 110 ms silence of the
     # load cell's process (one process per node, normal priority) faulted it during the first hold
-    timeout_s = 0.15
+    timeout_s = next(s.default for s in settings.CONTROLLER_PARAMS if s.name == 'sensor_timeout_s')
     bench, states, setpoint = start_loop(ros_graph, 'pid', {'sensor_timeout_s': timeout_s}, composed=False)
     commands = bench.probe.subscribe(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
     hold(setpoint, 4.2, states, 1.0)

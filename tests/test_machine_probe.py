@@ -16,7 +16,7 @@ import pytest
 
 from deap_bench.analysis import analyze_run, load_run
 from deap_bench.analysis.metrics import largest_gap_window
-from deap_bench.machine_probe import MachineProbe, ProbeResult, covered_s, intersect, machine_pauses, merge
+from deap_bench.machine_probe import RESULT_FILE, MachineProbe, ProbeResult, covered_s, intersect, machine_pauses, merge
 
 
 def test_merge_and_intersect():
@@ -49,6 +49,13 @@ def test_the_result_survives_its_file(tmp_path):
     assert back.latest_wakeup_s == pytest.approx(0.030)
     assert back.pause_in_s((100.0, 100.010)) == pytest.approx(0.005)
     assert 'SCHED_FIFO 99' in back.summary() and 'the longest 20.0 ms' in back.summary()
+    # a run folder: the file by its name, None where there is none or it is not a result
+    result.write(tmp_path / RESULT_FILE)
+    assert ProbeResult.read_run_folder(tmp_path) == result
+    assert ProbeResult.read_run_folder(tmp_path / 'absent') is None
+    (tmp_path / 'bad').mkdir()
+    (tmp_path / 'bad' / RESULT_FILE).write_text('{"priority": 99}\n')
+    assert ProbeResult.read_run_folder(tmp_path / 'bad') is None
 
 
 def test_the_probe_refuses_bad_settings():

@@ -69,7 +69,8 @@ from typing import Any
 from deap_bench.bench_client import BenchClient, BenchError
 from deap_bench.experiment_node import (BREAKDOWN_FAULTS, EXIT_ABORTED, EXIT_BENCH_NOT_UP, EXIT_DONE,
                                         resolve_profile)
-from deap_bench.machine_probe import PROBE_PRIORITY, MachineProbe, ProbeResult, permitted_priority
+from deap_bench.machine_probe import (PROBE_PRIORITY, RESULT_FILE as PROBE_RESULT_FILE, MachineProbe, ProbeResult,
+                                      permitted_priority)
 from deap_bench.processes import DomainLease, NodeProcess, ProcessGroup, dds_env, ros_env
 from deap_bench.profiles import Profile, builtin_profile_names
 from deap_bench.report_writer import ReportInputs, RunRecord, write_report
@@ -591,7 +592,7 @@ def _report_only(args: argparse.Namespace) -> int:
         return 2
     names = ('open_loop', *args.laws)
     records = {name: RunRecord(name=name, bag=run_dir / name) for name in names if (run_dir / name).is_dir()}
-    probe = _read_probe(run_dir)
+    probe = ProbeResult.read_run_folder(run_dir)
     if not records:
         print(f'demo: error: --report-from: {run_dir} holds none of {", ".join(f"{n}/" for n in names)}',
               file=sys.stderr)
@@ -605,17 +606,6 @@ def _report_only(args: argparse.Namespace) -> int:
               'machine probe': 'none in the run folder' if probe is None else probe.summary()}))
     print(f'report written: {report.path} ({len(report.figures)} figures)')
     return 0
-
-
-PROBE_FILE = 'machine_probe.json'
-
-
-def _read_probe(run_dir: Path) -> ProbeResult | None:
-    """The machine probe's result kept in a run folder, or None (none kept, or unreadable)."""
-    try:
-        return ProbeResult.read(run_dir / PROBE_FILE)
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
 
 
 def _machine_probe(setting: str) -> tuple[MachineProbe | None, str]:
@@ -744,8 +734,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             lease.release()
         if probe is not None:
             probe_result = probe.stop()
-            probe_result.write(run_dir / PROBE_FILE)
-            probe_text = probe_result.summary() + f' ({run_dir / PROBE_FILE})'
+            probe_result.write(run_dir / PROBE_RESULT_FILE)
+            probe_text = probe_result.summary() + f' ({run_dir / PROBE_RESULT_FILE})'
 
     stretch = None
     if not args.skip_ogden:

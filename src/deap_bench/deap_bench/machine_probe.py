@@ -46,6 +46,8 @@ PROBE_PRIORITY = 99
 PERIOD_S = 1e-3
 #: Wake-ups later than this are recorded [s].
 DEFAULT_THRESHOLD_S = 2e-3
+#: The name of the result the demo keeps in its run folder (beside the bags).
+RESULT_FILE = 'machine_probe.json'
 _MCL_CURRENT, _MCL_FUTURE = 1, 2
 _LATE_BINS_MS = (1, 5, 20)
 
@@ -163,6 +165,14 @@ class ProbeResult:
     @classmethod
     def read(cls, path: Path) -> ProbeResult:
         return cls.from_json(json.loads(path.read_text(encoding='utf-8')))
+
+    @classmethod
+    def read_run_folder(cls, run_dir: Path) -> ProbeResult | None:
+        """The result kept in a run folder (its :data:`RESULT_FILE`), or None: none kept, or unreadable."""
+        try:
+            return cls.read(Path(run_dir) / RESULT_FILE)
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
 
 
 # --------------------------------------------------------------------- probes
@@ -296,7 +306,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-__all__ = ['DEFAULT_THRESHOLD_S', 'MachineProbe', 'PROBE_PRIORITY', 'ProbeResult', 'covered_s', 'intersect',
+__all__ = ['DEFAULT_THRESHOLD_S', 'MachineProbe', 'PROBE_PRIORITY', 'ProbeResult', 'RESULT_FILE', 'covered_s', 'intersect',
            'machine_pauses', 'merge', 'permitted_priority']
 
 if __name__ == '__main__':

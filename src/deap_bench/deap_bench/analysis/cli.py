@@ -124,10 +124,8 @@ def _machine_pauses(bag: Path) -> list[tuple[float, float]] | None:
     from deap_bench.machine_probe import ProbeResult
     folder = Path(bag).resolve()
     for run_dir in (folder.parent, folder.parent.parent):
-        try:
-            return ProbeResult.read(run_dir / 'machine_probe.json').pauses
-        except (OSError, ValueError, KeyError, TypeError):
-            continue
+        if (result := ProbeResult.read_run_folder(run_dir)) is not None:
+            return result.pauses
     return None
 
 

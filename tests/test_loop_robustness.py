@@ -14,13 +14,23 @@ starts them, and the composed bench (``ros2 run deap_bench bench
 0.2 s, controller 0.15 s). It passes when no fault latches, the load-cell
 stamps seen by a reliable KEEP_ALL subscriber never jump by 50 ms or more,
 and the true force holds 3.5 N within 20 mN throughout.
+
+The stamps are the plant's simulated time, which keeps the wall clock: a
+pause of the whole machine (every CPU stopped at once; in this VM up to
+57 ms while Python processes start, docs/performance.md) is a stamp gap
+that no software can ride through. Where SCHED_FIFO 99 is permitted the
+machine probe (``deap_bench.machine_probe``, as the demo uses it) runs
+during the churn, and each gap is judged on what is left of it outside the
+machine's pauses; the no-fault assertions take nothing off.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import time
+from typing import NamedTuple
 
 import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -28,6 +38,7 @@ from std_msgs.msg import Float64
 
 from benchgraph import start_sim_bench
 from deap_control.settings import CONTROLLER_PARAMS
+from deap_bench.machine_probe import MachineProbe, ProbeResult, covered_s, permitted_priority
 from deap_driver.hv_safety import HvSafetySettings
 from deap_common import rosutil, scheduling
 
@@ -116,11 +127,24 @@ def _hold(bench, setpoint) -> None:
     bench.actuator.wait_for(settled, 30.0, f'the force held at {SETPOINT_N} N')
 
 
-def _largest_stamp_gap_s(inbox, since_s: float) -> tuple[float, int]:
+class StampGaps(NamedTuple):
+    """The load-cell stamps' gaps over the churn [s]; stamps are system time, as the probe's intervals."""
+    samples: int
+    largest_s: float
+    largest_paused_s: float     #: how much of the largest gap the machine was paused
+    left_s: float               #: the largest gap left outside machine pauses
+    left_paused_s: float        #: the machine pause in that gap
+
+
+def _stamp_gaps(inbox, since_s: float, machine: ProbeResult | None) -> StampGaps:
+    """The gaps of the stamps received since ``since_s`` (monotonic); without a probe, no pause."""
     messages, times = inbox.snapshot()
     stamps = [m.stamp_s for m, t in zip(messages, times) if t >= since_s]
-    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
-    return max(gaps), len(stamps)
+    pauses = machine.pauses if machine else []
+    gaps = [(b - a, covered_s((a, b), pauses) if b - a > 0.002 else 0.0) for a, b in zip(stamps, stamps[1:])]
+    largest = max(gaps)
+    left = max(gaps, key=lambda g: g[0] - g[1])
+    return StampGaps(len(stamps), largest[0], largest[1], left[0] - left[1], left[1])
 
 
 #: One process per node needs ~1.3 of the machine's 2 cores (docs/performance.md). At the
@@ -148,31 +172,37 @@ def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
     bench, controller, setpoint = _start(ros_graph, composed, 0 if composed else PROCESSES_PRIORITY)
     stream = bench.wrench
     _hold(bench, setpoint)
+    priority = permitted_priority()
     start = time.monotonic()
     calls, first_fault = [], None
-    for k in range(CHURN_PROCESSES):
-        calls.append(ros_graph.launch_python(CLI_CALL, name=f'cli-{k:02d}'))
-        deadline = start + (k + 1) * CHURN_PERIOD_S
-        bench.actuator.wait_for(lambda _m: time.monotonic() >= deadline, CHURN_PERIOD_S + 5.0,
-                                'the next call')  # woken by the 100 Hz ground truth
-        if first_fault is None and bench.hv_fault() is not None:
-            first_fault = f'{bench.hv_fault()} after {k + 1} calls'
-    for call in calls:
-        assert call.wait(30.0) == 0, call.output()
-        assert 'sensor_timeout_s 0.2' in call.output()
-    gap_s, count = _largest_stamp_gap_s(stream, start)
+    with MachineProbe(priority) if priority else contextlib.nullcontext() as probe:
+        for k in range(CHURN_PROCESSES):
+            calls.append(ros_graph.launch_python(CLI_CALL, name=f'cli-{k:02d}'))
+            deadline = start + (k + 1) * CHURN_PERIOD_S
+            bench.actuator.wait_for(lambda _m: time.monotonic() >= deadline, CHURN_PERIOD_S + 5.0,
+                                    'the next call')  # woken by the 100 Hz ground truth
+            if first_fault is None and bench.hv_fault() is not None:
+                first_fault = f'{bench.hv_fault()} after {k + 1} calls'
+        for call in calls:
+            assert call.wait(30.0) == 0, call.output()
+            assert 'sensor_timeout_s 0.2' in call.output()
+    machine = probe.result if probe else None
+    gaps = _stamp_gaps(stream, start, machine)
     messages, times = bench.actuator.snapshot()
     forces = [m.force_n for m, t in zip(messages, times) if t >= start]
     worst_n = max(abs(f - SETPOINT_N) for f in forces)
     # one line per run, the figures docs/performance.md quotes (pytest -s shows it)
     print(f'\nloop robustness [{"composed" if composed else "processes"}, '
           f'{"normal priority" if composed or not PROCESSES_PRIORITY else f"SCHED_FIFO {PROCESSES_PRIORITY}"}, '
-          f'{os.environ.get("DEAP_DDS", "user")}]: {count} load-cell samples, largest stamp gap '
-          f'{gap_s * 1e3:.1f} ms, worst force error {worst_n * 1e3:.1f} mN, HV fault: {first_fault}')
+          f'{os.environ.get("DEAP_DDS", "user")}]: {gaps.samples} load-cell samples, largest stamp gap '
+          f'{gaps.largest_s * 1e3:.1f} ms (of it, machine paused {gaps.largest_paused_s * 1e3:.1f} ms), largest '
+          f'outside machine pauses {gaps.left_s * 1e3:.1f} ms, worst force error {worst_n * 1e3:.1f} mN, '
+          f'HV fault: {first_fault}; machine probe: '
+          + (machine.summary() if machine else 'off (SCHED_FIFO 99 refused)'))
     assert first_fault is None and bench.hv_fault() is None, bench.hv.tail(5)
     assert 'FAULT' not in bench.hv.output()
     assert 'silent' not in controller.output()
-    assert gap_s < MAX_STAMP_GAP_S
+    assert gaps.left_s < MAX_STAMP_GAP_S, (gaps, machine.summary() if machine else 'machine probe off')
     assert worst_n < FORCE_BAND_N
 
 

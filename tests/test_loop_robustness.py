@@ -38,7 +38,7 @@ from std_msgs.msg import Float64
 
 from benchgraph import start_sim_bench
 from deap_control.settings import CONTROLLER_PARAMS
-from deap_bench.machine_probe import MachineProbe, ProbeResult, covered_s, permitted_priority
+from deap_bench.machine_probe import MachineProbe, ProbeResult, permitted_priority
 from deap_driver.hv_safety import HvSafetySettings
 from deap_common import rosutil, scheduling
 
@@ -140,8 +140,8 @@ def _stamp_gaps(inbox, since_s: float, machine: ProbeResult | None) -> StampGaps
     """The gaps of the stamps received since ``since_s`` (monotonic); without a probe, no pause."""
     messages, times = inbox.snapshot()
     stamps = [m.stamp_s for m, t in zip(messages, times) if t >= since_s]
-    pauses = machine.pauses if machine else []
-    gaps = [(b - a, covered_s((a, b), pauses) if b - a > 0.002 else 0.0) for a, b in zip(stamps, stamps[1:])]
+    paused_s = machine.pause_in_s if machine else (lambda _window: 0.0)
+    gaps = [(b - a, paused_s((a, b))) for a, b in zip(stamps, stamps[1:])]
     largest = max(gaps)
     left = max(gaps, key=lambda g: g[0] - g[1])
     return StampGaps(len(stamps), largest[0], largest[1], left[0] - left[1], left[1])

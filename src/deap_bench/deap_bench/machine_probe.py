@@ -38,6 +38,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -121,9 +122,12 @@ class ProbeResult:
     per_cpu: dict[int, dict[str, Any]] = field(default_factory=dict)
     late: dict[int, list[Interval]] = field(default_factory=dict)
 
-    @property
+    @cached_property
     def pauses(self) -> list[Interval]:
-        """The machine pauses: every CPU late at once, for longer than the threshold."""
+        """The machine pauses: every CPU late at once, for longer than the threshold.
+
+        Computed once, on first use: a result is complete when :meth:`MachineProbe.stop` or
+        :meth:`from_json` returns it, and :meth:`pause_in_s` is asked once per loop gap."""
         return machine_pauses(self.late, self.threshold_s)
 
     @property

@@ -388,7 +388,7 @@ class _Bench:
         from deap_common import rosutil, wires
         self._float64, self._threshold = Float64, wires.ENABLE_THRESHOLD_V
         self.enable_v, self.disarmed = 0.0, 0
-        observer.node.create_subscription(Float64, wires.AMPLIFIER_ENABLE, self._on_enable, rosutil.RELIABLE_QOS)
+        observer.node.create_subscription(Float64, wires.AMPLIFIER_ENABLE, self._on_enable, rosutil.LATCHED_QOS)
         self.setpoint_pub = observer.node.create_publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
 
     def _on_enable(self, msg: Any) -> None:

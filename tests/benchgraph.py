@@ -133,7 +133,7 @@ def start_sim_bench(graph: RosGraph, *, hv_params: dict | None = None,
         WrenchStamped, '/load_cell/wrench', wrench_qos)
     dac = (probe.subscribe(Float64, wires.AMPLIFIER_INPUT, rosutil.RELIABLE_QOS) if watch_dac
            else Inbox(wires.AMPLIFIER_INPUT))
-    enable = probe.subscribe(Float64, wires.AMPLIFIER_ENABLE, rosutil.RELIABLE_QOS)
+    enable = probe.subscribe(Float64, wires.AMPLIFIER_ENABLE, rosutil.LATCHED_QOS)
     hv_voltage = probe.subscribe(Float64, '/hv_amplifier/voltage', rosutil.SENSOR_PUB_QOS)
     actuator = probe.subscribe(ActuatorState, '/sim/actuator_state', rosutil.RELIABLE_QOS)
     diagnostics = probe.subscribe(DiagnosticArray, '/diagnostics', 10)

@@ -10,14 +10,23 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import subprocess
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from deap_driver.fake_board import FakeAmplifier
-from deap_driver.protocol import EnableCommand, Rejected, VoltageCommand
+from deap_driver.protocol import (
+    EnableCommand,
+    MonitorLine,
+    Rejected,
+    ResetCommand,
+    VoltageCommand,
+    parse_amplifier_line,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / 'firmware'
@@ -33,13 +42,22 @@ def to_bytes(text: str) -> bytes:
     return text.encode('latin-1')
 
 
-def outcome(parsed: VoltageCommand | EnableCommand | Rejected) -> str:
-    """A parse result in the vectors' notation: ``V 100``, ``E 1``, ``reject:malformed``."""
+def outcome(parsed: VoltageCommand | EnableCommand | ResetCommand | Rejected) -> str:
+    """A parse result in the vectors' notation: ``V 100``, ``E 1``, ``R``, ``reject:malformed``."""
     if isinstance(parsed, Rejected):
         return f'reject:{parsed.reason.value}'
+    if isinstance(parsed, ResetCommand):
+        return 'R'
     if isinstance(parsed, VoltageCommand):
         return f'V {parsed.millivolts}'
     return f'E {int(parsed.enabled)}'
+
+
+def monitor_state(line: bytes) -> str:
+    """The board state an ``M`` line says, as written: ``E``, ``D`` or ``F <CODE>``."""
+    parsed = parse_amplifier_line(line)
+    assert isinstance(parsed, MonitorLine), (line, parsed)
+    return parsed.state.wire().decode('ascii')
 
 
 class CoreShell:
@@ -47,9 +65,11 @@ class CoreShell:
 
     def __init__(self, binary: Path) -> None:
         self._proc = subprocess.Popen([str(binary)], stdin=subprocess.PIPE,
-                                      stdout=subprocess.PIPE)
+                                      stdout=subprocess.PIPE, bufsize=0)
+        self._out = b''
         self.faults: list[str] = []
         self.amp_lines: list[bytes] = []
+        self.monitor = ''               # the state of the last M line: E, D or F <CODE>
         self._hv_dv = 0
         self._current_na = 0
 
@@ -59,18 +79,24 @@ class CoreShell:
         self._proc.stdin.write(command.encode('ascii') + b'\n')
         self._proc.stdin.flush()
         lines: list[bytes] = []
-        timer = threading.Timer(timeout_s, self._proc.kill)   # a hung shell fails the test
-        timer.start()
-        try:
-            while True:
-                line = self._proc.stdout.readline()
-                assert line, f'core shell died during {command!r}'
-                if line == b'ok\n':
-                    return lines
-                assert not line.startswith(b'error'), line
-                lines.append(line.rstrip(b'\n'))
-        finally:
-            timer.cancel()
+        deadline = time.monotonic() + timeout_s
+        fd = self._proc.stdout.fileno()
+        while True:
+            while b'\n' not in self._out:
+                left = deadline - time.monotonic()
+                if left <= 0:                                # a hung shell fails the test
+                    self._proc.kill()
+                    raise AssertionError(f'core shell hung during {command!r}')
+                ready, _, _ = select.select([fd], [], [], left)
+                if ready:
+                    chunk = os.read(fd, 1 << 16)
+                    assert chunk, f'core shell died during {command!r}'
+                    self._out += chunk
+            line, _, self._out = self._out.partition(b'\n')
+            if line == b'ok':
+                return lines
+            assert not line.startswith(b'error'), line
+            lines.append(line)
 
     def parse(self, data: bytes) -> list[tuple[str, str]]:
         """Framer + parser on ``data``: per line (outcome, outcome with checksums required)."""
@@ -106,8 +132,12 @@ class CoreShell:
             self.amp_lines.append(amp_line)
             if amp_line.startswith(b'F '):
                 self.faults.append(amp_line[2:].split(b' ')[0].split(b'*')[0].decode('ascii'))
+            elif amp_line.startswith(b'M '):
+                self.monitor = monitor_state(amp_line)
+        fault = fields['fault']
         return {'enabled': fields['enabled'] == '1', 'output_mv': int(fields['output_mv']),
-                'dac': int(fields['dac']), 'faults': list(self.faults)}
+                'dac': int(fields['dac']), 'faults': list(self.faults),
+                'fault': '' if fault == '-' else fault, 'monitor': self.monitor}
 
     def check(self, expected: dict[str, Any]) -> dict[str, Any]:
         state = self.state()
@@ -142,7 +172,6 @@ class FakeBoardBackend:
         self._reader.start()
 
     def _drain(self) -> None:
-        import select
         while not self._stop.is_set():
             ready, _, _ = select.select([self._fd], [], [], 0.05)
             if ready:
@@ -165,12 +194,16 @@ class FakeBoardBackend:
         self.board.model.extra_current_a = ua * 1e-6
 
     def set_hv_v(self, volts: float) -> None:
-        raise NotImplementedError('the fake board models no over-voltage')
+        # added to Eq. 12 of the output while enabled: above the trip whatever the output
+        self.board.model.extra_hv_v = volts
 
     def state(self) -> dict[str, Any]:
-        st = self.board.state
-        return {'enabled': st.enabled, 'output_mv': st.millivolts if st.enabled else 0,
-                'faults': list(self.board.faults_sent)}
+        with self.board._cond:
+            st = self.board.state
+            lines = [line for line in self.board.lines_sent if line.startswith(b'M ')]
+            return {'enabled': st.enabled, 'output_mv': st.millivolts if st.enabled else 0,
+                    'faults': list(self.board.faults_sent), 'fault': st.fault,
+                    'monitor': monitor_state(lines[-1].rstrip(b'\n')) if lines else ''}
 
     def check(self, expected: dict[str, Any]) -> dict[str, Any]:
         expected = {k: v for k, v in expected.items() if k != 'dac'}   # no DAC in the fake

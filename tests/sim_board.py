@@ -3,7 +3,9 @@
 :class:`SimBoard` starts the harness, which puts the simulated board's two
 UARTs on ptys behind stable symlinks (``load_cell`` and ``hv_amplifier`` in
 a folder), and reads the harness's event lines (DAC codes, enable line,
-ADS1220 configuration) with their simulated time.
+ADS1220 configuration, the host's lines and the board's fault lines on the
+amplifier link, corruptions) with their simulated time. :meth:`SimBoard.corrupt`
+and :meth:`SimBoard.drop` make the amplifier link noisy for one line.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ _EVENT_RE = re.compile(r't=(\d+) (\S+) (.*)')
 class SimEvent:
     sim_s: float      # simulated time of the event [s]
     wall_s: float     # time.monotonic() when the test read it
-    kind: str         # 'dac', 'enable', 'ads1220'
+    kind: str         # 'dac', 'enable', 'ads1220', 'host', 'board', 'corrupted', 'dropped'
     value: str
 
 
@@ -94,6 +96,15 @@ class SimBoard:
     def set_adc_mv(self, channel: int, millivolts: int) -> None:
         """The voltage on an MCU ADC pin (A0 HV monitor, A1 current monitor)."""
         self._send(f'adc {channel} {millivolts}')
+
+    def corrupt(self, kind: str, byte: int, bit: int) -> None:
+        """Flip ``bit`` of ``byte`` of the next fault line (``F``) or the next monitor line
+        saying "faulted" (``MF``) the board sends on the amplifier link."""
+        self._send(f'corrupt {kind} {byte} {bit}')
+
+    def drop(self, kind: str) -> None:
+        """Drop the next such line (``F`` or ``MF``)."""
+        self._send(f'drop {kind}')
 
     def stats(self) -> SimStats:
         with self._cond:

@@ -12,6 +12,7 @@ import pytest
 
 from deap_bench.analysis import analyze_run, load_run, steps_table_markdown
 from deap_bench.analysis.metrics import step_metrics
+from deap_bench.analysis.report import FORCE_SOURCES
 from deap_bench.analysis.noise import noise_aware_band_n, smoothed, steady_sigma_n, white_noise_sigma
 from deap_bench.analysis.spectrum import dominant_peak
 from deap_bench.analysis.steps import Step
@@ -102,6 +103,7 @@ def bench_bags(tmp_path_factory):
         assert math.isnan(run.breakdown_time_s)
         bags[name] = write_bench_run(d / name, t_s=run.time_s, setpoint_n=run.setpoint_n,
                                      measured_force_n=run.raw_force_n, true_force_n=run.force_n,
+                                     load_cell_force_n=run.load_cell_force_n,
                                      voltage_v=run.voltage_v, controller_type=name)
     return bags
 
@@ -111,7 +113,7 @@ def test_measured_force_gives_the_verdicts_of_the_true_force(bench_bags, name):
     run = load_run(bench_bags[name])
     measured, true = analyze_run(run, force='measured'), analyze_run(run, force='true')
     assert measured.force_source == 'measured force (/load_cell/wrench)'
-    assert true.force_source == 'true force (/sim/actuator_state)'
+    assert true.force_source == FORCE_SOURCES['true'] and 'load_cell_force_n' in true.force_source
     assert len(measured.steps) == len(true.steps) >= 4
     for m, g in zip(measured.steps, true.steps):
         where = f'{name} step to {g.to_n:.1f} N'
@@ -136,7 +138,7 @@ def test_the_report_and_analyze_give_the_same_numbers_for_the_same_force(bench_b
     from deap_bench.report_writer import ReportInputs, RunRecord, write_report
     import json
     report = write_report(tmp_path / 'report', ReportInputs(pid=RunRecord('pid', bench_bags['pid'])))
-    assert report.metrics['pid']['force_used'] == 'true force (/sim/actuator_state)'
+    assert report.metrics['pid']['force_used'] == FORCE_SOURCES['true']
     assert main([str(bench_bags['pid']), '--force', 'true', '--no-plots', '--json', str(tmp_path / 'a.json')]) == 0
     ours = json.loads((tmp_path / 'a.json').read_text())['runs'][0]
     assert ours['force_source'] == report.metrics['pid']['force_used']

@@ -133,7 +133,7 @@ def test_schemas_of_every_bench_type():
     assert sections[0].startswith('std_msgs/Header header\nfloat64 voltage_v\n')
     assert [s.split('\n', 1)[0] for s in sections[1:]] == ['MSG: std_msgs/Header', 'MSG: builtin_interfaces/Time']
     # rosidl's hash of deap_msgs/msg/ActuatorState (rosidl_generator_type_description)
-    assert act.type_hash == 'RIHS01_8818e734a04e28c18a7baa194f47937e21d392e65d910d5744c912b11b3bb5c3'
+    assert act.type_hash == 'RIHS01_8f48fb9757a7d07cb7f1ef3a5c3ddd98ced07f8cccfa98403199c43c69909074'
     assert (find_deap_msgs_dir() / 'ControllerState.msg').is_file()
     with pytest.raises(ValueError, match='not known'):
         message_definition('nope_msgs/msg/Nope', store)

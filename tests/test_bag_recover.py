@@ -100,7 +100,15 @@ def test_sigkill_loses_less_than_the_flush_interval(tmp_path, ticks):
         assert r.complete and r.config == {'controller': {'type': 'pid', 'kp': 1.5}}
     info = yaml.safe_load((report.output / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['message_count'] == len(stamps)
-    assert info['custom_data'] == {'controller.type': 'pid', 'controller.kp': '1.5'}
+    # the run's configuration, and that the source was unfinished: not a complete recording
+    assert info['custom_data'] == {'controller.type': 'pid', 'controller.kp': '1.5',
+                                   'deap_bench.recovery.complete': 'false',
+                                   'deap_bench.recovery.lost_messages': '0',
+                                   'deap_bench.recovery.lost_spans_ns': '',
+                                   'deap_bench.recovery.lost_after_ns': info['custom_data'][
+                                       'deap_bench.recovery.lost_after_ns']}
+    with BagReader(report.output) as r:
+        assert any('was recovered from an incomplete bag' in w for w in r.warnings)
 
 
 def _finished_bag(path: Path, n: int = 300) -> Path:
@@ -144,15 +152,23 @@ def test_zero_filled_tail_stops_the_scan_cleanly(tmp_path):
         assert r.message_count == 251
 
 
-def test_corrupted_chunk_fails_its_crc(tmp_path):
+def test_corrupted_chunk_fails_its_crc_and_costs_that_chunk_only(tmp_path):
     mcap = _finished_bag(tmp_path / 'b')
     with open(mcap, 'rb') as fh:
-        first = make_reader(fh).get_summary().chunk_indexes[1]
+        second = make_reader(fh).get_summary().chunk_indexes[1]  # messages 51..100 ms
     data = bytearray(mcap.read_bytes())
-    data[first.chunk_start_offset + first.chunk_length - 3] ^= 0xFF  # inside a message's payload
+    data[second.chunk_start_offset + second.chunk_length - 3] ^= 0xFF  # inside a message's payload
     mcap.write_bytes(bytes(data))
-    with BagReader(tmp_path / 'b') as r, pytest.raises(ValueError, match='CRC'):
-        list(r.iter_raw())
+    with BagReader(tmp_path / 'b') as r:
+        stamps = [m.log_time_ns for m in r.iter_raw()]
+        (line,) = r.damage_lines()
+    assert stamps == [T0 + i * MS for i in range(300) if not 51 <= i <= 100]
+    assert f'byte {second.chunk_start_offset}: chunk fails its CRC check' in line
+    assert 'lost 50 messages received 0.051 to 0.100 s into the bag (/x 50)' in line
+    report = recover_bag(tmp_path / 'b', tmp_path / 'out')
+    assert (report.messages, report.lost_messages) == (250, 50)
+    assert report.lost_spans_ns == [(T0 + 51 * MS, T0 + 100 * MS)]
+    assert not report.lossless and 'damaged: 1 part(s), 50 messages lost' in report.summary()
 
 
 def test_recovering_a_complete_bag_copies_it(tmp_path):

@@ -63,11 +63,12 @@ def sample(msgtype: str, i: int):
             d_term_v=-0.3, gain_factor=1.0 if i % 2 else 0.002, raw_gain_factor=math.nan,
             thickness_estimate_m=math.nan, electrostatic_force_estimate_n=math.nan,
             command_v=4.0 + i, saturated=bool(i % 3 == 0), fault=bool(i == 4),
-            fault_reason='stale load cell' if i == 4 else '')
+            fault_reason='stale load cell' if i == 4 else '', actuator_live=i != 4,
+            actuator_reason='hv_amplifier is inactive' if i == 4 else '', applied_v_sig_v=4.0 + i)
     if msgtype == 'deap_msgs/msg/ActuatorState':
         return T[msgtype](
             header=_header(ns, 'film'), voltage_v=100.0 * i, force_n=4.5 - 0.01 * i,
-            electrostatic_force_n=0.01 * i, thickness_m=21.7e-6, stretch_x=5.0, stretch_y=4.6,
+            load_cell_force_n=4.5 - 0.011 * i, electrostatic_force_n=0.01 * i, thickness_m=21.7e-6, stretch_x=5.0, stretch_y=4.6,
             electric_field_v_per_m=100.0 * i / 21.7e-6, maxwell_pressure_pa=1.5 * i, breakdown=i == 5)
     raise AssertionError(msgtype)
 

@@ -125,7 +125,7 @@ def test_absolute_limit_and_slew_whatever_is_asked(ros_graph):
 
 def test_stale_load_cell_zeroes_output(ros_graph):
     bench = start_sim_bench(ros_graph, hv_params={'sensor_timeout_s': 0.1,
-                                                  'command_timeout_s': 5.0}, composed=False)
+                                                  'command_timeout_s': 1.0}, composed=False)
     pub = bench.command_publisher()
     _ramp_up(bench, pub)
     bench.load_cell.signal(signal.SIGKILL)
@@ -151,7 +151,7 @@ def test_a_stalled_driver_reports_its_own_stall(ros_graph):
     go on: it latches DRIVER_STALL, not SENSOR_STALE or COMMAND_TIMEOUT, whatever it takes in
     first after the stall (the backlog of forces and commands, or its update)."""
     bench = start_sim_bench(ros_graph, hv_params={'sensor_timeout_s': 0.3,
-                                                  'command_timeout_s': 5.0}, composed=False)
+                                                  'command_timeout_s': 1.0}, composed=False)
     pub = bench.command_publisher()
     _ramp_up(bench, pub)
     bench.hv.signal(signal.SIGSTOP)
@@ -172,7 +172,7 @@ def test_a_stalled_driver_reports_its_own_stall(ros_graph):
 def test_sigint_and_sigterm_ramp_to_zero_before_exit(ros_graph):
     for sig in (signal.SIGINT, signal.SIGTERM):
         bench = start_sim_bench(ros_graph, hv_params={'slew_rate_v_per_s': 10.0,
-                                                      'command_timeout_s': 5.0}, composed=False)
+                                                      'command_timeout_s': 1.0}, composed=False)
         pub = bench.command_publisher()
         _ramp_up(bench, pub)
         count = len(bench.dac)

@@ -3,8 +3,15 @@
 The plant stamps each bridge sample (deap_msgs/WireSample) with the end of the
 physics step it is the output of; the load cell publishes the force of each
 with that time, through a stall of its own process too (SIGSTOP): the backlog
-it then takes in at once keeps the plant's 1 ms spacing, so that a stall
-cannot look like a force jump to the HV driver's breakdown detector.
+it then takes in at once keeps the plant's spacing, so that a stall cannot
+look like a force jump to the HV driver's breakdown detector.
+
+The plant's own stamps are 1 ms steps apart, or several when a late tick ran
+catch-up steps, but not always whole steps: a tick that comes before its
+step is due (two timer callbacks within one step, after a late one) moves
+the plant's phase back to it (deap_sim.stepping), and its stamp is then a
+fraction of a step after the one before. So the spacing is judged against
+the plant's stamps of the same samples, not against whole steps.
 """
 
 import signal
@@ -59,9 +66,9 @@ def test_wrench_stamps_are_the_plant_sample_times_through_a_stall(ros_graph):
             seen.add(key)
             wire_ns[key] = _ns(a.stamp)
     forces_n = [w.wrench.force.y for w in wrenches]
-    pairs = zip(forces_n, forces_n[1:])
-    offsets_ns = np.abs(np.array([t - wire_ns[p] for t, p in zip(stamps_ns, pairs)
-                                  if p in wire_ns]))
+    # the plant's stamp of each wrench's bridge sample (None where not matched), wrench by wrench
+    plant_ns = [wire_ns.get(p) for p in zip(forces_n, forces_n[1:])] + [None]
+    offsets_ns = np.abs(np.array([t - w for t, w in zip(stamps_ns, plant_ns) if w is not None]))
     print(f'{len(wrenches)} wrenches, {len(offsets_ns)} matched to the bridge samples the probe '
           f'heard; stamp - wire stamp: median {np.median(offsets_ns) / 1e3:.1f} us, '
           f'max {offsets_ns.max() / 1e3:.1f} us')
@@ -69,13 +76,20 @@ def test_wrench_stamps_are_the_plant_sample_times_through_a_stall(ros_graph):
     assert np.median(offsets_ns) < 10_000
     assert np.all(offsets_ns < MATCH_NS), np.sort(offsets_ns)[-5:]
 
-    # the stamps advance by whole plant steps (one, or several when a late tick of the plant
-    # ran catch-up steps), whenever the samples arrived
+    # the stamps advance as the plant's stamps of the same samples do (module docstring),
+    # whenever the samples arrived: within 2 % of a step, two wrenches in a row matched
     steps = np.diff(stamps_ns) / STEP_NS
+    both = np.array([a is not None and b is not None for a, b in zip(plant_ns, plant_ns[1:])])
+    plant_steps = np.array([(b - a) / STEP_NS if a is not None and b is not None else np.nan
+                            for a, b in zip(plant_ns, plant_ns[1:])])
+    follows = both & (np.abs(steps - plant_steps) < 0.02)
     whole = (np.abs(steps - np.round(steps)) < 0.02) & (steps > 0.5)
+    plant_whole = (np.abs(plant_steps - np.round(plant_steps)) < 0.02) & (plant_steps > 0.5)
     print(f'stamp steps: {np.mean(np.abs(steps - 1.0) < 0.02) * 100:.1f} % one step, '
-          f'{whole.mean() * 100:.1f} % whole steps, max {steps.max():.0f}')
-    assert whole.mean() > 0.95
+          f'{whole.mean() * 100:.1f} % whole steps (the plant\'s own: '
+          f'{plant_whole[both].mean() * 100:.1f} %), max {steps.max():.0f}; '
+          f'{follows[both].mean() * 100:.1f} % of {both.sum()} the plant\'s step')
+    assert follows[both].mean() > 0.95
     # the backlog after the stall came faster than the plant made it, stamped as it was made
     burst = (arrivals > resumed) & (arrivals < resumed + 0.2)
     arrival_span_s = arrivals[burst][-1] - arrivals[burst][0]
@@ -83,5 +97,6 @@ def test_wrench_stamps_are_the_plant_sample_times_through_a_stall(ros_graph):
     print(f'after the stall: {burst.sum()} wrenches arrived within {arrival_span_s * 1e3:.0f} ms, '
           f'stamped over {stamp_span_s * 1e3:.0f} ms')
     assert burst.sum() >= 50
-    assert whole[burst[1:]].mean() > 0.9
+    in_burst = burst[1:] & both
+    assert in_burst.sum() >= 25 and follows[in_burst].mean() > 0.9
     assert stamp_span_s > arrival_span_s + 0.02

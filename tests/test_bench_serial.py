@@ -80,7 +80,7 @@ def test_serial_amplifier_needs_explicit_activation_and_ramps_down(
         'backend': 'serial', 'serial.port': load_cell_board.port.link_path})
     hv = ros_graph.launch('deap_driver', 'hv_amplifier', params={
         'backend': 'serial', 'serial.port': amplifier_board.port.link_path,
-        'auto_activate': True, 'command_timeout_s': 5.0,
+        'auto_activate': True, 'command_timeout_s': 1.0,
         # the fake board streams from this test's process, which a busy machine can
         # hold up for 0.1-0.2 s; the sensor watchdog is tested elsewhere, the ramp here
         **HV_TEST_DEFAULTS})
@@ -103,6 +103,15 @@ def test_serial_amplifier_needs_explicit_activation_and_ramps_down(
         pub.publish(Float64(data=2.0))
         amplifier_board.wait_for(lambda: amplifier_board.state.millivolts == 2000, 0.02)
         assert time.monotonic() < deadline, amplifier_board.state
+    # held for a while: the driver's keep-alive is V alone, the E 1 went once (arming)
+    held = len(amplifier_board.commands())
+    deadline = time.monotonic() + 0.5
+    while time.monotonic() < deadline:
+        pub.publish(Float64(data=2.0))
+        amplifier_board.wait_for(lambda: len(amplifier_board.commands()) > held + 20, 0.05)
+    commands = amplifier_board.commands()
+    assert commands.count(EnableCommand(True)) == 1, commands
+    assert len([c for c in commands[held:] if isinstance(c, VoltageCommand)]) >= 5
     count = len(amplifier_board.commands())
 
     hv.signal(signal.SIGINT)
@@ -131,7 +140,7 @@ def test_unplugged_load_cell_stops_the_loop_and_zeroes_the_amplifier(
         'backend': 'serial', 'serial.port': load_cell_board.port.link_path})
     ros_graph.launch('deap_driver', 'hv_amplifier', params={
         'backend': 'serial', 'serial.port': amplifier_board.port.link_path,
-        'command_timeout_s': 5.0})
+        'command_timeout_s': 1.0})
     wrench.wait_count(500, timeout=30.0)
     for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
         reply = probe.call(ChangeState, '/hv_amplifier/change_state',
@@ -166,3 +175,33 @@ def test_unplugged_load_cell_stops_the_loop_and_zeroes_the_amplifier(
         lambda _m: diagnostic_status(diagnostics, 'hv_amplifier')[1].get('fault_code') == 'SENSOR_STALE',
         10.0, 'SENSOR_STALE reported')
     assert controller.alive()
+
+
+def test_a_board_enabled_against_the_driver_is_latched_and_disabled(ros_graph, amplifier_board):
+    """The board turns itself on (an E 0 it read as E 1, one bit apart) while the driver
+    has it disabled: the state in its monitor lines shows it, the driver latches BACKEND
+    within the grace and a monitor period, and the board gets E 0."""
+    probe = ros_graph.probe
+    diagnostics = probe.subscribe(DiagnosticArray, '/diagnostics', 10)
+    ros_graph.launch('deap_driver', 'hv_amplifier', params={
+        'backend': 'serial', 'serial.port': amplifier_board.port.link_path,
+        'diagnostics_period_s': 0.1})
+    reply = probe.call(ChangeState, '/hv_amplifier/change_state', ChangeState.Request(
+        transition=Transition(id=Transition.TRANSITION_CONFIGURE)))
+    assert reply.success
+    # the driver reads the board's monitor lines (past the grace of its E 0 at configure)
+    diagnostics.wait_for(lambda _m: int(diagnostic_status(diagnostics, 'hv_amplifier')[1].get(
+        'monitor_lines', 0)) >= 20, 10.0, 'monitor lines read')
+    count = len(amplifier_board.commands())
+    amplifier_board.misread(EnableCommand(True))
+    on = time.monotonic()
+    diagnostics.wait_for(lambda _m: diagnostic_status(diagnostics, 'hv_amplifier')[1].get(
+        'fault_code') == 'BACKEND', 10.0, 'BACKEND latched')
+    latched_s = time.monotonic() - on
+    _, values = diagnostic_status(diagnostics, 'hv_amplifier')
+    assert 'enabled while the host has it disabled' in values['fault_reason'], values
+    assert amplifier_board.wait_for(lambda: not amplifier_board.state.enabled, 5.0)
+    assert EnableCommand(False) in amplifier_board.commands()[count:]
+    assert EnableCommand(True) not in amplifier_board.commands()
+    print(f'board enabled against the driver: BACKEND latched and reported within '
+          f'{latched_s * 1e3:.0f} ms')

@@ -185,6 +185,45 @@ def test_report_puts_the_laws_side_by_side_offline_and_on_the_graph(tmp_path):
     assert '- feedforward: `' in readme  # listed with the runs
 
 
+def test_report_judges_the_pid_row_on_its_levels_held_offline(tmp_path, monkeypatch):
+    import dataclasses
+    from deap_bench import report_writer
+    from deap_bench.analysis.synthetic import write_staircase_run
+    from deap_bench.report_writer import ReportInputs, RunRecord, write_report
+    calls = []
+
+    def held(params, levels_n, *, hold_s, delay_samples=0):
+        calls.append((tuple(levels_n), hold_s, delay_samples))
+        grows = {3.4: 0.53} if delay_samples == 0 else {}
+        return [dataclasses.replace(step(f, 1.0, 0.2), hold_s=hold_s - 0.6, ring_frequency_hz=39.6,
+                                    ring_growth_per_s=grows.get(f, -0.02), ring_growth_stderr_per_s=0.01,
+                                    ring_verdict='growing' if f in grows else 'steady',
+                                    ring_envelope_variation=0.5) for f in levels_n[1:]]
+    monkeypatch.setattr(report_writer, 'pid_hold_steps', held)
+    steps = ((1.0, 4.0), (2.0, 3.7), (3.0, 3.4))
+    pid = write_staircase_run(tmp_path / 'pid', duration_s=4.0, rate_hz=500.0, initial_n=4.3, steps=steps,
+                              kind='first_order', tau_s=0.05)
+    report = write_report(tmp_path / 'r', ReportInputs(pid=RunRecord('pid', pid), pid_hold_s=25.0))
+    assert calls == [((4.3, 4.0, 3.7, 3.4), 25.0, 0), ((4.3, 4.0, 3.7, 3.4), 25.0, 1)]  # the levels recorded
+    # with its profile known, every level of it is held, also those a run cut short did not reach
+    from deap_bench.profiles import profile_from_mapping
+    profile = profile_from_mapping({'name': 's', 'type': 'staircase', 'levels_n': [4.3, 4.0, 3.7, 3.4, 3.1],
+                                    'dwell_s': 1.0})
+    calls.clear()
+    write_report(tmp_path / 'r2', ReportInputs(pid=RunRecord('pid', pid, profile=profile), pid_hold_s=25.0))
+    assert calls[0] == ((4.3, 4.0, 3.7, 3.4, 3.1), 25.0, 0)
+    rows = {r.quantity.split(' (')[0]: r for r in report.rows}
+    held_row = rows['PID: lowest set point without oscillation']
+    assert held_row.ours.startswith('3700 mN') and '3.40 N: growing (σ +0.53/s)' in held_row.ours
+    assert 'held 25 s in the offline closed loop' in held_row.quantity
+    assert rows['PID: lowest set point reached without oscillation'].ours == '3400 mN'  # 1 s steps: no growth seen
+    readme = report.path.read_text()
+    assert 'The standard PID held at each level: does its ring grow?' in readme
+    assert '| 3.40 | 24.4 | 39.6 | +0.530 ± 0.010 |' in readme
+    assert report.metrics['pid_hold']['delay_samples'] == 0
+    assert [s['stability'] for s in report.metrics['pid_hold']['steps']] == ['stable', 'stable', 'growing']
+
+
 def test_report_says_what_is_missing(tmp_path):
     from deap_bench.report_writer import ReportInputs, RunRecord, write_report
     report = write_report(tmp_path / 'r', ReportInputs(pid=RunRecord('pid', tmp_path / 'no_such_bag')))

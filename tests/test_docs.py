@@ -40,6 +40,24 @@ def test_the_parameter_page_is_what_the_code_declares():
             assert f'| `{spec.name}` |' in text, spec.name
 
 
+def test_every_generated_page_part_is_what_the_code_declares():
+    tool = _param_table()
+    for page, generated, begin, end in tool.generated_pages():
+        text = page.read_text(encoding='utf-8')
+        assert text == tool.page_with_tables(text, generated, begin, end), (
+            f'{page.name} disagrees with the code: scripts/in-env python tools/param_table.py --write')
+
+
+def test_the_safety_page_gives_every_safety_parameter_its_live_rule():
+    from deap_driver.hv_safety import HV_SAFETY_PARAMS
+
+    tool = _param_table()
+    text = tool.SAFETY_PAGE.read_text(encoding='utf-8')
+    for spec in HV_SAFETY_PARAMS:
+        row = next(line for line in text.splitlines() if line.startswith(f'| `{spec.name}` |'))
+        assert tool.live_rule(spec) in row and 'disarmed' in row, spec.name
+
+
 def test_the_topic_table_names_every_topic_with_its_type():
     from deap_bench.bag.schemas import BENCH_TOPICS
     from deap_common import wires

@@ -1,11 +1,15 @@
 """Tests of the HV amplifier safety core (deap_driver.hv_safety): every rule, no sleeping."""
 
+import dataclasses
 import math
 import random
+import re
 
 import pytest
 
-from deap_driver.hv_safety import FaultCode, HvSafety, HvSafetySettings, HvState
+from deap_driver.hv_safety import (AMPLIFIER_MODEL, FIXED_WHILE_ARMED, HV_SAFETY_PARAMS,
+                                   LOWER_IS_SAFER, FaultCode, HvSafety, HvSafetySettings, HvState,
+                                   changed_settings, limits_in_force, loosened)
 
 # Defaults used below, by hand: slew 10 V/s (set explicitly), command timeout 0.5 s, sensor
 # timeout 0.2 s, breakdown 0.5 N within 0.01 s, Eq. 12 with C10 = 1071,
@@ -132,7 +136,7 @@ def test_clamp_to_absolute_limit_in_vsig_and_kv():
 
 def test_slew_and_limit_hold_for_any_command_sequence():
     rng = random.Random(1)
-    s = HvSafetySettings(slew_rate_v_per_s=7.0, command_timeout_s=10.0)
+    s = HvSafetySettings(slew_rate_v_per_s=7.0, command_timeout_s=1.0)
     core = armed_core(s)
     t, prev = 0.0, 0.0
     for _ in range(3000):
@@ -317,25 +321,106 @@ def test_silent_input_with_a_running_update_is_not_a_stall(silent, code, reason)
     assert core.fault_time_s == pytest.approx(timeout_s + 0.001)
 
 
-def test_breakdown_force_jump_latches_at_the_sample():
+def test_breakdown_force_step_latches_within_the_window():
     core = armed_core(force_n=2.0)
     drive(core, 0.0, 0.5, 0.001, 3.0, force_n=2.0)
     assert core.output_v == pytest.approx(3.0)
-    assert core.force_sample(2.3, 0.5005) is None     # 0.3 N: below 0.5 N
-    fault = core.force_sample(2.6, 0.501)               # spread 0.6 N within 10 ms
-    assert fault.code is FaultCode.BREAKDOWN and '0.600 N' in fault.reason
-    assert core.output_v == 0.0 and core.zero_time_s == 0.501
+    fault, t = None, 0.5
+    while fault is None and t < 0.52:                  # the force steps by 1.3 N and stays
+        t = round(t + 0.001, 9)
+        fault = core.force_sample(3.3, t)
+    assert fault.code is FaultCode.BREAKDOWN and 'stepped by' in fault.reason
+    assert t <= 0.5 + 0.005                            # within breakdown_window_s (5 ms)
+    assert core.output_v == 0.0 and core.zero_time_s == t
 
 
-def test_slow_force_change_is_not_a_breakdown():
-    # 0.04 N/ms: 0.4 N spread within the 10 ms window (11 samples 1 ms apart).
+def test_short_spike_is_not_a_breakdown():
+    # one sample 0.6 N off (a spread the detector of the spread called a breakdown)
+    core = armed_core(force_n=2.0)
+    drive(core, 0.0, 0.5, 0.001, 3.0, force_n=2.0)
+    assert core.force_sample(2.6, 0.501) is None
+    for k in range(2, 60):
+        assert core.force_sample(2.0, 0.5 + 0.001 * k) is None
+    assert core.fault is None
+
+
+def test_fastest_slew_limited_force_change_is_not_a_breakdown():
+    # 10 N/s: about the fastest the film's force changes at the default 20 V/s slew
+    # (dF/dV below 0.5 N/kV, 21 kV/s): the two windows' means differ by 0.15 N.
     core = armed_core(force_n=0.0)
     for k in range(1, 301):
         t = 0.001 * k
         core.command(1.0, t)
-        assert core.force_sample(0.04 * k, t) is None
+        assert core.force_sample(0.01 * k, t) is None
         core.update(t)
     assert core.fault is None
+
+
+def ring(core, t0, t1, amplitude_n, frequency_hz=40.0, mean_n=3.0, v_sig_v=3.0, dt=0.001,
+         noise_n=0.0, seed=0):
+    """Feed a ring of the force with commands and updates every dt; return the first fault."""
+    rng = random.Random(seed)
+    for k in range(1, round((t1 - t0) / dt) + 1):
+        t = t0 + k * dt
+        force = mean_n + amplitude_n * math.sin(2 * math.pi * frequency_hz * t)
+        fault = core.force_sample(force + rng.gauss(0.0, noise_n), t)
+        core.command(v_sig_v, t)
+        core.update(t)
+        if fault is not None:
+            return fault, t
+    return None, t1
+
+
+def test_a_ring_is_not_a_breakdown_but_an_oscillation_that_ramps_down():
+    # 0.4 N amplitude at 40 Hz: a 10 ms spread of 0.8 N, no step of the mean
+    core = armed_core(force_n=3.0)
+    drive(core, 0.0, 0.5, 0.001, 3.0, force_n=3.0)
+    fault, t = ring(core, 0.5, 5.0, 0.4)
+    assert fault.code is FaultCode.OSCILLATION
+    assert re.search(r'0\.(3[6-9]|4[0-4])\d N amplitude at (39|40|41)\.\d Hz', fault.reason), fault.reason
+    assert 1.0 <= t - 0.5 <= 1.6                         # persistence 1 s (+ the RMS's rise)
+    assert core.output_v >= 3.0 - 0.02 and core.amplifier_enabled   # ramps (one update), no step
+    outputs, start = [], core.output_v
+    while core.output_v > 0.0:
+        t = round(t + 0.001, 9)
+        core.force_sample(3.0, t)
+        outputs.append(core.update(t))
+    assert all(a - b <= core.settings.slew_rate_v_per_s * 0.001 + 1e-12
+               for a, b in zip([start] + outputs, outputs))
+    assert core.zero_time_s == t and not core.amplifier_enabled
+    assert core.fault.code is FaultCode.OSCILLATION
+
+
+def test_breakdown_during_the_oscillation_ramp_steps_to_zero():
+    core = armed_core(force_n=3.0)
+    drive(core, 0.0, 0.5, 0.001, 3.0, force_n=3.0)
+    fault, t = ring(core, 0.5, 5.0, 0.4)
+    assert fault.code is FaultCode.OSCILLATION and core.output_v > 0.0
+    fault = None
+    while fault is None:
+        t = round(t + 0.001, 9)
+        fault = core.force_sample(4.5, t)
+    assert fault.code is FaultCode.BREAKDOWN and core.fault is fault
+    assert core.output_v == 0.0 and not core.amplifier_enabled
+
+
+def test_noise_and_set_point_steps_are_no_oscillation():
+    # the load cell's noise (0.015 N RMS) and a 0.3 N step of the force every 2.5 s
+    core = armed_core(force_n=4.0)
+    rng = random.Random(3)
+    for k in range(1, 20001):
+        t = 0.001 * k
+        level = 4.0 - 0.3 * (k // 2500)
+        assert core.force_sample(level + rng.gauss(0.0, 0.015), t) is None
+        core.command(3.0, t)
+        core.update(t)
+    assert core.fault is None
+
+
+def test_small_ring_holds():
+    core = armed_core(force_n=3.0)
+    fault, _t = ring(core, 0.0, 10.0, 0.1, noise_n=0.015)    # 0.071 N RMS, below 0.1 N
+    assert fault is None
 
 
 def test_force_jump_while_disarmed_at_zero_is_ignored():
@@ -358,8 +443,7 @@ def test_nonfinite_force_neither_feeds_nor_refreshes():
     assert not core.sensor_fresh(0.21)         # the 0.0 s sample is the last one
 
 
-@pytest.mark.parametrize('kwargs', [{'over_current': True}, {'current_a': 3.0e-4},
-                                    {'current_a': -3.0e-4}])
+@pytest.mark.parametrize('kwargs', [{'over_current': True}, {'current_a': 3.0e-4}])
 def test_over_current_latches(kwargs):
     core = armed_core()
     drive(core, 0.0, 0.2, 0.01, 1.0)
@@ -368,11 +452,52 @@ def test_over_current_latches(kwargs):
     assert core.output_v == 0.0
 
 
+@pytest.mark.parametrize('current_a', [math.nan, math.inf, -math.inf, -3.0e-4, -2.0e-6])
+def test_a_current_that_is_not_one_is_a_monitor_fault(current_a):
+    core = HvSafety(now_s=0.0)                        # armed or not
+    fault = core.monitor(0.0, current_a=current_a)
+    assert fault.code is FaultCode.MONITOR_INVALID and 'current monitor' in fault.reason
+    ok, reason = core.arm(0.0)
+    assert not ok and 'MONITOR_INVALID' in reason
+
+
 def test_current_below_limit_is_fine():
     core = armed_core()
     assert core.monitor(0.0, current_a=1.0e-4) is None
-    assert core.monitor(0.0, current_a=math.nan) is None
+    assert core.monitor(0.0, current_a=-0.5e-6) is None     # a monitor's offset
     assert core.fault is None
+
+
+def test_hv_collapse_with_the_output_held_is_a_breakdown():
+    core = armed_core()
+    drive(core, 0.0, 0.5, 0.001, 5.0)
+    assert core.monitor(0.50, hv_v=5500.0) is None
+    assert core.monitor(0.51, hv_v=5480.0) is None
+    fault = core.monitor(0.52, hv_v=300.0)
+    assert fault.code is FaultCode.BREAKDOWN and 'collapsed' in fault.reason
+    assert core.output_v == 0.0
+
+
+def test_hv_falling_with_the_output_is_no_collapse():
+    core = armed_core()
+    drive(core, 0.0, 0.5, 0.001, 5.0)
+    core.monitor(0.5, hv_v=5500.0)
+    core.disarm(0.5)
+    t, hv = 0.5, 5500.0
+    while core.output_v > 0.0:
+        t = round(t + 0.01, 9)
+        core.force_sample(1.0, t)
+        core.update(t)
+        hv = core.output_kv_v
+        assert core.monitor(t, hv_v=hv) is None
+    assert core.fault is None
+
+
+def test_hv_collapse_below_the_watched_level_is_ignored():
+    core = armed_core()
+    drive(core, 0.0, 0.5, 0.001, 0.7)
+    assert core.monitor(0.50, hv_v=900.0) is None
+    assert core.monitor(0.51, hv_v=100.0) is None
 
 
 def test_board_faults_map_to_codes():
@@ -398,8 +523,9 @@ def test_raise_fault_from_node_and_none_code_refused():
 
 
 def test_fault_codes_are_stable_integers():
-    assert [c.value for c in FaultCode] == [0, 1, 2, 3, 4, 5, 6, 7, 8]
+    assert [c.value for c in FaultCode] == [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
     assert FaultCode.DRIVER_STALL == 8
+    assert FaultCode.OSCILLATION == 9 and FaultCode.MONITOR_INVALID == 10
 
 
 # ---------------------------------------------------------------------- reset
@@ -499,3 +625,115 @@ def test_time_going_backwards_does_not_slew():
     assert core.update(0.5) == 0.0
     core.force_sample(1.0, 1.1)
     assert core.update(1.1) == pytest.approx(1.0)
+
+
+# ---------------------------------------------------------------- live limits
+def _tighter(spec):
+    """A value of ``spec`` that is safer than its default, inside its range."""
+    return max(spec.min, spec.default * 0.7)
+
+
+def _tight_settings(spec):
+    """The defaults with ``spec`` tightened: its default is then a loosening."""
+    return dataclasses.replace(HvSafetySettings(), **{spec.name: _tighter(spec)})
+
+
+LOOSENABLE = [spec for spec in HV_SAFETY_PARAMS if spec.name in LOWER_IS_SAFER]
+
+
+def test_every_safety_setting_has_a_live_rule():
+    ruled = set(LOWER_IS_SAFER) | set(FIXED_WHILE_ARMED) | set(AMPLIFIER_MODEL)
+    assert {spec.name for spec in HV_SAFETY_PARAMS} == ruled
+
+
+@pytest.mark.parametrize('spec', LOOSENABLE, ids=lambda spec: spec.name)
+def test_loosening_while_armed_is_refused_with_the_way_out(spec):
+    core = armed_core(_tight_settings(spec))
+    drive(core, 0.0, 0.3, 0.001, 3.0)
+    reason = core.change_refusal(HvSafetySettings())
+    assert reason is not None and spec.name in reason
+    assert 'ros2 lifecycle set /hv_amplifier deactivate' in reason
+    assert core.settings == _tight_settings(spec)           # nothing applied
+
+
+@pytest.mark.parametrize('spec', LOOSENABLE, ids=lambda spec: spec.name)
+def test_tightening_while_armed_is_accepted_and_applied(spec):
+    core = armed_core(HvSafetySettings())
+    drive(core, 0.0, 0.3, 0.001, 3.0)
+    tighter = dataclasses.replace(core.settings, **{spec.name: _tighter(spec)})
+    assert core.change_refusal(tighter) is None
+    core.reconfigure(tighter)
+    assert getattr(core.settings, spec.name) == _tighter(spec)
+
+
+@pytest.mark.parametrize('spec', LOOSENABLE, ids=lambda spec: spec.name)
+def test_loosening_while_disarmed_is_accepted(spec):
+    core = HvSafety(_tight_settings(spec), now_s=0.0)
+    assert core.change_refusal(HvSafetySettings()) is None
+
+
+def test_loosening_during_the_disarm_ramp_is_refused():
+    core = armed_core(HvSafetySettings())
+    drive(core, 0.0, 0.3, 0.001, 3.0)
+    core.disarm(0.3)
+    assert core.output_v > 0.0
+    assert core.change_refusal(HvSafetySettings(v_kv_max_v=9000.0)) is not None
+
+
+def test_an_amplifier_model_that_raises_the_v_sig_limit_is_refused_while_armed():
+    core = armed_core(HvSafetySettings())
+    lower_gain = dataclasses.replace(core.settings, c10_v_per_v=900.0)     # more V_sig per kV
+    reason = core.change_refusal(lower_gain)
+    assert 'c10_v_per_v 1071 -> 900 V/V' in reason and 'raises the V_sig limit' in reason
+    lower_offset = dataclasses.replace(core.settings, c11_v=0.0)
+    assert 'c11_v' in core.change_refusal(lower_offset)
+    higher_gain = dataclasses.replace(core.settings, c10_v_per_v=1200.0)   # a lower limit
+    assert core.change_refusal(higher_gain) is None
+
+
+def test_the_reference_window_is_fixed_while_armed():
+    core = armed_core(HvSafetySettings())
+    assert 'breakdown_reference_s' in core.change_refusal(
+        HvSafetySettings(breakdown_reference_s=0.02))
+
+
+def test_a_tighter_slew_applies_from_the_next_update():
+    core = armed_core(HvSafetySettings())
+    core.command(5.0, 0.0)
+    core.update(0.1)                                    # 20 V/s: 2.0 V
+    core.reconfigure(HvSafetySettings(slew_rate_v_per_s=5.0))
+    assert core.update(0.2) == pytest.approx(2.5)       # 5 V/s from here
+
+
+def test_a_shorter_timeout_applies_from_the_next_update():
+    core = armed_core(HvSafetySettings())
+    core.command(1.0, 0.0)
+    core.force_sample(1.0, 0.05)
+    core.update(0.05)
+    core.reconfigure(HvSafetySettings(command_timeout_s=0.04))
+    core.force_sample(1.0, 0.06)
+    core.update(0.06)
+    assert core.fault.code is FaultCode.COMMAND_TIMEOUT
+
+
+def test_the_current_trip_may_not_exceed_the_amplifier_rating():
+    with pytest.raises(ValueError, match='amplifier_rated_current_a'):
+        HvSafetySettings(over_current_limit_a=6.0e-4)
+    assert HvSafetySettings(over_current_limit_a=6.0e-4,
+                            amplifier_rated_current_a=1.0e-3).over_current_limit_a == 6.0e-4
+
+
+@pytest.mark.parametrize('name, value', [('command_timeout_s', 1.5), ('sensor_timeout_s', 2.0),
+                                         ('slew_rate_v_per_s', 200.0), ('v_kv_max_v', 10500.0),
+                                         ('breakdown_force_jump_n', 2.0)])
+def test_ranges_a_safety_engineer_signs(name, value):
+    with pytest.raises(ValueError, match=f'{name} = .* is above its maximum'):
+        HvSafetySettings(**{name: value})
+
+
+def test_changes_are_described_old_to_new():
+    old, new = HvSafetySettings(), HvSafetySettings(v_kv_max_v=6000.0, slew_rate_v_per_s=10.0)
+    assert changed_settings(old, new) == ['v_kv_max_v 7450 -> 6000 V',
+                                          'slew_rate_v_per_s 20 -> 10 V/s']
+    assert loosened(old, new) == [] and loosened(new, old) == changed_settings(new, old)
+    assert 'HV 7450 V (V_sig 6.7600 V)' in limits_in_force(old)

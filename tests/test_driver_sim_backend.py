@@ -91,3 +91,45 @@ def test_a_backlog_delivered_at_once_keeps_the_plant_step_spacing(monkeypatch):
     assert [s.stamp_s for s in samples] == pytest.approx(
         [500.0 - 0.334 + k * 0.001 for k in range(5)], abs=1e-9)
     assert backend.stats() == {'backend': 'sim', 'received': 5}
+
+
+class _AmplifierNode:
+    """What SimAmplifier asks of its node: publishers and subscriptions by topic."""
+
+    def __init__(self) -> None:
+        self.callbacks = {}
+        self.published = []
+
+    def create_publisher(self, _msg_type, topic, _qos):
+        return SimpleNamespace(publish=lambda msg: self.published.append((topic, msg.data)),
+                               wait_for_all_acked=lambda _timeout: True)
+
+    def create_subscription(self, _msg_type, topic, callback, _qos):
+        self.callbacks[topic] = callback
+        return object()
+
+    def destroy_subscription(self, _sub):
+        return True
+
+
+def test_the_plant_watchdog_trip_is_the_boards_wd_fault():
+    """The plant's amplifier watchdog trips its wire high (no V_sig for 0.5 s while enabled):
+    the sim backend reports it once, as the serial board's ``F WD`` line, so that the HV
+    driver latches it instead of believing it still drives the film."""
+    from std_msgs.msg import Float64
+    from deap_common import wires
+    from deap_driver.backends.sim import SimAmplifier
+    node = _AmplifierNode()
+    amplifier = SimAmplifier(node)
+    trip = node.callbacks[wires.AMPLIFIER_WATCHDOG]
+    assert amplifier.take_faults() == []
+    trip(Float64(data=wires.ENABLE_ON_V))
+    trip(Float64(data=wires.ENABLE_ON_V))          # still high: the same trip
+    faults = amplifier.take_faults()
+    assert [f.code for f in faults] == ['WD'] and 'watchdog' in faults[0].text
+    assert amplifier.take_faults() == []
+    trip(Float64(data=0.0))                        # enabled again, then a new trip
+    trip(Float64(data=wires.ENABLE_ON_V))
+    assert [f.code for f in amplifier.take_faults()] == ['WD']
+    amplifier.close()
+    assert node.published[-2:] == [(wires.AMPLIFIER_INPUT, 0.0), (wires.AMPLIFIER_ENABLE, 0.0)]

@@ -110,7 +110,7 @@ def test_two_benches_on_different_domains_do_not_see_each_other(ros_graph, tmp_p
     try:
         assert other.domain_id != ros_graph.domain_id
         # generous sensor watchdogs: six 1 kHz nodes share two cores here
-        params = {'sensor_timeout_s': 1.0, 'command_timeout_s': 5.0}
+        params = {'sensor_timeout_s': 1.0, 'command_timeout_s': 1.0}
         a = start_sim_bench(ros_graph, hv_params=params)
         b = start_sim_bench(other, hv_params=params)
         for bench in (a, b):
@@ -126,7 +126,12 @@ def test_two_benches_on_different_domains_do_not_see_each_other(ros_graph, tmp_p
             pub.publish(Float64(data=2.0))
             a.dac.wait_count(len(a.dac) + 5, timeout=5.0)
         count = len(b.dac)
-        later = b.dac.wait_count(count + 20, timeout=10.0)[count:]  # >= 1 s (written at least at 20 Hz)
+        deadline = time.monotonic() + 10.0
+        while len(b.dac) < count + 20:   # >= 1 s (written at least at 20 Hz); A held at 2 V
+            assert time.monotonic() < deadline, 'B wrote no DAC value for 10 s'
+            pub.publish(Float64(data=2.0))
+            time.sleep(0.02)  # the command rate of a controller, not a synchronisation
+        later = b.dac.snapshot()[0][count:]
         assert all(m.data == 0.0 for m in later)
         assert b.output_v() == 0.0
         assert a.hv_fault() is None and b.hv_fault() is None

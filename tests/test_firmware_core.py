@@ -19,6 +19,8 @@ from deap_driver.protocol import (
     InfoLine,
     LineFramer,
     LoadCellStreamDecoder,
+    BoardMode,
+    BoardState,
     MonitorLine,
     Reject,
     Rejected,
@@ -126,15 +128,20 @@ def test_load_cell_line_format(core: CoreShell, vector: dict) -> None:
 @pytest.mark.parametrize('vector', VECTORS['monitor_lines'], ids=lambda v: str(v['hv_dv']))
 @pytest.mark.parametrize('with_checksum', [False, True])
 def test_monitor_line_format(core: CoreShell, vector: dict, with_checksum: bool) -> None:
-    (line,) = core.call(f"fmt_m {vector['hv_dv']} {vector['current_na']} {int(with_checksum)}")
-    expected = MonitorLine(vector['hv_v'], vector['current_ua'] * 1e-6)
-    fake_line = format_monitor_line(expected.hv_v, expected.current_a,
+    (line,) = core.call(f"fmt_m {vector['hv_dv']} {vector['current_na']} {int(with_checksum)} "
+                        f"{vector['state']}")
+    mode, _, code = vector['state'].partition(' ')
+    state = BoardState(BoardMode(mode), code)
+    expected = MonitorLine(vector['hv_v'], vector['current_ua'] * 1e-6, state)
+    fake_line = format_monitor_line(expected.hv_v, expected.current_a, state,
                                     with_checksum=with_checksum).rstrip(b'\n')
+    assert line == fake_line
     for text in (line, fake_line):
         parsed = parse_amplifier_line(text, require_checksum=with_checksum)
         assert isinstance(parsed, MonitorLine), (text, parsed)
         assert parsed.hv_v == pytest.approx(expected.hv_v, abs=1e-9)
         assert parsed.current_a == pytest.approx(expected.current_a, abs=1e-12)
+        assert parsed.state == state
 
 
 def test_fault_line_stays_valid_whatever_the_text(core: CoreShell) -> None:
@@ -159,9 +166,12 @@ def test_sequence_on_the_fake_board(fake: FakeBoardBackend, sequence: dict) -> N
 
 def test_vectors_cover_every_board_rule() -> None:
     names = {s['name'] for s in SEQUENCES}
-    for rule in ('power_up_disabled_and_zero', 'v_alone_does_not_enable', 'e1_then_v',
-                 'watchdog_fed_by_v', 'above_10000_rejected_not_clamped',
-                 'over_current_latches_until_e1', 'malformed_lines_change_nothing'):
+    for rule in ('power_up_disabled_and_zero', 'v_alone_does_not_enable',
+                 'v_then_e1_ramps_to_the_setpoint', 'rise_at_the_slew_limit', 'falls_at_once',
+                 'e1_without_v_trips_the_watchdog', 'watchdog_fed_by_v',
+                 'watchdog_counts_from_the_last_v_not_e1', 'above_10000_rejected_not_clamped',
+                 'over_current_latches_until_reset', 'e0_does_not_clear_a_fault',
+                 'reset_returns_to_power_up', 'over_voltage', 'malformed_lines_change_nothing'):
         assert rule in names
     reasons = {v['expect'] for v in VECTORS['commands']} | \
         {v['expect_required'] for v in VECTORS['commands']} | \
@@ -172,19 +182,20 @@ def test_vectors_cover_every_board_rule() -> None:
 
 
 def test_rejected_command_answers_an_info_line_and_changes_nothing(core: CoreShell) -> None:
-    core.send(b'E 1')
     core.send(b'V 700')
+    core.send(b'E 1')
     core.send(b'V 20000')
+    core.wait_ms(10)
     state = core.state()
     assert state['enabled'] and state['output_mv'] == 700
     infos = [parse_amplifier_line(line) for line in core.amp_lines if line.startswith(b'I ')]
     assert all(isinstance(i, InfoLine) for i in infos)
-    assert [i.text for i in infos] == ['deap-board firmware 1.0', 'rejected out_of_range']
+    assert [i.text for i in infos] == ['deap-board firmware 1.1', 'rejected out_of_range']
 
 
 def test_watchdog_fires_at_500_ms_to_the_millisecond(core: CoreShell) -> None:
-    core.send(b'E 1')
     core.send(b'V 1000')
+    core.send(b'E 1')
     core.wait_ms(500)
     assert core.check({'enabled': True, 'faults': []})
     core.wait_ms(1)
@@ -224,4 +235,4 @@ def test_scheduler_catches_up_a_short_stall_and_skips_a_long_one(core: CoreShell
     stamps = [s.t_us for s in _stream(core)]
     assert stamps[:13] == [1000 * k for k in range(1, 14)]
     assert stamps[13:] == [63000]
-    assert int(core.call('state')[0].split(b'skipped=')[1]) == 49
+    assert int(core.call('state')[0].split(b'skipped=')[1].split()[0]) == 49

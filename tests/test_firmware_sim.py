@@ -26,6 +26,7 @@ from geometry_msgs.msg import WrenchStamped
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
 from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 
 from deap_driver.fake_board import LoadCellCalibration
 from deap_common import rosutil
@@ -73,7 +74,7 @@ def _start_both(ros_graph, board: SimBoard) -> RosProcess:
     ros_graph.launch('deap_driver', 'load_cell', params={
         'backend': 'serial', 'serial.port': board.load_cell_port})
     hv = ros_graph.launch('deap_driver', 'hv_amplifier', params={
-        'backend': 'serial', 'serial.port': board.amplifier_port, 'command_timeout_s': 5.0})
+        'backend': 'serial', 'serial.port': board.amplifier_port, 'command_timeout_s': 1.0})
     return hv
 
 
@@ -202,7 +203,7 @@ def test_fault_line_latches_the_driver(ros_graph, board: SimBoard) -> None:
     wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
     wrench.wait_count(200, timeout=30.0)
     pub, _ = _enable_at(ros_graph, board, wrench, 1.0)
-    # current monitor: 4 V on A1 = 12 V monitor output (3:1) = 1200 uA > the 1 mA limit
+    # current monitor: 4 V on A1 = 12 V monitor output (3:1) = 1200 uA > the 200 uA limit
     count = len(board.events)
     board.set_adc_mv(1, 4000)
     board.wait_event(lambda e: e.kind == 'enable' and e.value == '0', 5.0, 'OC trip', after=count)
@@ -221,3 +222,83 @@ def test_fault_line_latches_the_driver(ros_graph, board: SimBoard) -> None:
         assert reenabled is None, reenabled
     _, values = diagnostic_status(diagnostics, 'hv_amplifier')
     assert values.get('fault_code') == 'OVER_CURRENT'
+
+
+#: one bit flipped in the board's F OV line (b'F OV over-voltage*1E\n'), or the F line
+#: dropped and one bit flipped in the first monitor line saying "faulted"
+#: (b'M 12000.0,0.000 F OV*..\n'): a representative subset of the full sweep
+#: (tests/test_firmware_bitflips.py runs every bit against the core on the host)
+NOISY_CASES = [
+    ('F', 0, 0),      # 'F' -> 'G': not a line of the protocol
+    ('F', 3, 1),      # the code 'OV' -> 'OT': the checksum rejects it
+    ('F', 17, 0),     # '*' -> '+': no checksum any more, still an F OV line
+    ('F', 20, 0),     # the LF -> VT: fused with the next M line, both lost
+    ('MF', 0, 2),     # F dropped; 'M' -> 'I': an info line
+    ('MF', 16, 0),    # F dropped; the state's 'F' -> 'G'
+]
+
+
+def test_noisy_fault_lines_latch_the_driver_until_its_reset(ros_graph, board: SimBoard) -> None:
+    """Over-voltage trips on the board (the host itself checks no HV level, so only the
+    board's lines can tell it) while its F line, or its first faulted M line with the F
+    line dropped, has one bit flipped: the driver latches BACKEND with the board's code,
+    the output is at 0, no E 1 reaches the board until ~/reset, which sends R and then
+    E 1, and the bench runs again."""
+    _start_both(ros_graph, board)
+    probe = ros_graph.probe
+    diagnostics = probe.subscribe(DiagnosticArray, '/diagnostics', 10)
+    wrench = probe.subscribe(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_PUB_QOS)
+    voltage = probe.subscribe(Float64, '/hv_amplifier/voltage', rosutil.SENSOR_PUB_QOS)
+    wrench.wait_count(200, timeout=30.0)
+    pub, _ = _enable_at(ros_graph, board, wrench, 1.0)
+    for kind, byte, bit in NOISY_CASES:
+        count = len(board.events)
+        if kind == 'MF':
+            board.drop('F')
+        board.corrupt(kind, byte, bit)
+        board.set_adc_mv(0, 4000)       # HV monitor: 4 V at A0 = 12 V monitor = 12 kV > 10.5 kV
+        trip = board.wait_event(lambda e: e.kind == 'board' and e.value.startswith('F OV'),
+                                10.0, 'the OV trip', after=count)
+        board.wait_event(lambda e: e.kind == 'corrupted', 5.0, 'the corruption', after=count)
+        diagnostics.wait_for(
+            lambda _m: diagnostic_status(diagnostics, 'hv_amplifier')[1].get(
+                'fault_code', 'NONE') != 'NONE', 10.0, f'the driver latched ({kind} {byte} {bit})')
+        _, values = diagnostic_status(diagnostics, 'hv_amplifier')
+        assert values['fault_code'] == 'BACKEND' and 'OV' in values['fault_reason'], \
+            ((kind, byte, bit), values)
+        # commands keep coming, the board stays at 0 and no E 1 reaches it
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline:
+            pub.publish(Float64(data=1.0))
+            time.sleep(0.05)            # the controller's rate (20 Hz), not a synchronisation
+        after = board.events[board.events.index(trip):]
+        assert not [e for e in after if e.kind == 'host' and e.value.split('*')[0] == 'E 1'], \
+            (kind, byte, bit)
+        assert not [e for e in after if e.kind == 'enable' and e.value == '1']
+        assert [e.value for e in after if e.kind == 'dac'][-1:] in ([], ['0'])
+        # the HV falls back, then ~/reset: R first, then E 1; the board follows the commands
+        # (the board reads its monitors every 10 ms: an E 1 before its next reading would
+        # trip on the last one again, so the reset waits for a reading of the fallen HV)
+        seen = len(voltage)
+        board.set_adc_mv(0, 0)
+        voltage.wait_for(lambda m: any(v.data < 100.0 for v in m[seen:]), 10.0,
+                         'the monitored HV back at 0')
+        reset_at = len(board.events)
+        reply = probe.call(Trigger, '/hv_amplifier/reset', Trigger.Request())
+        assert reply.success, reply.message
+        sent = board.wait_event(lambda e: e.kind == 'host' and e.value.split('*')[0] == 'E 1',
+                                10.0, 'E 1 after the reset', after=reset_at)
+        host = [e.value.split('*')[0] for e in board.events[reset_at:board.events.index(sent)]
+                if e.kind == 'host']
+        assert [line for line in host if not line.startswith('V ')] == ['R'], host
+        deadline = time.monotonic() + 20.0
+        while board.event_within(lambda e: e.kind == 'dac' and e.value == str(dac_code(1.0)),
+                                 0.05, after=reset_at) is None:
+            pub.publish(Float64(data=1.0))
+            assert time.monotonic() < deadline, (
+                (kind, byte, bit), diagnostic_status(diagnostics, 'hv_amplifier')[1],
+                board.events[-10:])
+        _, values = diagnostic_status(diagnostics, 'hv_amplifier')
+        assert values.get('fault_code') == 'NONE', values
+    print(f'{len(NOISY_CASES)} noisy OV trips: each latched BACKEND with the board\'s code, '
+          'no E 1 until the reset, R before the E 1')

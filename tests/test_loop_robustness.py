@@ -15,6 +15,12 @@ starts them, and the composed bench (``ros2 run deap_bench bench
 stamps seen by a reliable KEEP_ALL subscriber never jump by 50 ms or more,
 and the true force holds 3.5 N within 20 mN throughout.
 
+That subscriber is a process of its own (:data:`STAMP_OBSERVER`) at the
+priority just below the bench's: the test process, at the normal priority
+beside a busy process and a bench on SCHED_FIFO, fell up to 12 s behind the
+stream, and the samples DDS could no longer hold for it were stamp gaps of
+up to 0.6 s that the HV driver, fed all along, never had (docs/tests.md).
+
 The stamps are the plant's simulated time, which keeps the wall clock: a
 pause of the whole machine (every CPU stopped at once; in this VM up to
 57 ms while Python processes start, docs/performance.md) is a stamp gap
@@ -33,7 +39,6 @@ import time
 from typing import NamedTuple
 
 import pytest
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
 from benchgraph import start_sim_bench
@@ -86,16 +91,54 @@ node.destroy_node()
 rclpy.shutdown()
 '''
 
-KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+#: Every load-cell stamp, reliable and KEEP_ALL, in a process of its own (on SCHED_FIFO at
+#: ``priority`` when above 0, its DDS threads too; the processes it starts do not inherit it).
+#: Prints 'observing' once the load cell is matched; at SIGINT it writes one line
+#: '<arrival, monotonic [s]> <stamp [s]>' per message to ``path``.
+STAMP_OBSERVER = '''
+import os, signal, struct, time
+priority, path = {priority!r}, {path!r}
+if priority > 0:
+    os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from geometry_msgs.msg import WrenchStamped
+rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+stop = []
+signal.signal(signal.SIGINT, lambda *_: stop.append(True))
+node = rclpy.create_node('stamp_observer')
+rows, stamp_of = [], struct.Struct('<iI').unpack_from   # after the 4-byte CDR header
+def on_wrench(raw):
+    sec, nanosec = stamp_of(raw, 4)
+    rows.append((time.monotonic(), sec + nanosec * 1e-9))
+sub = node.create_subscription(WrenchStamped, '/load_cell/wrench', on_wrench,
+                               QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                          reliability=ReliabilityPolicy.RELIABLE), raw=True)
+executor = EventsExecutor()
+executor.add_node(node)
+never = Future()
+while not rows and not stop:   # (0.1 s at a time in the executor's C++ loop, then SIGINT's turn)
+    executor.spin_until_future_complete(never, timeout_sec=0.1)
+print('observing', flush=True)
+while not stop:
+    executor.spin_until_future_complete(never, timeout_sec=0.1)
+with open(path, 'w') as out:
+    out.writelines(f'{{a!r}} {{s!r}}\\n' for a, s in rows)
+print('written', len(rows), flush=True)
+'''
 
 
 def _start(ros_graph, composed: bool, priority: int = 0):
     """The bench and its controller; ``priority`` > 0 puts every node's process on
     SCHED_FIFO at that priority (``thread_priority``; one process per node only)."""
     probe = ros_graph.probe
-    # the observer: the load-cell stream reliable and KEEP_ALL (every sample; decoded raw, the
-    # cheapest way), the 100 Hz ground truth and the diagnostics -- nothing else at 1 kHz
-    light = {'wrench_qos': KEEP_ALL, 'watch_dac': False, 'wrench_decoded': True}
+    # the test process watches the 100 Hz ground truth and the diagnostics; the load-cell
+    # stream only best effort (decoded raw, the cheapest way): every stamp is the
+    # STAMP_OBSERVER's -- nothing else at 1 kHz
+    light = {'wrench_qos': rosutil.SENSOR_SUB_QOS, 'watch_dac': False, 'wrench_decoded': True}
     fifo = {'thread_priority': priority} if priority else {}
     if composed:   # always at the normal priority
         bench = start_sim_bench(ros_graph, hv_params=HV_DEFAULTS, composed=True,
@@ -136,10 +179,25 @@ class StampGaps(NamedTuple):
     left_paused_s: float        #: the machine pause in that gap
 
 
-def _stamp_gaps(inbox, since_s: float, machine: ProbeResult | None) -> StampGaps:
+def _observe_stamps(ros_graph, priority: int, path) -> object:
+    """The :data:`STAMP_OBSERVER`, started and matched."""
+    observer = ros_graph.launch_python(STAMP_OBSERVER.format(priority=priority, path=str(path)),
+                                       name='stamp-observer')
+    observer.wait_output('observing', timeout=60.0)
+    return observer
+
+
+def _observed(observer, path) -> list[tuple[float, float]]:
+    """End the observer; its (arrival [s, monotonic], stamp [s]) of every message."""
+    observer.signal(signal.SIGINT)
+    assert observer.wait(30.0) == 0, observer.output()
+    return [(float(a), float(s)) for a, s in (line.split() for line in
+                                              path.read_text().splitlines())]
+
+
+def _stamp_gaps(rows, since_s: float, machine: ProbeResult | None) -> StampGaps:
     """The gaps of the stamps received since ``since_s`` (monotonic); without a probe, no pause."""
-    messages, times = inbox.snapshot()
-    stamps = [m.stamp_s for m, t in zip(messages, times) if t >= since_s]
+    stamps = [s for t, s in rows if t >= since_s]
     paused_s = machine.pause_in_s if machine else (lambda _window: 0.0)
     gaps = [(b - a, paused_s((a, b))) for a, b in zip(stamps, stamps[1:])]
     largest = max(gaps)
@@ -169,8 +227,10 @@ PROCESSES_CHURN = pytest.param(False, id='processes', marks=pytest.mark.skipif(
 @pytest.mark.parametrize('composed', [pytest.param(True, id='composed'), PROCESSES_CHURN])
 def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
     # the composed bench at the normal priority; one process per node as a lab PC runs it
-    bench, controller, setpoint = _start(ros_graph, composed, 0 if composed else PROCESSES_PRIORITY)
-    stream = bench.wrench
+    bench_priority = 0 if composed else PROCESSES_PRIORITY
+    bench, controller, setpoint = _start(ros_graph, composed, bench_priority)
+    stamps_path = ros_graph.log_dir / 'load_cell_stamps.txt'
+    observer = _observe_stamps(ros_graph, max(bench_priority - 1, 0), stamps_path)
     _hold(bench, setpoint)
     priority = permitted_priority()
     start = time.monotonic()
@@ -187,7 +247,7 @@ def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
             assert call.wait(30.0) == 0, call.output()
             assert 'sensor_timeout_s 0.2' in call.output()
     machine = probe.result if probe else None
-    gaps = _stamp_gaps(stream, start, machine)
+    gaps = _stamp_gaps(_observed(observer, stamps_path), start, machine)
     messages, times = bench.actuator.snapshot()
     forces = [m.force_n for m, t in zip(messages, times) if t >= start]
     worst_n = max(abs(f - SETPOINT_N) for f in forces)

@@ -46,6 +46,32 @@ def test_invalid_value_names_the_field(name, value):
         Parameters(**{name: value})
 
 
+#: Positive but implausible: each would make a field, a force or a step infinite or absurd
+#: (docs/physics.md, "Parameter ranges", gives each floor with its reason).
+IMPLAUSIBLY_SMALL = ('film_thickness_m', 'film_width_m', 'electrode_width_m', 'bulk_to_shear_ratio',
+                     'prony_tau1_s', 'prony_tau2_s', 'prony_tau3_s',
+                     'breakdown_field_unstretched_v_per_m', 'amplifier_gain_c10',
+                     'amplifier_max_output_v', 'amplifier_slew_v_per_s',
+                     'load_cell_sensitivity_v_per_n', 'load_cell_capacity_n', 'adc_range_v')
+
+
+@pytest.mark.parametrize('name', IMPLAUSIBLY_SMALL)
+def test_a_positive_value_of_an_absurd_magnitude_is_refused(name):
+    with pytest.raises(ValueError, match=name):
+        Parameters(**{name: 1e-320})
+    spec = next(s for s in parameter_specs() if s.name == name)
+    assert spec.minimum > 0.0 and not spec.exclusive_minimum
+    # the floor itself is valid (with what the cross-field checks ask of the others)
+    companions = {'film_width_m': {'electrode_width_m': spec.minimum},
+                  'amplifier_max_output_v': {'amplifier_offset_c11_v': 0.0}}
+    Parameters(**{name: spec.minimum, **companions.get(name, {})})
+
+
+def test_the_breakdown_field_has_a_ceiling_of_a_real_polymer():
+    with pytest.raises(ValueError, match='breakdown_field_unstretched_v_per_m'):
+        Parameters(breakdown_field_unstretched_v_per_m=1e10)
+
+
 def test_cross_field_checks():
     with pytest.raises(ValueError, match='electrode_width_m'):
         Parameters(electrode_width_m=0.2, film_width_m=0.1)

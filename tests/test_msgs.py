@@ -22,7 +22,7 @@ def tick():
     c.command_v, c.saturated = 2.59, True
     pub_c.publish(c)
     a = ActuatorState()
-    a.voltage_v, a.force_n, a.thickness_m = 7000.0, 2.7, 21.6e-6
+    a.voltage_v, a.force_n, a.load_cell_force_n, a.thickness_m = 7000.0, 2.7, 2.71, 21.6e-6
     a.stretch_x, a.stretch_y, a.breakdown = 5.0, 4.6, False
     a.electric_field_v_per_m = 7000.0 / 21.6e-6
     pub_a.publish(a)
@@ -43,6 +43,7 @@ def test_fields_have_si_defaults():
     assert state.setpoint_n == 0.0 and state.command_v == 0.0
     assert ControllerState.CONTROLLER_PID == 'pid'
     assert ActuatorState().breakdown is False
+    assert ActuatorState().force_n == ActuatorState().load_cell_force_n == 0.0  # the film's and the load cell's
     wire = WireSample()
     assert wire.value_v == 0.0 and (wire.stamp.sec, wire.stamp.nanosec) == (0, 0)
 
@@ -59,4 +60,5 @@ def test_both_messages_cross_processes(ros_graph):
     assert c.saturated is True and c.thickness_estimate_m == 21.7e-6
     assert c.header.stamp.sec > 0
     assert a.voltage_v == 7000.0 and a.stretch_y == 4.6
+    assert (a.force_n, a.load_cell_force_n) == (2.7, 2.71)
     assert math.isclose(a.electric_field_v_per_m, 7000.0 / 21.6e-6)

@@ -70,6 +70,17 @@ def test_ros_args_and_scalars():
     assert yaml_scalar(False) == 'false' and yaml_scalar(0.5) == '0.5' and yaml_scalar("it's: x") == "'it''s: x'"
 
 
+def test_every_float_stays_a_double_on_the_command_line():
+    """YAML 1.1 (rcl's parser) reads ``1e-05`` as a string: a mantissa with a dot is a double."""
+    assert yaml_scalar(1e-05) == '1.0e-05' and yaml_scalar(2.5e-12) == '2.5e-12'
+    assert yaml_scalar(1e+300) == '1.0e+300' and yaml_scalar(-3e-07) == '-3.0e-07'
+    assert yaml_scalar(float('inf')) == '.inf' and yaml_scalar(float('-inf')) == '-.inf'
+    assert yaml_scalar(float('nan')) == '.nan'
+    import yaml
+    for value in (1e-05, 2.5e-12, 1e+300, 1e-12, 10000.0):
+        assert yaml.safe_load(yaml_scalar(value)) == value
+
+
 def test_ros_env():
     env = ros_env(7, base={'PATH': '/bin'}, EXTRA='1')
     assert env['ROS_DOMAIN_ID'] == '7' and env['PATH'] == '/bin' and env['EXTRA'] == '1'

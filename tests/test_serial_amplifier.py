@@ -13,7 +13,13 @@ from deap_driver.backends import BackendError
 from deap_driver.backends.serial_amplifier import SerialAmplifier, SerialAmplifierSettings
 from deap_driver.fake_board import FakeAmplifier
 from deap_driver.hv_safety import FaultCode, HvSafety, HvSafetySettings
-from deap_driver.protocol import EnableCommand, Rejected, VoltageCommand
+from deap_driver.protocol import (
+    STATE_GRACE_S,
+    EnableCommand,
+    Rejected,
+    ResetCommand,
+    VoltageCommand,
+)
 
 #: the fake board's threads share this process: no full collection may stop them (conftest)
 pytestmark = pytest.mark.usefixtures('frozen_heap')
@@ -70,7 +76,9 @@ def test_commands_reach_the_board_and_the_monitor_reports_eq12(board, backend):
     assert backend.set_enabled(True)
     wait_log(board, 4)
     assert board.commands()[2:] == [VoltageCommand(2500), EnableCommand(True)]
-    # Eq. 12: 1071 * 2.5 V + 210 V = 2887.5 V; 1 GOhm leakage: 2.8875 uA.
+    # Eq. 12: 1071 * 2.5 V + 210 V = 2887.5 V (reached at the board's slew limit, in 25 ms);
+    # 1 GOhm leakage: 2.8875 uA.
+    assert board.wait_for(lambda: board.state.millivolts == 2500, TIMEOUT_S), board.state
     assert board.state.hv_v == pytest.approx(2887.5)
     assert backend.wait_until(
         lambda: (m := backend.read_monitor()) is not None and m.hv_v == 2887.5, TIMEOUT_S)
@@ -128,7 +136,7 @@ def test_board_over_current_fault_reaches_backend_and_safety(board, backend):
 
 def test_board_current_above_its_limit_trips_it(board, backend):
     wait_log(board, 2)
-    board.model.extra_current_a = 2.0e-3           # above the fake board's 1 mA limit
+    board.model.extra_current_a = 2.0e-3           # above the fake board's 200 uA limit
     backend.write(1.0)
     backend.set_enabled(True)
     assert backend.wait_until(lambda: backend.stats()['faults'] >= 1, TIMEOUT_S)
@@ -152,7 +160,7 @@ def test_board_watchdog_fault_when_host_stops_sending(tmp_path):
 
 def test_garbage_from_board_is_counted_not_fatal(board, backend):
     wait_log(board, 2)
-    board.port.write(b'\xff\xfe\nM 1,2,3\nM 5000.0,1.0\n' + b'Z' * 200 + b'\n')
+    board.port.write(b'\xff\xfe\nM 1,2,3\nM 5000.0,1.0 D\n' + b'Z' * 200 + b'\n')
     assert backend.wait_until(lambda: backend.stats()['rejected'] >= 3, TIMEOUT_S)
     stats = backend.stats()
     assert stats['rejected_non_ascii'] == 1 and stats['rejected_malformed'] == 1
@@ -178,6 +186,10 @@ def test_unplug_then_replug_never_re_energises(board, backend):
     assert backend.wait_until(lambda: backend.stats()['monitor_lines'] >= 10, TIMEOUT_S)
     assert not any(is_energising(c) for c in board.commands()[n:])
     assert backend.stats()['connects'] == 2
+    # the driver still has it enabled: the board's disabled state is reported (BACKEND)
+    assert backend.wait_until(lambda: backend.stats()['state_mismatches'] >= 1, TIMEOUT_S)
+    assert any('disabled while the host has it enabled' in r
+               for r in backend.take_state_mismatches())
 
 
 def test_checksummed_link(tmp_path):
@@ -239,3 +251,82 @@ def test_close_is_prompt(board):
     t0 = time.monotonic()
     amp.close()
     assert time.monotonic() - t0 < 1.0
+
+
+# ------------------------------------------------------------ the board's state and its latch
+
+def test_reset_board_sends_r_and_the_fake_board_clears_its_latch(board, backend):
+    wait_log(board, 2)
+    backend.write(1.0)
+    backend.set_enabled(True)
+    wait_log(board, 4)
+    board.inject_fault('OV', 'test')
+    assert backend.wait_until(lambda: backend.stats()['faults'] >= 1, TIMEOUT_S)
+    backend.set_enabled(False)
+    backend.set_enabled(True)                      # refused: the board says its fault again
+    assert backend.wait_until(lambda: backend.stats()['faults'] >= 2, TIMEOUT_S)
+    assert [f.code for f in backend.take_faults()] == ['OV', 'OV']
+    assert board.state.fault == 'OV' and not board.state.enabled
+    n = len(board.log)
+    assert backend.reset_board()
+    wait_log(board, n + 1)
+    assert board.commands()[n] == ResetCommand()
+    assert board.wait_for(lambda: board.state.fault == '', TIMEOUT_S)
+    assert backend.wait_until(lambda: backend.board_state is not None
+                              and not backend.board_state.faulted, TIMEOUT_S)
+    assert backend.stats()['resets_sent'] == 1
+
+
+def test_a_lost_fault_line_is_reported_from_the_monitor_line(board, backend):
+    """The board's F line never arrives: its next M line carries the fault and its code."""
+    wait_log(board, 2)
+    board.line_filter = lambda line: None if line.startswith(b'F ') else line
+    backend.write(1.0)
+    backend.set_enabled(True)
+    wait_log(board, 4)
+    board.model.extra_current_a = 1e-3
+    assert backend.wait_until(lambda: backend.stats()['faults_from_monitor'] >= 1, TIMEOUT_S)
+    assert backend.stats()['faults'] == 0          # no F line came through
+    (fault,) = backend.take_faults()
+    assert fault.code == 'OC' and 'monitor line' in fault.text and fault.over_current
+    assert backend.read_monitor().over_current
+    # reported once: the following M lines say the same, nothing more is queued
+    count = backend.stats()['monitor_lines']
+    assert backend.wait_until(lambda: backend.stats()['monitor_lines'] >= count + 10, TIMEOUT_S)
+    assert backend.take_faults() == [] and backend.take_state_mismatches() == []
+
+
+def test_a_board_enabled_against_the_host_is_disabled_and_reported(board, backend):
+    """An E 0 the board read as E 1 (one bit apart): the host finds the board enabled."""
+    wait_log(board, 2)
+    backend.write(0.5)
+    assert backend.wait_until(lambda: backend.stats()['monitor_lines'] >= 3, TIMEOUT_S)
+    n = len(board.log)
+    board.misread(EnableCommand(True))
+    assert board.wait_for(lambda: board.state.enabled, TIMEOUT_S)
+    assert backend.wait_until(lambda: backend.stats()['state_mismatches'] >= 1, TIMEOUT_S)
+    (reason,) = backend.take_state_mismatches()
+    assert 'enabled while the host has it disabled' in reason
+    wait_log(board, n + 2)
+    assert board.commands()[n:n + 2] == SAFE
+    assert board.wait_for(lambda: not board.state.enabled, TIMEOUT_S)
+
+
+def test_a_board_disabled_against_the_host_is_reported(board, backend):
+    """The host enabled the board but the E 1 was lost: the monitor says disabled."""
+    wait_log(board, 2)
+    backend.write(0.5)
+    real_write = backend._link.write
+    backend._link.write = lambda data: True if data.startswith(b'E 1') else real_write(data)
+    try:
+        t0 = time.monotonic()
+        assert backend.set_enabled(True)
+        assert backend.wait_until(lambda: backend.stats()['state_mismatches'] >= 1, TIMEOUT_S)
+        found_s = time.monotonic() - t0
+    finally:
+        backend._link.write = real_write
+    (reason,) = backend.take_state_mismatches()
+    assert 'disabled while the host has it enabled' in reason
+    assert EnableCommand(True) not in board.commands()
+    # not within the grace (lines in flight), then within a monitor period or two (200 Hz)
+    assert STATE_GRACE_S <= found_s < STATE_GRACE_S + 0.1, found_s

@@ -10,10 +10,10 @@ import time
 import pytest
 
 from deap_driver.backends import BackendError, Sample
-from deap_driver.backends.serial_load_cell import SerialLoadCell, SerialLoadCellSettings
+from deap_driver.backends.serial_load_cell import BoardClock, SerialLoadCell, SerialLoadCellSettings
 from deap_driver.fake_board import FakeLoadCell
 from deap_driver.load_cell_logic import LoadCellLogic
-from deap_driver.protocol import format_load_cell_line
+from deap_driver.protocol import LoadCellStreamDecoder, Reject, format_load_cell_line
 
 #: the fake board's threads share this process: no full collection may stop them (conftest)
 pytestmark = pytest.mark.usefixtures('frozen_heap')
@@ -30,8 +30,16 @@ def board(tmp_path):
     fake.close()
 
 
+#: Most tests here write lines of board times 1 ms apart far faster than 1 ms apart (a board
+#: whose clock runs ahead of the host's), which the stamp mapping would rightly take for
+#: stamps after their arrival (BoardClock): they give it a second of tolerance. The tests of
+#: that check stream in real time with the default.
+WRITTEN_AT_ONCE_TOLERANCE_S = 1.0
+
+
 def open_backend(board, **kwargs):
     kwargs.setdefault('reconnect_interval_s', 0.02)
+    kwargs.setdefault('stamp_tolerance_s', WRITTEN_AT_ONCE_TOLERANCE_S)
     backend = SerialLoadCell(SerialLoadCellSettings(port=board.port.host_path, **kwargs))
     board.write_raw(b'\n')  # the first LF after connecting ends the discarded partial line
     return backend
@@ -165,7 +173,8 @@ def test_queue_overflow_keeps_newest(board):
 
 def test_required_checksum(tmp_path):
     fake = FakeLoadCell(str(tmp_path / 'lc'), with_checksum=True)
-    lc = SerialLoadCell(SerialLoadCellSettings(port=fake.port.host_path, require_checksum=True))
+    lc = SerialLoadCell(SerialLoadCellSettings(port=fake.port.host_path, require_checksum=True,
+                                               stamp_tolerance_s=WRITTEN_AT_ONCE_TOLERANCE_S))
     try:
         fake.write_raw(b'\n')
         fake.write_sample(1000, 5)
@@ -212,3 +221,140 @@ def test_close_is_idempotent_and_prompt(board):
     lc.close()
     assert time.monotonic() - t0 < 1.0
     assert not lc.connected
+
+
+# ------------------------------------------------ stamps a bad line cannot poison
+# The decoder, the board clock and the logic as the backend and the node chain them, without
+# a port: a 1 kHz board read in chunks of two lines, each chunk 0.3 ms after its last sample.
+def _run_stream(t_us_of, n=2000, **clock_kwargs):
+    """(board times accepted by the logic, their host stamps, decoder, clock, logic)."""
+    decoder = LoadCellStreamDecoder()
+    decoder.feed(b'\n')                     # ends the partial line discarded at connecting
+    clock = BoardClock(**clock_kwargs)
+    logic = LoadCellLogic()
+    board_us, stamps = [], []
+    for j in range(0, n, 2):
+        received_s = 100.0 + (j + 1) * 1e-3 + 0.3e-3
+        raw = decoder.feed(b''.join(format_load_cell_line(t_us_of(k), 5) for k in (j, j + 1)))
+        for item, stamp_s in zip(raw, clock.map_chunk([r.t_us * 1e-6 for r in raw], received_s)):
+            if stamp_s is not None and logic.process(stamp_s, 0.0, received_s) is not None:
+                board_us.append(item.t_us)
+                stamps.append(stamp_s)
+    return board_us, stamps, decoder, clock, logic
+
+
+def _largest_gap_s(stamps):
+    return max(b - a for a, b in zip(stamps, stamps[1:]))
+
+
+def test_a_line_stamped_0_9_s_ahead_costs_five_samples_and_moves_nothing():
+    # sample 1000's t_us corrupted to 0.9 s ahead: the decoder takes it (within max_gap_s) and
+    # rejects the next four as not after it, then re-takes its time base (resync_lines 5)
+    board_us, stamps, decoder, clock, logic = _run_stream(
+        lambda k: 1000 * k + 1 + (900_000 if k == 1000 else 0))
+    assert clock.outliers == 1 and clock.relocks == 0
+    assert decoder.rejected[Reject.OUT_OF_ORDER] == 4 and decoder.resyncs == 1
+    assert logic.counters.dropped == 0           # (before: 895 dropped as not after it)
+    assert len(board_us) == 2000 - 5
+    assert all(b > a for a, b in zip(board_us, board_us[1:]))   # the bad one not among them
+    assert not set(range(1_000_001, 1_005_001, 1000)) & set(board_us)
+    # the five lost samples are the only gap, and the mapping kept its offset
+    assert _largest_gap_s(stamps) == pytest.approx(6e-3, abs=1e-9)
+    # (host minus board time: the 0.3 ms latency of every chunk, less the board's 1 us)
+    assert stamps[-1] - board_us[-1] * 1e-6 == pytest.approx(100.000299, abs=1e-9)
+
+
+def test_a_stamp_ahead_is_dropped_and_the_next_sample_mapped_as_before():
+    c = BoardClock(drift_ppm=0.0)
+    assert c.map_chunk([0.000, 0.001], 10.001) == pytest.approx([10.0, 10.001])
+    assert c.map_chunk([0.002, 0.9], 10.002) == [pytest.approx(10.002), None]
+    assert c.offset_s == pytest.approx(10.0) and c.outliers == 1
+    assert c.map_chunk([0.003], 10.0031) == pytest.approx([10.003])
+    # an outlier between good samples never adds up to a re-lock
+    for k in range(20):
+        assert c.to_host(1.0 + k * 1e-3, 10.004 + k * 2e-3) is None
+        assert c.to_host(0.0041 + k * 2e-3, 10.0042 + k * 2e-3) is not None
+    assert c.relocks == 0 and c.outliers == 21
+
+
+def test_a_board_clock_that_restarts_is_relocked_after_consistent_samples():
+    # the board restarts at sample 1000: t_us from 7 us again
+    board_us, stamps, decoder, clock, logic = _run_stream(
+        lambda k: 1000 * k + 1 if k < 1000 else 1000 * (k - 1000) + 7)
+    assert decoder.resyncs == 1 and clock.relocks == 1
+    assert clock.outliers == clock_relock_default() - 1
+    assert logic.counters.dropped == 0
+    # lost: the decoder's four and the clock's four before the one that re-locks it
+    assert len(board_us) == 2000 - 4 - 4
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    assert _largest_gap_s(stamps) == pytest.approx(9e-3, abs=1e-6)
+    assert stamps[-1] == pytest.approx(100.0 + 1999e-3 + 0.3e-3, abs=1e-6)
+
+
+def test_a_board_clock_that_jumps_ahead_is_relocked_not_dropped_for_ever():
+    # t_us jumps 0.5 s ahead at sample 1000 (less than max_gap_s: the decoder takes it)
+    board_us, stamps, decoder, clock, logic = _run_stream(
+        lambda k: 1000 * k + 1 + (500_000 if k >= 1000 else 0))
+    assert decoder.resyncs == 0 and clock.relocks == 1 and clock.outliers == 4
+    assert len(board_us) == 2000 - 4 and logic.counters.dropped == 0
+    assert _largest_gap_s(stamps) == pytest.approx(5e-3, abs=1e-6)
+    assert stamps[-1] == pytest.approx(100.0 + 1999e-3 + 0.3e-3, abs=1e-6)
+
+
+def test_a_late_first_chunk_is_relocked_with_stamps_still_increasing():
+    c = BoardClock(drift_ppm=0.0)
+    c.map_chunk([0.000, 0.001], 10.051)          # 50 ms late: offset 10.05, too high
+    out = [c.to_host(0.002 + k * 1e-3, 10.0021 + k * 1e-3) for k in range(10)]
+    assert out[:4] == [None] * 4 and c.relocks == 1
+    got = [10.051] + [s for s in out if s is not None]
+    assert all(b > a for a, b in zip(got, got[1:]))
+    # it falls by half of each board step until it is the latency seen (0.1 ms)
+    for k in range(10, 200):
+        last = c.to_host(0.002 + k * 1e-3, 10.0021 + k * 1e-3)
+    assert last == pytest.approx(10.0021 + 199e-3, abs=1e-9)
+
+
+def test_board_clock_settings_are_checked():
+    with pytest.raises(ValueError, match='tolerance_s'):
+        BoardClock(tolerance_s=0.0)
+    with pytest.raises(ValueError, match='relock_samples'):
+        BoardClock(relock_samples=0)
+
+
+def clock_relock_default():
+    return SerialLoadCellSettings().clock_relock_samples
+
+
+def test_a_bad_line_in_a_live_stream_is_counted_and_costs_at_most_5_ms(board):
+    """The fake board streams 1 kHz in real time; one line 0.9 s ahead is written among
+    its lines. The backend drops it (stamp_outliers), and the logic -- the node's -- sees
+    every other sample but the decoder's four, never stale."""
+    lc = open_backend(board, stamp_tolerance_s=SerialLoadCellSettings().stamp_tolerance_s)
+    logic = LoadCellLogic()
+    got = []
+
+    def take() -> None:
+        for s in lc.read_available():
+            reading = logic.process(s.stamp_s, s.signal_v, time.monotonic())
+            if reading is not None:
+                got.append(reading.stamp_s)
+
+    try:
+        board.start_streaming(1000.0, lambda t: 2.0)
+        assert lc.wait_until(lambda: lc.stats()['samples'] >= 300, TIMEOUT_S), lc.stats()
+        take()
+        ahead_us = (board.lines_sent + 900) * 1000 + 1       # 0.9 s after the board's time
+        board.write_raw(format_load_cell_line(ahead_us, 1))
+        sent = board.lines_sent
+        assert lc.wait_until(lambda: lc.stats()['samples'] >= sent + 300, TIMEOUT_S), lc.stats()
+        board.stop_streaming()
+        take()
+    finally:
+        lc.close()
+    stats = lc.stats()
+    assert stats['stamp_outliers'] == 1 and stats['clock_relocks'] == 0, stats
+    assert stats['rejected_out_of_order'] == 4 and stats['resyncs'] == 1, stats
+    assert logic.counters.dropped == 0 and logic.counters.stale == 0
+    # the bad line's slot and the decoder's four: 6 ms between two stamps (the offset may
+    # have followed the latency by at most half a step meanwhile)
+    assert _largest_gap_s(got) < 6.5e-3, sorted(b - a for a, b in zip(got, got[1:]))[-3:]

@@ -4,7 +4,11 @@ import pytest
 
 from deap_driver.backends.serial_load_cell import BoardClock
 from deap_driver.protocol import (
+    DISABLED,
+    ENABLED,
     AmplifierStreamDecoder,
+    BoardMode,
+    BoardState,
     EnableCommand,
     FaultLine,
     InfoLine,
@@ -14,12 +18,14 @@ from deap_driver.protocol import (
     RawLoadCellSample,
     Reject,
     Rejected,
+    ResetCommand,
     VoltageCommand,
     checksum,
     format_enable_command,
     format_fault_line,
     format_load_cell_line,
     format_monitor_line,
+    format_reset_command,
     format_voltage_command,
     parse_amplifier_command,
     parse_amplifier_line,
@@ -105,20 +111,40 @@ def test_parser_never_raises_on_arbitrary_bytes():
 
 # ---------------------------------------------------------- amplifier lines
 def test_amplifier_board_lines():
-    assert parse_amplifier_line(b'M 6999.5,12.25') == MonitorLine(6999.5, 12.25e-6)
-    assert parse_amplifier_line(b'M -3,0') == MonitorLine(-3.0, 0.0)
+    assert parse_amplifier_line(b'M 6999.5,12.25 E') == MonitorLine(6999.5, 12.25e-6, ENABLED)
+    assert parse_amplifier_line(b'M -3,0 D') == MonitorLine(-3.0, 0.0, DISABLED)
+    oc = BoardState(BoardMode.FAULTED, 'OC')
+    assert parse_amplifier_line(b'M 0.0,250.0 F OC') == MonitorLine(0.0, 250e-6, oc)
+    assert oc.faulted and not oc.enabled and ENABLED.enabled and not DISABLED.faulted
     assert parse_amplifier_line(b'F OC 900 uA') == FaultLine('OC', '900 uA')
     assert parse_amplifier_line(b'F WD').over_current is False
     assert parse_amplifier_line(b'F OC').over_current is True
     assert parse_amplifier_line(b'I deap-board 1.0') == InfoLine('deap-board 1.0')
-    line = format_monitor_line(1.5, 2e-6, with_checksum=True)
-    assert line.startswith(b'M 1.5,2.000*')
-    hv_v, current_a = parse_amplifier_line(line[:-1])
-    assert hv_v == 1.5 and current_a == pytest.approx(2e-6)
+    line = format_monitor_line(1.5, 2e-6, ENABLED, with_checksum=True)
+    assert line.startswith(b'M 1.5,2.000 E*')
+    hv_v, current_a, state = parse_amplifier_line(line[:-1])
+    assert hv_v == 1.5 and current_a == pytest.approx(2e-6) and state == ENABLED
+    assert format_monitor_line(0.0, 0.0, oc) == b'M 0.0,0.000 F OC\n'
+
+
+def test_reset_command():
+    assert format_reset_command() == b'R\n'
+    assert format_reset_command(with_checksum=True) == b'R*52\n'
+    assert parse_amplifier_command(b'R') == ResetCommand()
+    assert parse_amplifier_command(b'R*52', require_checksum=True) == ResetCommand()
+    for bad in (b'R 0', b'R ', b'r', b'RR', b' R'):
+        assert reason(parse_amplifier_command(bad)) is Reject.MALFORMED
 
 
 @pytest.mark.parametrize('line, why', [
     (b'M 1,2,3', Reject.MALFORMED),
+    (b'M 1,2', Reject.MALFORMED),                 # no state
+    (b'M 1,2 X', Reject.MALFORMED),
+    (b'M 1,2 F', Reject.MALFORMED),               # faulted without a code
+    (b'M 1,2 E OC', Reject.MALFORMED),
+    (b'M 1,2 D OC', Reject.MALFORMED),
+    (b'M 1,2 F oc', Reject.MALFORMED),
+    (b'M 1,2  E', Reject.MALFORMED),
     (b'M 1', Reject.MALFORMED),
     (b'M1,2', Reject.MALFORMED),
     (b'M nan,1', Reject.MALFORMED),
@@ -289,9 +315,9 @@ def test_amplifier_decoder():
     assert d.feed(b'F OC first\n') == [FaultLine('OC', 'first')]
     d.reset()
     assert d.feed(b'00.5,1.0\nM 1,') == []
-    out = d.feed(b'2\nM 7000.0,5.5\nF OC 2 mA\nI hello\nbogus\n')
-    assert out == [MonitorLine(1.0, 2e-6), MonitorLine(7000.0, 5.5e-6), FaultLine('OC', '2 mA'),
-                   InfoLine('hello')]
+    out = d.feed(b'2 D\nM 7000.0,5.5 E\nF OC 2 mA\nI hello\nbogus\n')
+    assert out == [MonitorLine(1.0, 2e-6, DISABLED), MonitorLine(7000.0, 5.5e-6, ENABLED),
+                   FaultLine('OC', '2 mA'), InfoLine('hello')]
     assert d.rejected[Reject.MALFORMED] == 2 and d.rejected[Reject.PARTIAL_AT_CONNECT] == 0
     d.feed(b'M 1')
     d.reset()
@@ -314,7 +340,8 @@ def test_board_clock_keeps_spacing_within_a_chunk():
 
 
 def test_board_clock_fall_is_limited_so_stamps_increase():
-    c = BoardClock(drift_ppm=0.0)
+    # (a tolerance above the 3 ms by which the second sample is early for the first offset)
+    c = BoardClock(drift_ppm=0.0, tolerance_s=0.005)
     c.map_chunk([0.000], 100.005)                    # offset 100.005 (5 ms latency seen)
     # 1 ms later with 2 ms latency: wants offset 100.002, may fall 0.5 ms only.
     assert c.to_host(0.001, 100.003) == pytest.approx(100.0055, abs=1e-9)
@@ -328,14 +355,108 @@ def test_board_clock_follows_slow_board_by_drift_allowance():
     assert c.to_host(1000.0, 1010.5) == pytest.approx(1010.1, abs=1e-9)
 
 
-def test_board_clock_backwards_restarts():
-    c = BoardClock()
+def test_board_clock_backwards_relocks():
+    c = BoardClock(relock_samples=2)
     c.map_chunk([9.999, 10.0], 20.0)
-    # A chunk that restarts at 0 inside: both runs mapped, the second afresh.
+    # A chunk that restarts at 0 inside: the first board time of the new base is an outlier,
+    # the second agrees with it and the mapping is taken from them.
     stamps = c.map_chunk([10.001, 0.0, 0.001], 20.5)
-    assert stamps[1:] == pytest.approx([20.499, 20.5])
+    assert stamps[0] == pytest.approx(20.001) and stamps[1] is None
+    assert stamps[2] == pytest.approx(20.5)
+    assert (c.outliers, c.relocks) == (1, 1)
     assert c.map_chunk([], 21.0) == []
     with pytest.raises(ValueError, match='drift_ppm'):
         BoardClock(drift_ppm=-1.0)
     with pytest.raises(ValueError, match='max_fall_fraction'):
         BoardClock(max_fall_fraction=1.0)
+
+
+# ------------------------------------------------------------ the board's state, the host's writes
+from deap_driver.protocol import (  # noqa: E402
+    MONITOR_TIMEOUT_S,
+    STATE_GRACE_S,
+    BoardStateCheck,
+    OutputSchedule,
+)
+
+OC = BoardState(BoardMode.FAULTED, 'OC')
+
+
+def kinds(findings):
+    return [(f.kind, f.code) for f in findings]
+
+
+def test_state_check_reports_a_fault_once_until_a_reset():
+    c = BoardStateCheck()
+    assert kinds(c.monitor(DISABLED, 1.0)) == []
+    assert kinds(c.monitor(OC, 1.01)) == [('fault', 'OC')]
+    assert kinds(c.monitor(OC, 1.02)) == []                  # once
+    c.reset_sent(1.03)
+    assert kinds(c.monitor(OC, 1.03 + STATE_GRACE_S - 0.001)) == []   # in flight before the R
+    assert kinds(c.monitor(OC, 1.03 + STATE_GRACE_S)) == [('fault', 'OC')]   # the R was lost
+    c2 = BoardStateCheck()
+    c2.fault_line('OV', 1.0)                                   # the F line came through
+    assert kinds(c2.monitor(BoardState(BoardMode.FAULTED, 'OV'), 1.01)) == []
+
+
+def test_state_check_compares_enable_outside_the_grace():
+    c = BoardStateCheck()
+    c.enable_sent(True, 1.0)
+    assert kinds(c.monitor(DISABLED, 1.05)) == []             # the line was in flight
+    assert kinds(c.monitor(ENABLED, 1.2)) == []
+    assert kinds(c.monitor(DISABLED, 1.3)) == [('disabled', '')]
+    assert kinds(c.monitor(DISABLED, 1.31)) == []             # found again after a grace
+    assert kinds(c.monitor(DISABLED, 1.3 + STATE_GRACE_S)) == [('disabled', '')]
+    c.enable_sent(False, 2.0)
+    assert kinds(c.monitor(ENABLED, 2.05)) == []
+    assert kinds(c.monitor(ENABLED, 2.0 + STATE_GRACE_S)) == [('enabled', '')]
+    c.enable_sent(False, 3.0)                                  # a repeated E 0: no grace
+    assert kinds(c.monitor(ENABLED, 3.0 + 0.001)) == [('enabled', '')]
+    assert kinds(c.monitor(ENABLED, 3.0 + 0.002)) == []       # the finding's own grace
+    # a faulted board while the host has it enabled is a fault finding, again and again
+    c3 = BoardStateCheck()
+    c3.enable_sent(True, 0.0)
+    c3.fault_line('OC', 1.0)
+    assert kinds(c3.monitor(OC, 1.0)) == [('fault', 'OC')]
+    assert kinds(c3.monitor(OC, 1.01)) == []
+    assert kinds(c3.monitor(OC, 1.0 + STATE_GRACE_S)) == [('fault', 'OC')]
+
+
+def test_state_check_finds_a_silent_monitor_while_enabled():
+    c = BoardStateCheck()
+    assert c.poll(100.0) is None                               # disabled: nothing to watch
+    c.enable_sent(True, 10.0)
+    assert c.poll(10.0 + MONITOR_TIMEOUT_S) is None
+    assert c.poll(10.0 + MONITOR_TIMEOUT_S + 0.01).kind == 'silent'
+    assert c.poll(20.0) is None                                # once per silence
+    c.monitor(ENABLED, 20.0)
+    assert c.poll(20.0 + MONITOR_TIMEOUT_S + 0.01).kind == 'silent'
+
+
+def test_output_schedule_sends_e1_only_on_a_change_and_r_after_a_reset():
+    s = OutputSchedule(keepalive_s=0.05)
+    assert s.due(0.0, False, faulted=False, fault_count=0, now_s=0.0) == [('V', 0.0), ('E', False)]
+    assert s.due(0.0, False, faulted=False, fault_count=0, now_s=0.01) == []
+    assert s.due(0.0, True, faulted=False, fault_count=0, now_s=0.02) == [('V', 0.0), ('E', True)]
+    assert s.due(0.5, True, faulted=False, fault_count=0, now_s=0.03) == [('V', 0.5)]
+    # the keep-alive is V alone, never E 1
+    out = [s.due(0.5, True, faulted=False, fault_count=0, now_s=0.03 + k * 0.01)
+           for k in range(1, 30)]
+    assert all(w == [] or w == [('V', 0.5)] for w in out) and out.count([('V', 0.5)]) >= 5
+    # a fault: V 0 and E 0 (forced: E 0 again), no R while latched
+    assert s.due(0.0, False, faulted=True, fault_count=1, now_s=1.0, force=True) == \
+        [('V', 0.0), ('E', False)]
+    assert s.due(0.0, False, faulted=True, fault_count=1, now_s=1.01, force=True) == \
+        [('V', 0.0), ('E', False)]
+    # the reset: R, then V before the E 1; once
+    assert s.due(0.0, True, faulted=False, fault_count=1, now_s=2.0, force=True) == \
+        [('R', None), ('V', 0.0), ('E', True)]
+    assert s.due(0.0, True, faulted=False, fault_count=1, now_s=2.01, force=True) == [('V', 0.0)]
+
+
+def test_output_schedule_never_repeats_the_enable():
+    s = OutputSchedule(keepalive_s=0.05)
+    s.due(0.0, True, faulted=False, fault_count=0, now_s=0.0)
+    assert s.due(0.0, True, faulted=False, fault_count=0, now_s=0.01) == []
+    for k in range(2, 40):                     # only V goes out as the keep-alive
+        assert ('E', True) not in s.due(0.0, True, faulted=False, fault_count=0, now_s=0.06 * k)

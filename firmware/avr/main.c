@@ -86,6 +86,8 @@ static const board_config_t CONFIG = {
     .require_checksum = BOARD_REQUIRE_CHECKSUM,
     .sample_period_us = BOARD_SAMPLE_PERIOD_US,
     .dac_full_scale_mv = BOARD_DAC_FULL_SCALE_MV,
+    .watchdog_ms = BOARD_WATCHDOG_MS,
+    .slew_mv_per_ms = BOARD_SLEW_MV_PER_MS,
     .limits = {.over_current_na = BOARD_OVER_CURRENT_NA,
                .over_voltage_dv = BOARD_OVER_VOLTAGE_DV},
 };

@@ -1,5 +1,7 @@
 #include "board.h"
 
+#include <stddef.h>
+
 static void send_amp(board_t *b, const char *line, uint8_t len)
 {
     if (!b->hal->send_amplifier(line, len))
@@ -19,11 +21,12 @@ static void apply_output(board_t *b)
     b->hal->set_output(enabled, code);
 }
 
-static void send_fault(board_t *b, amp_fault_t fault)
+static void send_fault(board_t *b, amp_fault_t fault, const char *text)
 {
     char line[PROTO_MAX_LINE];
-    const char *text = fault == AMP_FAULT_WD ? "no V command for 500 ms"
-                     : fault == AMP_FAULT_OC ? "over-current" : "over-voltage";
+    if (!text)
+        text = fault == AMP_FAULT_WD ? "no V command within the watchdog period"
+             : fault == AMP_FAULT_OC ? "over-current" : "over-voltage";
     send_amp(b, line, proto_format_fault(line, amp_fault_code(fault), text, b->cfg.with_checksum));
 }
 
@@ -33,7 +36,8 @@ void board_init(board_t *b, const board_hal_t *hal, const board_config_t *cfg)
     b->cfg = *cfg;
     sampler_init(&b->sampler, cfg->sample_period_us);
     /* 32-bit arithmetic: int is 16 bits on the AVR */
-    amp_init(&b->amp, (uint32_t)AMP_WATCHDOG_MS * 1000ul / cfg->sample_period_us);
+    amp_init(&b->amp, (uint32_t)cfg->watchdog_ms * 1000ul / cfg->sample_period_us,
+             (uint16_t)((uint32_t)cfg->slew_mv_per_ms * cfg->sample_period_us / 1000ul));
     framer_init(&b->framer);
     b->monitor_ticks = (uint32_t)BOARD_MONITOR_PERIOD_MS * 1000ul / cfg->sample_period_us;
     b->next_monitor = b->monitor_ticks;
@@ -62,8 +66,10 @@ void board_on_amplifier_byte(board_t *b, uint8_t byte, uint64_t ticks)
         break;
     }
     if (reason == REJ_NONE) {
-        amp_command(&b->amp, &cmd, (uint32_t)ticks);
+        amp_result_t result = amp_command(&b->amp, &cmd, (uint32_t)ticks);
         apply_output(b);
+        if (result == AMP_REFUSED)      /* E 1 on a faulted board: say the fault again */
+            send_fault(b, b->amp.fault, "latched, E 1 refused until R");
         return;
     }
     /* a rejected line changes nothing (and feeds no watchdog); say why */
@@ -97,11 +103,12 @@ void board_poll(board_t *b, uint64_t ticks)
         b->hal->read_monitors(&b->hv_dv, &b->current_na);
     }
     amp_fault_t fault = amp_poll(&b->amp, now, b->hv_dv, b->current_na, &b->cfg.limits);
-    if (fault != AMP_OK) {
-        apply_output(b);            /* zero the hardware before telling the host */
-        send_fault(b, fault);
-    }
-    if (monitor_due)
+    apply_output(b);                /* the slew's step, or the zeroing of a fault */
+    if (fault != AMP_OK)
+        send_fault(b, fault, NULL); /* after the hardware is at 0 */
+    if (monitor_due)                /* every M line says the state: a lost F line hides nothing */
         send_amp(b, line, proto_format_monitor(line, b->hv_dv, b->current_na,
+                                               (char)amp_mode(&b->amp),
+                                               amp_fault_code(b->amp.fault),
                                                b->cfg.with_checksum));
 }

@@ -2,8 +2,9 @@
  * the host test shell drive the same code through board_hal_t.
  *
  * Load-cell link: one `t_us,counts` line per sampler tick; nothing is read.
- * Amplifier link: V/E commands in; M lines at BOARD_MONITOR_PERIOD_MS, F lines
- * on faults, I lines for the banner and for rejected commands out. */
+ * Amplifier link: V/E/R commands in; M lines (with the board's state) at
+ * BOARD_MONITOR_PERIOD_MS, F lines on faults and on an E 1 refused while a fault
+ * is latched, I lines for the banner and for rejected commands out. */
 #ifndef DEAP_BOARD_H
 #define DEAP_BOARD_H
 
@@ -15,7 +16,7 @@
 #include "sampler.h"
 
 #define BOARD_MONITOR_PERIOD_MS 10u   /* 100 Hz M lines (protocol: 50-200 Hz) */
-#define BOARD_FW_VERSION "1.0"
+#define BOARD_FW_VERSION "1.1"
 
 typedef struct {
     int32_t (*read_bridge)(void);                         /* signed ADC counts */
@@ -33,6 +34,8 @@ typedef struct {
     bool require_checksum;        /* reject commands without a valid *HH */
     uint32_t sample_period_us;
     uint16_t dac_full_scale_mv;   /* op-amp stage output at DAC code 4096 */
+    uint16_t watchdog_ms;         /* no valid V for longer than this while enabled trips WD */
+    uint16_t slew_mv_per_ms;      /* largest rise of the output */
     amp_limits_t limits;
 } board_config_t;
 

@@ -26,7 +26,14 @@
 #define BOARD_HV_V_PER_MONITOR_V 1000L    /* amplifier: 1 kV of HV per monitor volt */
 #define BOARD_UA_PER_MONITOR_V 100L       /* amplifier: 100 uA per monitor volt */
 
-#define BOARD_OVER_CURRENT_NA 1000000L    /* 1 mA */
-#define BOARD_OVER_VOLTAGE_DV 105000L     /* 10.5 kV */
+/* Trip limits (firmware/README.md, "Compiled limits", and tests/test_firmware_limits.py
+ * hold them against the host's defaults). A trip zeroes and disables the output and
+ * latches until an `R` command. */
+#define BOARD_WATCHDOG_MS 500u            /* no valid V for longer than this while enabled */
+#define BOARD_OVER_CURRENT_NA 200000L     /* 200 uA: not above the host's over_current_limit_a */
+#define BOARD_OVER_VOLTAGE_DV 105000L     /* 10.5 kV: above any HV the host may command (10 kV) */
+/* Rise limit of the output: at most this many mV per 1 ms tick (100 V/s at V_sig, the
+ * host's largest slew_rate_v_per_s); falls are immediate (the safe direction). */
+#define BOARD_SLEW_MV_PER_MS 100u
 
 #endif

@@ -123,6 +123,11 @@ proto_reject_t proto_parse_command(const uint8_t *line, uint8_t len, bool requir
     proto_reject_t r = unwrap(line, len, require_checksum, &n);
     if (r != REJ_NONE)
         return r;
+    if (n == 1 && line[0] == 'R') {
+        out->kind = CMD_RESET;
+        out->value = 0;
+        return REJ_NONE;
+    }
     if (n < 3 || line[1] != ' ')
         return REJ_MALFORMED;
     uint32_t value;
@@ -255,7 +260,8 @@ uint8_t proto_format_load_cell(char *out, uint64_t t_us, int32_t counts, bool wi
     return finish(out, n, with_checksum);
 }
 
-uint8_t proto_format_monitor(char *out, int32_t hv_dv, int32_t current_na, bool with_checksum)
+uint8_t proto_format_monitor(char *out, int32_t hv_dv, int32_t current_na, char mode,
+                             const char *code, bool with_checksum)
 {
     uint8_t n = 0;
     out[n++] = 'M';
@@ -263,6 +269,12 @@ uint8_t proto_format_monitor(char *out, int32_t hv_dv, int32_t current_na, bool 
     n = (uint8_t)(n + put_fixed(out + n, hv_dv, 1));
     out[n++] = ',';
     n = (uint8_t)(n + put_fixed(out + n, current_na, 3));
+    out[n++] = ' ';
+    out[n++] = mode;
+    if (mode == 'F') {
+        out[n++] = ' ';
+        n = put_text(out, n, code, (uint8_t)(n + 8));
+    }
     return finish(out, n, with_checksum);
 }
 

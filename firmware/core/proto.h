@@ -44,11 +44,11 @@ void framer_init(line_framer_t *f);
 framer_event_t framer_feed(line_framer_t *f, uint8_t byte);
 
 /* ---- host -> board commands ---- */
-typedef enum { CMD_VOLTAGE, CMD_ENABLE } command_kind_t;
+typedef enum { CMD_VOLTAGE, CMD_ENABLE, CMD_RESET } command_kind_t;
 
 typedef struct {
     command_kind_t kind;
-    uint16_t value;               /* mV for CMD_VOLTAGE, 0/1 for CMD_ENABLE */
+    uint16_t value;               /* mV for CMD_VOLTAGE, 0/1 for CMD_ENABLE, 0 for CMD_RESET */
 } command_t;
 
 /* Parse one line without its LF (a trailing CR is ignored). */
@@ -59,8 +59,10 @@ proto_reject_t proto_parse_command(const uint8_t *line, uint8_t len, bool requir
  * (at least PROTO_MAX_LINE bytes) and returns its length. ---- */
 uint8_t proto_checksum(const uint8_t *data, uint8_t len);
 uint8_t proto_format_load_cell(char *out, uint64_t t_us, int32_t counts, bool with_checksum);
-/* hv in 0.1 V and current in nA: fixed point, no floats on the AVR. */
-uint8_t proto_format_monitor(char *out, int32_t hv_dv, int32_t current_na, bool with_checksum);
+/* hv in 0.1 V and current in nA: fixed point, no floats on the AVR. `mode` is the
+ * board's state, 'E', 'D' or 'F'; `code` the fault code after an 'F' (ignored otherwise). */
+uint8_t proto_format_monitor(char *out, int32_t hv_dv, int32_t current_na, char mode,
+                             const char *code, bool with_checksum);
 uint8_t proto_format_fault(char *out, const char *code, const char *text, bool with_checksum);
 uint8_t proto_format_info(char *out, const char *text, bool with_checksum);
 

@@ -11,9 +11,18 @@
  *
  * Simulated time is paced to wall time (--speed, 0 = as fast as possible).
  *
+ *   - a noisy amplifier link on request: the next fault line, or the next monitor
+ *     line that says "faulted", with one bit flipped or dropped.
+ *
  * stdin:  counts <n> | adc <channel> <mV> | stats | quit
+ *         corrupt F|MF <byte> <bit>   flip bit <bit> of byte <byte> of the next F line
+ *                                     (F) or the next M line with state F (MF) on UART1
+ *         drop F|MF                   drop the next such line
  * stdout: ready <load_cell_path> <amplifier_path>
  *         t=<sim_us> dac <code> | t=<sim_us> enable <0|1> | t=<sim_us> ads1220 config <r0..r3>
+ *         t=<sim_us> host <line>      each line the host sent on the amplifier link
+ *         t=<sim_us> board <line>     each F line the board sent (as sent, before any flip)
+ *         t=<sim_us> corrupted <F|MF> <byte> <bit> | t=<sim_us> dropped <F|MF>
  *         stats sim_s=<> wall_s=<> speed=<> lc_bytes=<> amp_bytes=<> lc_dropped=<> amp_dropped=<>
  *         (dropped: bytes the pty could not take, e.g. before the host opened it)
  */
@@ -70,14 +79,83 @@ typedef struct {
 
 static pty_uart_t uarts[2];
 
+static void out_byte(pty_uart_t *u, uint8_t byte)
+{
+    if (u->out_len < sizeof u->out)
+        u->out[u->out_len++] = byte;
+    else
+        u->dropped++;
+}
+
+/* The amplifier link's lines, one at a time, so one can be corrupted or dropped. */
+enum { RULE_F, RULE_MF, RULES };
+static const char *const RULE_NAMES[RULES] = {"F", "MF"};
+typedef struct {
+    bool active, drop;
+    int byte, bit;
+} rule_t;
+static rule_t rules[RULES];
+static uint8_t amp_line[256];
+static size_t amp_line_len;
+
+static void amp_line_done(pty_uart_t *u)
+{
+    int kind = -1;
+    if (amp_line_len >= 2 && amp_line[0] == 'F' && amp_line[1] == ' ') {
+        kind = RULE_F;
+        size_t n = amp_line[amp_line_len - 1] == '\n' ? amp_line_len - 1 : amp_line_len;
+        printf("t=%llu board %.*s\n", (unsigned long long)sim_us(), (int)n, amp_line);
+        fflush(stdout);
+    } else if (amp_line_len >= 2 && amp_line[0] == 'M' && memmem(amp_line, amp_line_len, " F ", 3)) {
+        kind = RULE_MF;
+    }
+    if (kind >= 0 && rules[kind].active) {
+        rule_t *r = &rules[kind];
+        r->active = false;
+        if (r->drop) {
+            printf("t=%llu dropped %s\n", (unsigned long long)sim_us(), RULE_NAMES[kind]);
+            fflush(stdout);
+            amp_line_len = 0;
+            return;
+        }
+        if (r->byte >= 0 && (size_t)r->byte < amp_line_len)
+            amp_line[r->byte] ^= (uint8_t)(1u << (r->bit & 7));
+        printf("t=%llu corrupted %s %d %d\n", (unsigned long long)sim_us(), RULE_NAMES[kind],
+               r->byte, r->bit);
+        fflush(stdout);
+    }
+    for (size_t i = 0; i < amp_line_len; i++)
+        out_byte(u, amp_line[i]);
+    amp_line_len = 0;
+}
+
 static void uart_out_hook(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq;
     pty_uart_t *u = param;
-    if (u->out_len < sizeof u->out)
-        u->out[u->out_len++] = (uint8_t)value;
-    else
-        u->dropped++;
+    if (u->name != '1') {
+        out_byte(u, (uint8_t)value);
+        return;
+    }
+    if (amp_line_len < sizeof amp_line)
+        amp_line[amp_line_len++] = (uint8_t)value;
+    if ((uint8_t)value == '\n' || amp_line_len == sizeof amp_line)
+        amp_line_done(u);
+}
+
+/* The host's lines on the amplifier link, reported as the board reads them. */
+static char host_line[256];
+static size_t host_line_len;
+
+static void host_byte(uint8_t byte)
+{
+    if (byte == '\n' || host_line_len == sizeof host_line - 1) {
+        printf("t=%llu host %.*s\n", (unsigned long long)sim_us(), (int)host_line_len, host_line);
+        fflush(stdout);
+        host_line_len = 0;
+        return;
+    }
+    host_line[host_line_len++] = (char)((byte >= 0x20 && byte <= 0x7e) ? byte : '?');
 }
 
 static void uart_xon_hook(struct avr_irq_t *irq, uint32_t value, void *param)
@@ -143,8 +221,11 @@ static void uart_pump(pty_uart_t *u)
         u->in_len = n > 0 ? (size_t)n : 0;
     }
     avr_irq_t *input = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ(u->name), UART_IRQ_INPUT);
-    while (u->xon && u->in_pos < u->in_len)
+    while (u->xon && u->in_pos < u->in_len) {
+        if (u->name == '1')
+            host_byte(u->in[u->in_pos]);
         avr_raise_irq(input, u->in[u->in_pos++]);
+    }
 }
 
 /* ---------------------------------------------------------------- SPI devices */
@@ -228,6 +309,16 @@ static void control_line(char *line)
         bridge_counts = (int32_t)a;
     } else if (sscanf(line, "adc %ld %ld", &a, &b) == 2) {
         avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, (int)a), (uint32_t)b);
+    } else if (strncmp(line, "corrupt ", 8) == 0 || strncmp(line, "drop ", 5) == 0) {
+        bool drop = line[0] == 'd';
+        char kind[4] = "";
+        int byte = -1, bit = 0;
+        if (drop ? sscanf(line, "drop %3s", kind) == 1
+                 : sscanf(line, "corrupt %3s %d %d", kind, &byte, &bit) == 3) {
+            int k = strcmp(kind, "F") == 0 ? RULE_F : strcmp(kind, "MF") == 0 ? RULE_MF : -1;
+            if (k >= 0)
+                rules[k] = (rule_t){.active = true, .drop = drop, .byte = byte, .bit = bit};
+        }
     } else if (strncmp(line, "stats", 5) == 0) {
         double sim_s = (double)avr->cycle / avr->frequency;
         double wall_s = wall_now() - wall_start;

@@ -5,14 +5,19 @@
  *
  *   feed <hex>                bytes on the amplifier link
  *   advance <ms>              run the main loop for ms (one poll per tick)
+ *   trace <ms>                as advance, printing after each poll
+ *                             "t <tick> <enabled> <output_mv> <dac> <fault or ->"
  *   stall <ticks>             the timer ticks but the main loop does not run
  *   monitor <hv_dv> <na>      what the monitors read from now on
  *   counts <n>                what the bridge ADC reads from now on
- *   state                     "state enabled=E output_mv=M dac=D rejected=R"
+ *   state                     "state enabled=E output_mv=M dac=D rejected=R skipped=S fault=F"
+ *                             (fault: the latched code, or - for none)
  *   amp                       lines the board sent on the amplifier link since last time
  *   lc                        load-cell lines since last time
  *   parse <hex>               framer + parser only: "cmd V 100" / "rej malformed" per line
- *   fmt_lc <t_us> <counts> <ck>, fmt_m <hv_dv> <na> <ck>, fmt_f <code> <ck> [text]
+ *   fmt_lc <t_us> <counts> <ck>, fmt_m <hv_dv> <na> <ck> <mode> [code], fmt_f <code> <ck> [text]
+ *   limits                    the compiled limits: "limits watchdog_ms=.. over_current_na=..
+ *                             over_voltage_dv=.. slew_mv_per_ms=.. max_mv=.. max_dac=.."
  */
 #include <inttypes.h>
 #include <stdio.h>
@@ -74,6 +79,7 @@ int main(void)
     const board_config_t cfg = {
         .with_checksum = BOARD_WITH_CHECKSUM, .require_checksum = BOARD_REQUIRE_CHECKSUM,
         .sample_period_us = BOARD_SAMPLE_PERIOD_US, .dac_full_scale_mv = BOARD_DAC_FULL_SCALE_MV,
+        .watchdog_ms = BOARD_WATCHDOG_MS, .slew_mv_per_ms = BOARD_SLEW_MV_PER_MS,
         .limits = {.over_current_na = BOARD_OVER_CURRENT_NA,
                    .over_voltage_dv = BOARD_OVER_VOLTAGE_DV},
     };
@@ -93,6 +99,14 @@ int main(void)
             uint64_t per_ms = 1000u / BOARD_SAMPLE_PERIOD_US;
             for (long long i = 0; i < a * (long long)per_ms; i++)
                 board_poll(&board, ++ticks);
+        } else if (sscanf(cmd, "trace %lld", &a) == 1) {
+            uint64_t per_ms = 1000u / BOARD_SAMPLE_PERIOD_US;
+            for (long long i = 0; i < a * (long long)per_ms; i++) {
+                board_poll(&board, ++ticks);
+                const char *code = amp_fault_code(board.amp.fault);
+                printf("t %" PRIu64 " %d %u %u %s\n", ticks, out_enabled,
+                       amp_output_mv(&board.amp), out_code, *code ? code : "-");
+            }
         } else if (sscanf(cmd, "stall %lld", &a) == 1) {
             ticks += (uint64_t)a;
             board_poll(&board, ticks);
@@ -102,9 +116,16 @@ int main(void)
         } else if (sscanf(cmd, "counts %lld", &a) == 1) {
             bridge_counts = (int32_t)a;
         } else if (strncmp(cmd, "state", 5) == 0) {
-            printf("state enabled=%d output_mv=%u dac=%u rejected=%" PRIu32 " skipped=%" PRIu32 "\n",
-                   out_enabled, amp_output_mv(&board.amp), out_code, board.rejected,
-                   board.sampler.skipped);
+            const char *code = amp_fault_code(board.amp.fault);
+            printf("state enabled=%d output_mv=%u dac=%u rejected=%" PRIu32 " skipped=%" PRIu32
+                   " fault=%s\n", out_enabled, amp_output_mv(&board.amp), out_code,
+                   board.rejected, board.sampler.skipped, *code ? code : "-");
+        } else if (strncmp(cmd, "limits", 6) == 0) {
+            printf("limits watchdog_ms=%u over_current_na=%ld over_voltage_dv=%ld "
+                   "slew_mv_per_ms=%u max_mv=%u max_dac=%u\n", BOARD_WATCHDOG_MS,
+                   (long)BOARD_OVER_CURRENT_NA, (long)BOARD_OVER_VOLTAGE_DV, BOARD_SLEW_MV_PER_MS,
+                   PROTO_MAX_COMMAND_MV,
+                   dac_code_of_mv(PROTO_MAX_COMMAND_MV, BOARD_DAC_FULL_SCALE_MV));
         } else if (strncmp(cmd, "amp", 3) == 0) {
             dump(amp_out, &amp_len);
         } else if (strncmp(cmd, "lc", 2) == 0) {
@@ -123,7 +144,9 @@ int main(void)
                     command_t parsed;
                     proto_reject_t r = proto_parse_command(f.buf, f.len, false, &parsed);
                     proto_reject_t rc = proto_parse_command(f.buf, f.len, true, &parsed);
-                    if (r == REJ_NONE)
+                    if (r == REJ_NONE && parsed.kind == CMD_RESET)
+                        printf("cmd R");
+                    else if (r == REJ_NONE)
                         printf("cmd %c %u", parsed.kind == CMD_VOLTAGE ? 'V' : 'E', parsed.value);
                     else
                         printf("rej %s", proto_reject_name(r));
@@ -133,9 +156,13 @@ int main(void)
         } else if (sscanf(cmd, "fmt_lc %llu %lld %lld", (unsigned long long *)&a, &b, &c) == 3) {
             char line[PROTO_MAX_LINE];
             fwrite(line, 1, proto_format_load_cell(line, (uint64_t)a, (int32_t)b, c != 0), stdout);
-        } else if (sscanf(cmd, "fmt_m %lld %lld %lld", &a, &b, &c) == 3) {
+        } else if (sscanf(cmd, "fmt_m %lld %lld %lld %15s", &a, &b, &c, arg) == 4) {
             char line[PROTO_MAX_LINE];
-            fwrite(line, 1, proto_format_monitor(line, (int32_t)a, (int32_t)b, c != 0), stdout);
+            char code[16] = "";
+            if (sscanf(cmd, "fmt_m %*d %*d %*d %*s %15s", code) != 1)
+                code[0] = '\0';
+            fwrite(line, 1, proto_format_monitor(line, (int32_t)a, (int32_t)b, arg[0], code, c != 0),
+                   stdout);
         } else if (sscanf(cmd, "fmt_f %15s %lld", arg, &c) == 2) {
             char line[PROTO_MAX_LINE];
             const char *text = strchr(cmd + 6 + strlen(arg), ' ');

@@ -10,6 +10,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ControllerState.msg"
   "msg/ActuatorState.msg"
   "msg/WireSample.msg"
+  "msg/AmplifierStatus.msg"
   DEPENDENCIES builtin_interfaces std_msgs
 )
 

@@ -67,12 +67,13 @@ from pathlib import Path
 from typing import Any
 
 from deap_bench.bench_client import BenchClient, BenchError
-from deap_bench.experiment_node import (BREAKDOWN_FAULTS, EXIT_ABORTED, EXIT_BENCH_NOT_UP, EXIT_DONE,
+from deap_bench.experiment_node import (EXIT_ABORTED, EXIT_BENCH_NOT_UP, EXIT_DONE, OUTCOME_FAULTS,
                                         resolve_profile)
 from deap_bench.machine_probe import (PROBE_PRIORITY, RESULT_FILE as PROBE_RESULT_FILE, MachineProbe, ProbeResult,
                                       permitted_priority)
 from deap_bench.processes import DomainLease, NodeProcess, ProcessGroup, dds_env, ros_env
 from deap_bench.profiles import Profile, builtin_profile_names
+from deap_bench.loop_report import PID_HOLD_S
 from deap_bench.report_writer import ReportInputs, RunRecord, write_report
 from deap_control.closed_loop import Staircase
 from deap_common.scheduling import resolve_priority
@@ -358,9 +359,10 @@ class Demo:
             self.controller_type = controller_type
 
     def _spurious_fault(self) -> str:
-        """The latched HV fault if it is not a breakdown and the film is intact, else ''."""
+        """The latched HV fault if it is not the run's outcome (a breakdown, an oscillation) and the
+        film is intact, else ''."""
         hv = self.bench.hv
-        if hv is None or not hv.faulted or hv.fault_code in BREAKDOWN_FAULTS or self.bench.broken_down:
+        if hv is None or not hv.faulted or hv.fault_code in OUTCOME_FAULTS or self.bench.broken_down:
             return ''
         return f'{hv.fault_code} ({hv.fault_reason})'
 
@@ -636,6 +638,9 @@ def _report_inputs(records: dict[str, RunRecord], args: argparse.Namespace, stai
         laws={k: v for k, v in records.items() if k not in ('open_loop', 'pid', 'nonlinear')},
         offline_staircase=staircase,
         offline_hold_s=OFFLINE_HOLD_S * min(args.time_scale, 1.0) if staircase is not None else None,
+        # the PID's levels held ≥ 20 s offline, the basis of "lowest set point without oscillation";
+        # not scaled (a shorter hold cannot tell a slowly growing ring), so not with --quick
+        pid_hold_s=PID_HOLD_S if staircase is not None and args.time_scale >= 1.0 else None,
         **kwargs)
 
 

@@ -81,6 +81,9 @@ STREAMING_MIN_SAMPLES = 10
 STREAMING_MAX_AGE_S = 0.5
 #: HV driver fault codes that mean the film broke down.
 BREAKDOWN_FAULTS = ('BREAKDOWN', 'OVER_CURRENT')
+#: HV driver fault codes that are a run's outcome, not the machine's: the film broke down, or
+#: the law made the force oscillate (the output ramped down).
+OUTCOME_FAULTS = BREAKDOWN_FAULTS + ('OSCILLATION',)
 
 NODE_PARAMS = (
     ParamSpec('profile', '', 'Built-in profile to play: a name from config/experiments/ '

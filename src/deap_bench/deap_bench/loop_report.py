@@ -11,6 +11,10 @@ loop's poles against the set point beside the oscillation the graph showed.
   that the step metrics found on the recorded run.
 * :func:`staircase_metrics`: those step metrics on an offline run of a known staircase
   (the Fig. 8 tests, ``bench/fig8_routes.py``).
+* :func:`pid_hold_steps`, :func:`hold_stability_markdown`: the standard PID on the staircase's
+  levels, each held long enough (≥ 20 s) to tell a growing ring from a steady one, offline
+  (:func:`deap_control.closed_loop.simulate`), judged on the force at the load cell: the basis
+  of the report's "lowest set point without oscillation".
 
 No ROS: bags and models only.
 """
@@ -27,10 +31,11 @@ import numpy as np
 
 from deap_bench.analysis import RunData, StepMetrics, step_metrics
 from deap_bench.analysis.identification import Identification, IdentificationError, identify
+from deap_bench.analysis.metrics import SUSTAINED_ENVELOPE_VARIATION
 from deap_bench.analysis.plots import _new_figure, save_png
 from deap_bench.analysis.steps import Step
 from deap_control import settings
-from deap_control.closed_loop import LoopElements, Staircase
+from deap_control.closed_loop import LoopElements, Staircase, simulate
 from deap_control.laws.pid import gains_from_params
 from deap_control.loop_model import LoopPoint, pole_sweep
 from deap_sim.model import Parameters
@@ -53,6 +58,68 @@ def staircase_metrics(time_s: np.ndarray, force_n: np.ndarray, profile: Staircas
         step = Step(index=i, t_start_s=t0, t_end_s=t1, from_n=profile.levels_n[i], to_n=profile.levels_n[i + 1])
         out[step.to_n] = step_metrics(time_s, force_n, step, previous_start_s=starts[i - 1] if i else None)
     return out
+
+
+#: How long :func:`pid_hold_steps` holds each level [s] (≥ ``MIN_STABILITY_HOLD_S``).
+PID_HOLD_S = 25.0
+#: Transport delay of the offline loop the hold basis uses [samples beyond the hold]: 0, the
+#: composed graph's (each command reaches the amplifier before the next physics step); its PID
+#: ring at 3.4 N grows on the graph as offline with 0, and not with the offline default of 1.
+GRAPH_DELAY_SAMPLES = 0
+
+
+def pid_hold_steps(params: Parameters, levels_n: Sequence[float], *, hold_s: float = PID_HOLD_S,
+                   delay_samples: int = GRAPH_DELAY_SAMPLES, seed: int = 0,
+                   values: Mapping[str, Any] | None = None) -> list[StepMetrics]:
+    """The default PID on the staircase ``levels_n`` with each level held ``hold_s``, offline.
+
+    The run (:func:`deap_control.closed_loop.simulate`, plant ``params``, load-cell noise
+    ``seed``, the controller's defaults or ``values``, ``delay_samples`` of transport delay)
+    is analysed on the force the load cell senses (``load_cell_force_n``, where the clamp
+    mode rings); each step's :attr:`~deap_bench.analysis.StepMetrics.stability` is then
+    judged on a hold of ``hold_s`` less the rise. Steps the run did not finish (breakdown)
+    are left out.
+    """
+    from deap_control import settings
+    values = default_controller_values() if values is None else dict(values)
+    profile = Staircase(levels_n=tuple(float(f) for f in levels_n), dwell_s=hold_s, lead_in_s=5.0)
+    law = settings.build_law({**values, 'controller_type': 'pid'})
+    elements = LoopElements(delay_samples=delay_samples,
+                            lowpass_cutoff_hz=float(values.get('measurement_lowpass_hz', 3.0)))
+    run = simulate(law, profile, params=params, elements=elements, seed=seed)
+    return list(staircase_metrics(run.time_s, run.load_cell_force_n, profile).values())
+
+
+def hold_stability_markdown(steps: Sequence[StepMetrics], check: Sequence[StepMetrics] = (),
+                            check_label: str = '') -> str:
+    """One row per held level: the ring's frequency, σ ± its error, ζ, amplitude, the verdict
+    (and, if given, the verdict of ``check``, the same levels another way).
+
+    ζ is left out (—) for a ring that the noise drives through a damped mode (steady, its
+    envelope varying like a Rayleigh variable): the trend of a stationary envelope is 0
+    whatever the mode's damping, so it would not be the mode's ζ.
+    """
+    by_target = {round(s.to_n, 3): s for s in check}
+    head = '| set point [N] | hold [s] | ring [Hz] | σ [1/s] | ζ | ring amplitude [mN] | stability |'
+    rule = '|---|---|---|---|---|---|---|'
+    if check:
+        head, rule = head + f' {check_label} |', rule + '---|'
+    rows = [head, rule]
+    for s in sorted(steps, key=lambda s: -s.to_n):
+        sigma = '—' if not math.isfinite(s.ring_growth_per_s) else \
+            f'{s.ring_growth_per_s:+.3f} ± {s.ring_growth_stderr_per_s:.3f}'
+        driven = s.ring_verdict == 'steady' and not s.ring_envelope_variation < SUSTAINED_ENVELOPE_VARIATION
+        zeta = '—' if not math.isfinite(s.ring_damping_ratio) or driven else f'{s.ring_damping_ratio:+.5f}'
+        freq = '—' if not math.isfinite(s.ring_frequency_hz) else f'{s.ring_frequency_hz:.1f}'
+        verdict = s.stability + (' (grew into a limit cycle)' if s.ring_saturated else
+                                 ' (a ring the noise drives: steady, Rayleigh envelope)' if driven else '')
+        row = (f'| {s.to_n:.2f} | {s.hold_s:.1f} | {freq} | {sigma} | {zeta} | {s.ring_amplitude_n * 1e3:.3g} | '
+               f'{verdict} |')
+        if check:
+            c = by_target.get(round(s.to_n, 3))
+            row += f' {"—" if c is None else c.stability} |'
+        rows.append(row)
+    return '\n'.join(rows)
 
 
 def identified_open_loop(run: RunData, params: Parameters) -> tuple[list[str], dict[str, Any]]:
@@ -163,5 +230,6 @@ def closed_loop_model_section(params: Parameters, pid_steps: Sequence[StepMetric
     return text, metrics
 
 
-__all__ = ['closed_loop_model_section', 'default_controller_values', 'figure_poles', 'identified_open_loop',
-           'pid_pole_sweep', 'poles_markdown']
+__all__ = ['GRAPH_DELAY_SAMPLES', 'PID_HOLD_S', 'closed_loop_model_section', 'default_controller_values',
+           'figure_poles', 'hold_stability_markdown', 'identified_open_loop', 'pid_hold_steps', 'pid_pole_sweep',
+           'poles_markdown']

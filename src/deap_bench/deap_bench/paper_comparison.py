@@ -20,13 +20,23 @@ module documents rise, overshoot, settling):
 
 * a step is **reached without oscillation** when it settles -- stays inside
   the settling band (1 % of the step) from some time on until the next step --
-  and does not oscillate on the way: the force crosses that band about the set
-  point fewer than three times (``oscillation_amplitude_n`` is 0). Overshoot
-  alone does not count against it: the paper separates "oscillatory behavior"
-  from "significant overshoot", and reports the overshoot in its own row;
-* the **lowest set point reached without oscillation** is the lowest target of
-  a descending staircase down to which every step is reached without
-  oscillation (None if the first step already fails);
+  does not oscillate on the way: the force crosses that band about the set
+  point fewer than three times (``oscillation_amplitude_n`` is 0) -- and its
+  ring neither grows nor is sustained (``StepMetrics.stability``: the ring's
+  growth rate σ over the hold, :func:`deap_bench.analysis.spectrum.ring_growth`).
+  Overshoot alone does not count against it: the paper separates "oscillatory
+  behavior" from "significant overshoot", and reports the overshoot in its own row;
+* a step is **held without oscillation** when it settles and its hold was
+  long enough to call its ring stable
+  (``stability == 'stable'``: at least 20 s, which resolves a ring growing ×e
+  in 10 s; the clamp mode's ring under the default PID grows that slowly at
+  3.5 N);
+* the **lowest set point without oscillation** is the lowest target of a
+  descending staircase down to which every step is held without oscillation
+  (:func:`lowest_setpoint_n` with ``require_hold``; None if the first step
+  already fails). On steps shorter than 20 s only the growth that shows in
+  them counts (``require_hold=False``): an upper bound of the stable range,
+  not a verdict of stability;
 * **consistency** of a controller across a staircase: the largest overshoot and
   the spread (max - min) of the settling times over its steps.
 """
@@ -39,6 +49,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from deap_bench.analysis import OpenLoopError, StepMetrics
+from deap_bench.analysis.metrics import MIN_STABILITY_HOLD_S
 
 #: Sec. 5.1: maximum relative stress error of the Ogden fit [-].
 PAPER_OGDEN_MAX_ERROR = 0.037
@@ -53,26 +64,50 @@ PAPER_BREAKDOWN_V = 7500.0
 #: Sec. 5.3: the PID cannot reach set points below this [N].
 PAPER_PID_LOWEST_SETPOINT_N = 3.1
 def reached_without_oscillation(step: StepMetrics) -> bool:
-    """Settled within the step, with no oscillation about the set point (module docstring)."""
-    return step.settled and step.oscillation_amplitude_n == 0.0
+    """Settled within the step, with no oscillation about the set point and no ring that grows
+    or persists (module docstring)."""
+    return step.settled and step.oscillation_amplitude_n == 0.0 and not step.oscillation_grows_or_persists
 
 
-def lowest_setpoint_n(steps: Sequence[StepMetrics], *, require_no_oscillation: bool = True
-                      ) -> float | None:
+def held_without_oscillation(step: StepMetrics) -> bool:
+    """Settled, on a hold long enough to call its ring stable (module docstring).
+
+    On such a hold the ring's growth decides: a ring that decays over it is no oscillation of
+    the loop, so the band crossings of :func:`reached_without_oscillation` (which a ring that
+    noise drives through the damped clamp mode passes over 20 s) are not counted.
+    """
+    return step.settled and step.stability == 'stable'
+
+
+def lowest_setpoint_n(steps: Sequence[StepMetrics], *, require_no_oscillation: bool = True,
+                      require_hold: bool = False) -> float | None:
     """Lowest target of a descending staircase down to which every step passes.
 
-    A step passes when :func:`reached_without_oscillation`; with
-    ``require_no_oscillation=False`` when it merely settles (an oscillation
-    that dies out before the next step allowed). Steps are taken from the
-    highest target down; None if the first one fails or there are none.
+    A step passes when :func:`reached_without_oscillation` (with ``require_hold``,
+    :func:`held_without_oscillation`); with ``require_no_oscillation=False`` when it
+    merely settles (an oscillation that dies out before the next step allowed).
+    Steps are taken from the highest target down; None if the first one fails or
+    there are none.
     """
     lowest = None
     for step in sorted(steps, key=lambda s: -s.to_n):
-        ok = reached_without_oscillation(step) if require_no_oscillation else step.settled
+        if not require_no_oscillation:
+            ok = step.settled
+        else:
+            ok = held_without_oscillation(step) if require_hold else reached_without_oscillation(step)
         if not ok:
             break
         lowest = step.to_n
     return lowest
+
+
+def _stability_text(steps: Sequence[StepMetrics]) -> str:
+    """Per level: the ring's σ [1/s] and verdict, highest set point first."""
+    parts = []
+    for s in sorted(steps, key=lambda s: -s.to_n):
+        sigma = '—' if not math.isfinite(s.ring_growth_per_s) else f'σ {s.ring_growth_per_s:+.2f}/s'
+        parts.append(f'{s.to_n:.2f} N: {s.stability} ({sigma})')
+    return '; '.join(parts)
 
 
 @dataclass(frozen=True)
@@ -134,8 +169,15 @@ def _diff(ours: float | None, paper: float, fmt: str, unit: str, relative: bool 
 
 def comparison_rows(*, ogden_max_error: float | None = None, open_loop: OpenLoopError | None = None,
                     breakdown_v: float | None = None, pid_steps: Sequence[StepMetrics] | None = None,
-                    nonlinear_steps: Sequence[StepMetrics] | None = None) -> list[Row]:
-    """The table of the paper's numbers and ours; a part left out (None) is not in it."""
+                    nonlinear_steps: Sequence[StepMetrics] | None = None,
+                    pid_hold_steps: Sequence[StepMetrics] | None = None,
+                    pid_hold_basis: str = 'each level held') -> list[Row]:
+    """The table of the paper's numbers and ours; a part left out (None) is not in it.
+
+    ``pid_steps`` are the run's own steps; ``pid_hold_steps``, where given, the PID's steps
+    held long enough (≥ 20 s) to call each stable, described by ``pid_hold_basis`` (e.g. the
+    offline closed loop): the row "lowest set point without oscillation" is judged on them.
+    """
     rows: list[Row] = []
     if ogden_max_error is not None:
         pct = ogden_max_error * 100.0
@@ -159,17 +201,30 @@ def comparison_rows(*, ogden_max_error: float | None = None, open_loop: OpenLoop
     if breakdown_v is not None:
         rows.append(Row('Open loop: breakdown voltage', '≈ 7.5 kV', _num(breakdown_v * 1e-3, '.2f', ' kV'),
                         _diff(breakdown_v * 1e-3, PAPER_BREAKDOWN_V * 1e-3, '.2f', ' kV')))
+    paper_mn = PAPER_PID_LOWEST_SETPOINT_N * 1e3
+
+    def lowest_row(label: str, value: float | None, extra: str = '') -> Row:
+        mn = None if value is None else value * 1e3
+        return Row(label, '≈ 3100 mN', ('none of the steps' if mn is None else f'{mn:.0f} mN') + extra,
+                   _diff(mn, paper_mn, '.0f', ' mN'))
+
+    if pid_hold_steps is not None:
+        rows.append(lowest_row(
+            f'PID: lowest set point without oscillation (Sec. 5.3; {pid_hold_basis}: settled, and the ring at '
+            'the load cell neither growing nor sustained over the hold)',
+            lowest_setpoint_n(pid_hold_steps, require_hold=True), f' ({_stability_text(pid_hold_steps)})'))
     if pid_steps is not None:
-        clean = lowest_setpoint_n(pid_steps)
-        settled = lowest_setpoint_n(pid_steps, require_no_oscillation=False)
-        paper_mn = PAPER_PID_LOWEST_SETPOINT_N * 1e3
-        for label, value in (('PID: lowest set point reached without oscillation (settled, fewer '
-                              'than 3 crossings of the 1 % band) (Sec. 5.3)', clean),
-                             ('PID: lowest set point it settles at (a decaying oscillation allowed)',
-                              settled)):
-            mn = None if value is None else value * 1e3
-            rows.append(Row(label, '≈ 3100 mN', 'none of the steps' if mn is None else f'{mn:.0f} mN',
-                            _diff(mn, paper_mn, '.0f', ' mN')))
+        n_short = sum(1 for s in pid_steps if not s.hold_s >= MIN_STABILITY_HOLD_S)
+        short = ('its steps held ≥ 20 s' if n_short == 0 else
+                 f'{n_short} of its {len(pid_steps)} steps held less than 20 s: on those only a ring that grows '
+                 'or persists within them counts')
+        rows.append(lowest_row(
+            'PID: lowest set point reached without oscillation ('
+            + ('' if pid_hold_steps is not None else 'Sec. 5.3; ')
+            + f'this run: settled, fewer than 3 crossings of the band; {short})',
+            lowest_setpoint_n(pid_steps)))
+        rows.append(lowest_row('PID: lowest set point it settles at (a decaying oscillation allowed)',
+                               lowest_setpoint_n(pid_steps, require_no_oscillation=False)))
         c = consistency(pid_steps)
         rows.append(Row('PID: max overshoot; settling time range over the steps', 'oscillatory, '
                         '"significant overshoot"', _consistency_text(c), '—'))
@@ -202,5 +257,5 @@ def rows_markdown(rows: Sequence[Row]) -> str:
 
 __all__ = ['Consistency', 'PAPER_BREAKDOWN_V', 'PAPER_OGDEN_MAX_ERROR',
            'PAPER_OPEN_LOOP_MAX_ABS_ERROR_N', 'PAPER_OPEN_LOOP_MAX_REL_ERROR', 'PAPER_OPEN_LOOP_RMS_ERROR_N',
-           'PAPER_PID_LOWEST_SETPOINT_N', 'Row', 'comparison_rows', 'consistency', 'lowest_setpoint_n',
-           'reached_without_oscillation', 'rows_markdown']
+           'PAPER_PID_LOWEST_SETPOINT_N', 'Row', 'comparison_rows', 'consistency', 'held_without_oscillation',
+           'lowest_setpoint_n', 'reached_without_oscillation', 'rows_markdown']

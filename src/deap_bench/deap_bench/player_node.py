@@ -9,6 +9,12 @@ the recorded speed (changeable while playing), from ``start_offset_s`` for
 recorder's (:class:`deap_bench.bag.BagReader` reads both); a topic whose type is not
 installed is skipped with a warning.
 
+Damaged bags: every chunk is read once at start (:meth:`deap_bench.bag.BagReader.verify`);
+each damaged part is logged as one warning (file, byte offset, what is wrong, the
+messages and time span skipped) and the rest is played. A bag that cannot be read at all
+(not a bag, not MCAP, an unusable ``metadata.yaml`` and no ``.mcap`` file) ends the
+process with one ``error:`` line and exit status 1.
+
 Timing: a ``tick_s`` timer publishes every message whose due time
 (:class:`deap_bench.playback.PlaybackClock`, monotonic clock) has come, so a message
 leaves at most one tick plus the executor's latency late and the executor never
@@ -99,6 +105,9 @@ class PlayerNode(Node):
         path = Path(self.params['bag'])
         self._reader = BagReader(path)
         try:
+            damage = self._reader.verify()
+            for line in self._reader.warnings + damage:
+                self.get_logger().warning(line)
             self._playback = Playback(
                 self._reader, topics=topics, rate=self.params['rate'],
                 start_offset_s=self.params['start_offset_s'],

@@ -102,7 +102,15 @@ def yaml_scalar(value: Any) -> str:
     if isinstance(value, (list, tuple)):
         return '[' + ','.join(yaml_scalar(v) for v in value) + ']'
     if isinstance(value, float):
-        return repr(value)  # keeps 10000.0 a double, not an integer
+        if value != value:
+            return '.nan'
+        if value in (float('inf'), float('-inf')):
+            return '.inf' if value > 0 else '-.inf'
+        text = repr(value)  # keeps 10000.0 a double, not an integer
+        mantissa, e, exponent = text.partition('e')
+        if e and '.' not in mantissa:  # 1e-05 is a string to YAML 1.1; 1.0e-05 a double
+            text = f'{mantissa}.0e{exponent}'
+        return text
     if isinstance(value, str) and (value == '' or any(c in value for c in ' :#,[]{}')):
         return "'" + value.replace("'", "''") + "'"
     return str(value)

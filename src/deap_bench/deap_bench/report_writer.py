@@ -9,10 +9,13 @@
 * the step metrics of the PID and the nonlinear staircase (Sec. 5.3,
   Figs. 8-11), and of any other law the demo ran on the same staircase
   (``feedforward``, ``creep_compensated``). On the simulated bench they are computed on the plant's true
-  force (``/sim/actuator_state``, 100 Hz) when the bag has it, as
+  force at the load cell (``/sim/actuator_state`` ``load_cell_force_n``, 100 Hz) when the bag has it, as
   ``analyze BAG --force true`` does, else on the measured force; the band is
   max(1 % of the step, 3 σ of the steady force before the step)
   (``deap_bench.analysis.metrics``);
+* with ``pid_hold_s``, the PID's staircase levels each held that long (≥ 20 s) offline, and
+  whether the load cell's ring grows at each (:func:`deap_bench.loop_report.pid_hold_steps`):
+  the basis of the row "lowest set point without oscillation";
 * the Ogden fit of the simulated stretch test (Sec. 5.1, Figs. 5-6);
 * the laws side by side, offline and on the graph, in one table
   (:mod:`deap_bench.law_table`, issue 12).
@@ -40,7 +43,7 @@ import numpy as np
 from deap_bench.analysis import OpenLoopError, RunData, RunReport, Signal, analyze_run, load_run, open_loop_error
 from deap_bench.analysis.open_loop import ramp_samples
 from deap_bench.analysis.plots import figure_comparison, figure_force_vs_voltage, figure_run, save_png
-from deap_bench.analysis.report import comparison_table_markdown, open_loop_markdown, steps_table_markdown
+from deap_bench.analysis.report import comparison_table_markdown, open_loop_markdown, steps_table_markdown, true_force
 from deap_bench.paper_comparison import Row, comparison_rows, consistency, rows_markdown
 from deap_bench.profiles import Profile
 from deap_bench.stretch_fit import StretchFit, figure_stretch_fit
@@ -48,7 +51,8 @@ from deap_sim.model import DEFAULT_PARAMETERS, Parameters, prestretched_film, st
 
 from deap_bench import law_table
 from deap_control.closed_loop import Staircase
-from deap_bench.loop_report import closed_loop_model_section, identified_open_loop
+from deap_bench.loop_report import (GRAPH_DELAY_SAMPLES, closed_loop_model_section, hold_stability_markdown,
+                                    identified_open_loop, pid_hold_steps)
 
 #: Report titles of the laws' runs (other laws go by their name).
 CLOSED_LOOP_LABELS = {'pid': 'standard PID', 'nonlinear': 'nonlinear'}
@@ -96,6 +100,9 @@ class ReportInputs:
     #: the pauses of the whole machine during the runs (system time [s]), from
     #: :mod:`deap_bench.machine_probe`; None = not probed
     machine_pauses: Sequence[tuple[float, float]] | None = None
+    #: hold each level of the PID's staircase this long offline (≥ 20 s) to judge its
+    #: stability (:func:`deap_bench.loop_report.pid_hold_steps`) [s]; None = not done
+    pid_hold_s: float | None = None
 
 
 @dataclass
@@ -179,9 +186,9 @@ def window(run: RunData, t_from_s: float, t_to_s: float = math.inf, *, shift: bo
 
 def with_true_force(run: RunData) -> tuple[RunData, str]:
     """The run with its force replaced by the plant's true force when it has one; and which it is."""
-    if len(run.actuator) and 'force_n' in run.actuator.columns:
-        truth = Signal(run.actuator.t_s, {'force_n': run.actuator['force_n']})
-        return dataclasses.replace(run, force=truth), 'true force (/sim/actuator_state)'
+    truth = true_force(run)
+    if truth is not None:
+        return dataclasses.replace(run, force=truth[0]), truth[1]
     return run, 'measured force (/load_cell/wrench)'
 
 
@@ -196,7 +203,7 @@ def analyze_closed_loop(run: RunData, label: str, machine_pauses: Sequence[tuple
     """
     t_bd = breakdown_time_s(run)
     source = run if t_bd is None else truncated(run, t_bd)
-    force = 'true' if len(source.actuator) and 'force_n' in source.actuator.columns else 'measured'
+    force = 'true' if true_force(source) is not None else 'measured'
     report = analyze_run(source, force=force, machine_pauses=machine_pauses)
     report.label = label
     return report, report.force_source, t_bd
@@ -412,10 +419,39 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
         figures.append(poles_png)
         sections.append(text)
 
+    hold_steps = None
+    hold_basis = ''
+    if 'pid' in closed and inputs.pid_hold_s is not None:
+        # the profile's levels (a run cut short by a fault or breakdown did not reach them all)
+        profile = inputs.pid.profile if inputs.pid is not None else None
+        levels = list(profile.levels) if profile is not None and profile.type == 'staircase' else \
+            [float(f) for f in dict.fromkeys(closed['pid'][0].setpoint['setpoint_n'])]
+        hold_steps = pid_hold_steps(inputs.params, levels, hold_s=inputs.pid_hold_s)
+        check = pid_hold_steps(inputs.params, levels, hold_s=inputs.pid_hold_s, delay_samples=GRAPH_DELAY_SAMPLES + 1)
+        hold_basis = (f'each level of this staircase held {inputs.pid_hold_s:g} s in the offline closed loop '
+                      f'(deap_control.closed_loop, {GRAPH_DELAY_SAMPLES} samples of delay as on the graph)')
+        metrics['pid_hold'] = {'hold_s': inputs.pid_hold_s, 'delay_samples': GRAPH_DELAY_SAMPLES,
+                               'steps': [s.to_dict() for s in hold_steps],
+                               'one_sample_more': [s.to_dict() for s in check]}
+        sections.append('\n'.join([
+            '### The standard PID held at each level: does its ring grow?', '',
+            f'The steps of the runs above are too short to tell a ring that grows ×e in 10 s from a steady one. '
+            f'So the PID\'s staircase is run again offline (`deap_control.closed_loop.simulate`, the plant of this '
+            f'report, the default PID, load-cell noise seed 0) with each level held {inputs.pid_hold_s:g} s, and its '
+            'ring judged on the force the load cell senses (the film\'s force through the 40 Hz clamp mode): '
+            'band-passed about its dominant spectral peak, its amplitude per 0.5 s fitted log-linearly against '
+            'time (`deap_bench.analysis.spectrum.ring_growth`) from 0.5 s after the rise, giving the growth rate σ '
+            'and ζ = −σ/√(σ² + ω²). *growing*: σ more than 3 standard errors above 0; *sustained*: a ring larger '
+            'than the band that does not decay, with the steady envelope of a limit cycle; *stable*: neither, '
+            'on a hold of at least 20 s. The loop has no transport delay beyond the hold (the composed graph '
+            'applies each command before the next physics step; with it the PID\'s ring grows at 3.4 N as on '
+            'the graph); the last column is the verdict with one sample more, the offline default.', '',
+            hold_stability_markdown(hold_steps, check, 'one sample more')]))
     rows = comparison_rows(
         ogden_max_error=ogden_error, open_loop=open_err, breakdown_v=breakdown_v,
         pid_steps=closed['pid'][1].steps if 'pid' in closed else None,
-        nonlinear_steps=closed['nonlinear'][1].steps if 'nonlinear' in closed else None)
+        nonlinear_steps=closed['nonlinear'][1].steps if 'nonlinear' in closed else None,
+        pid_hold_steps=hold_steps, pid_hold_basis=hold_basis)
     metrics['table'] = [dataclasses.asdict(r) for r in rows]
     metrics['problems'] = problems
 
@@ -426,8 +462,10 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
     doc += ['', '## The paper\'s numbers and ours', '', rows_markdown(rows) if rows else '(nothing measured)', '',
             'Definitions: the Sec. 5.2 "mean square error" in mN is compared as a root-mean-square error; '
             '"reached without oscillation" means settled (inside the settling band from some time until the '
-            'next step) with the true force crossing that band about the set point fewer than three times '
-            '(overshoot alone is reported apart, as the paper does), and the lowest such set point is the lowest of '
+            'next step) with the true force at the load cell crossing that band about the set point fewer than '
+            'three times and its ring neither growing nor sustained (overshoot alone is reported apart, as the '
+            'paper does); "without oscillation" on a hold means settled with a stable ring on a hold of at least '
+            '20 s (the row judged on the offline holds, where given); the lowest such set point is the lowest of '
             'the descending staircase down to which every step qualifies; "settling time range" is the '
             'smallest and largest settling time over the steps. See `deap_bench.paper_comparison`.']
     if problems:

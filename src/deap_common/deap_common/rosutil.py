@@ -12,11 +12,20 @@ driver logic): only node modules import this.
 * QoS profiles, named for what they carry (docs/topics-and-parameters.md lists them per topic).
 * :func:`spin` runs a node -- or several, the composed bench -- with one
   EventsExecutor, spun with timeouts (its ``spin()`` ignores SIGINT), handles
-  SIGINT/SIGTERM itself so that a node can still publish while it shuts down
-  (the HV driver ramps to 0), and always destroys the nodes and the context.
-  :func:`run` and :func:`run_nodes` are a node process's whole life. The
-  process runs on SCHED_FIFO when a node asks for it (``thread_priority``,
+  SIGINT, SIGTERM, SIGHUP and SIGQUIT itself so that a node can still publish
+  while it shuts down (the HV driver ramps to 0), and always destroys the
+  nodes and the context. A callback that raises (a bug) still gets the
+  shutdown hooks run -- the HV ramps to 0 -- before the exception ends the
+  process. :func:`run` and :func:`run_nodes` are a node process's whole life.
+  The process runs on SCHED_FIFO when a node asks for it (``thread_priority``,
   :mod:`deap_common.scheduling`).
+* :func:`guard_services` makes every service of a node answer a request it
+  cannot serve with a failure and the reason (in the response where the type
+  has a field for it, in the node's log always) instead of raising out of the
+  executor, which would end the process; a lifecycle ``change_state`` for a
+  transition the current state does not have is refused before rclpy's state
+  machine raises "Transition is not registered". :func:`spin` guards every
+  node it runs.
 * :func:`subscribe_decoded` takes a 1 kHz stream raw and decodes the few
   numbers a loop reads (:mod:`deap_common.cdr`).
 """
@@ -27,14 +36,17 @@ import gc
 import math
 import signal
 import struct
+import sys
 import threading
 import time
+import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
+from rcl_interfaces.srv import SetParameters
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -120,6 +132,10 @@ class ParameterBinding:
     def _check(self, parameters: list[Parameter]) -> SetParametersResult:
         proposed = dict(getattr(self, 'values', {}))
         for parameter in parameters:
+            if not parameter.name:
+                # rclpy would declare it: a set of an undeclared name is refused, but not of ''
+                return SetParametersResult(successful=False,
+                                           reason='a parameter name must not be empty')
             spec = self.specs.get(parameter.name)
             if spec is None:
                 continue  # use_sim_time and other rclpy-owned parameters
@@ -150,21 +166,176 @@ class ParameterBinding:
             self._on_change(changed)
 
 
-#: What a node does on SIGINT/SIGTERM before it is destroyed: ``hook(node, spin_for)``;
-#: ``spin_for(seconds)`` keeps every node of the process running meanwhile.
+#: What a guarded service answers at most in its ``message``/``reason`` [characters]: the
+#: reason of a failure, not a dump of a huge request.
+MAX_REASON_CHARS = 500
+
+
+def _short(text: str) -> str:
+    return text if len(text) <= MAX_REASON_CHARS else text[:MAX_REASON_CHARS - 3] + '...'
+
+
+def failure_response(srv_type: type, request: Any, reason: str) -> Any:
+    """A response of ``srv_type`` that says the request failed and why.
+
+    Fills the fields that services of this project and of ROS use for it:
+    ``success``/``message`` (std_srvs/Trigger, lifecycle ChangeState has only
+    ``success``), ``successful``/``reason`` of a ``result`` (SetParametersAtomically)
+    or of one ``results`` entry per requested parameter (SetParameters). Other
+    types (the parameter queries) answer empty, which their clients read as
+    "nothing of that name".
+    """
+    response = srv_type.Response()
+    fields = response.get_fields_and_field_types()
+    reason = _short(reason)
+    if 'success' in fields:
+        response.success = False
+    if 'message' in fields and fields['message'] == 'string':
+        response.message = reason
+    if 'result' in fields and fields['result'] == 'rcl_interfaces/SetParametersResult':
+        response.result = SetParametersResult(successful=False, reason=reason)
+    if 'results' in fields and fields['results'] == 'sequence<rcl_interfaces/SetParametersResult>':
+        count = len(getattr(request, 'parameters', ()) or ()) or 1
+        response.results = [SetParametersResult(successful=False, reason=reason)
+                            for _ in range(count)]
+    return response
+
+
+def _guard_callback(node: Node, service: Any, callback: Callable[[Any, Any], Any]) -> Callable:
+    logger = node.get_logger()
+    try:
+        name = service.service_name  # resolved: /hv_amplifier/reset, not ~/reset
+    except Exception:  # noqa: BLE001 -- only for the log line
+        name = service.srv_name
+    srv_type = service.srv_type
+
+    def guarded(request: Any, response: Any) -> Any:
+        try:
+            return callback(request, response)
+        except Exception as exc:  # noqa: BLE001 -- any request must get an answer, not a dead node
+            reason = f'{type(exc).__name__}: {exc}'
+            logger.error(f'{name}: request failed: {_short(reason)}')
+            return failure_response(srv_type, request, reason)
+
+    guarded.__wrapped__ = callback
+    if srv_type is not SetParameters:
+        return guarded
+
+    def each(request: Any, response: Any) -> Any:
+        # one item at a time, as rclpy sets them: a bad item (a type code that does not exist
+        # raises in rclpy) is refused alone, and the others get their own results
+        for parameter in request.parameters:
+            single = SetParameters.Request(parameters=[parameter])
+            response.results.extend(guarded(single, SetParameters.Response()).results)
+        return response
+
+    each.__wrapped__ = callback
+    return each
+
+
+def _transition_refusal(node: Node, request: Any) -> str | None:
+    """Why a lifecycle ``change_state`` request cannot be carried out now, or None if it can."""
+    machine = node._state_machine
+    _state_id, state_label = machine.current_state
+    available = machine.available_transitions  # (id, label, start id, start, goal id, goal)
+    label = request.transition.label
+    if label:
+        wanted = f'{label!r}'
+        found = any(t[1] == label for t in available)
+    else:
+        wanted = f'id {request.transition.id}'
+        found = any(t[0] == request.transition.id for t in available)
+    if found:
+        return None
+    names = ', '.join(f'{t[1]} (id {t[0]})' for t in available) or 'none'
+    return (f'transition {wanted} is not available in state {state_label!r}; '
+            f'available: {names}')
+
+
+def _guard_change_state(node: Node, service: Any) -> None:
+    callback = service.callback
+    logger = node.get_logger()
+
+    def change_state(request: Any, response: Any) -> Any:
+        reason = _transition_refusal(node, request)
+        if reason is not None:
+            logger.warning(f'change_state refused: {reason}')
+            response.success = False
+            return response
+        return callback(request, response)
+
+    service.callback = change_state
+
+
+def _guard_transition_callbacks(node: Node) -> None:
+    """Log the exception a lifecycle transition callback raises (rclpy swallows it into
+    ERROR without a word, then runs ``on_error``)."""
+    callbacks = getattr(node, '_callbacks', None)
+    if not isinstance(callbacks, dict):
+        return
+    logger = node.get_logger()
+    for state_id, callback in list(callbacks.items()):
+        if getattr(callback, '_deap_guarded', False):
+            continue
+
+        def logged(state: Any, _callback: Callable = callback) -> Any:
+            try:
+                return _callback(state)
+            except Exception as exc:
+                logger.error(f'lifecycle transition from {state.label!r} failed: '
+                             f'{type(exc).__name__}: {exc}')
+                raise
+
+        logged._deap_guarded = True
+        callbacks[state_id] = logged
+
+
+def guard_services(node: Node) -> None:
+    """Make every service of ``node`` answer a failure with its reason instead of raising.
+
+    Covers the node's own services (``~/reset``, ``~/tare``), rclpy's
+    parameter services (set_parameters with a parameter type that does not
+    exist raises in rclpy, for one) and a lifecycle node's services:
+    ``change_state`` refuses a transition the current state does not have
+    (logged with the transitions it has) and any exception of a transition
+    callback is logged before rclpy turns it into the ERROR transition.
+    Idempotent; call it before the node is added to an executor.
+    """
+    change_state = getattr(node, '_service_change_state', None)
+    for service in list(node.services):
+        if getattr(service, '_deap_guarded', False):
+            continue
+        if service is change_state:
+            _guard_change_state(node, service)
+        service.callback = _guard_callback(node, service, service.callback)
+        service._deap_guarded = True
+    _guard_transition_callbacks(node)
+
+
+#: What a node does on a shutdown signal (:data:`SHUTDOWN_SIGNALS`) before it is destroyed:
+#: ``hook(node, spin_for)``; ``spin_for(seconds)`` keeps every node of the process running
+#: meanwhile.
 ShutdownHook = Callable[[Node, Callable[[float], None]], None]
+
+#: The signals that shut a node process down through its shutdown hooks (the HV driver
+#: ramps to 0): Ctrl-C, ``kill``, a closed terminal or ssh session, SIGQUIT from the keyboard.
+SHUTDOWN_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
 
 
 def spin(nodes: Node | Sequence[Node], *,
          on_shutdown: Callable[[Callable[[float], None]], None] | None = None,
          period_s: float = 0.1) -> None:
-    """Spin ``nodes`` on one executor until SIGINT/SIGTERM or context shutdown, then clean up.
+    """Spin ``nodes`` on one executor until a shutdown signal or context shutdown, then clean up.
 
     ``nodes`` is one node or several of one context (the composed bench:
     one process, one EventsExecutor, each node with its own name, parameters
-    and services). ``on_shutdown(spin_for)`` runs before anything is
+    and services). Every service of every node is guarded
+    (:func:`guard_services`). ``on_shutdown(spin_for)`` runs before anything is
     destroyed; it may call ``spin_for(seconds)`` to keep callbacks (timers,
     publishers) of every node working while it brings hardware to a safe state.
+    It runs on any of :data:`SHUTDOWN_SIGNALS`, and also when a callback raised
+    out of the executor: then the exception is logged, ``on_shutdown`` runs and
+    the exception is raised again once everything is destroyed.
     """
     from rclpy.experimental import EventsExecutor
     from rclpy.task import Future
@@ -174,6 +345,7 @@ def spin(nodes: Node | Sequence[Node], *,
     context = nodes[0].context
     executor = EventsExecutor(context=context)
     for node in nodes:
+        guard_services(node)
         executor.add_node(node)
     stop = threading.Event()
     # spun until this completes, period_s at a time: the executor then runs its event loop
@@ -193,7 +365,7 @@ def spin(nodes: Node | Sequence[Node], *,
         if not stopped.done():
             stopped.set_result(signum)
 
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, request_stop) for sig in SHUTDOWN_SIGNALS}
 
     def spin_for(seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -201,11 +373,24 @@ def spin(nodes: Node | Sequence[Node], *,
         while context.ok() and (left := end - time.monotonic()) > 0:
             executor.spin_until_future_complete(never, timeout_sec=min(period_s, left))
 
+    failure: BaseException | None = None
     try:
-        while not stop.is_set() and context.ok():
-            executor.spin_until_future_complete(stopped, timeout_sec=period_s)
+        try:
+            while not stop.is_set() and context.ok():
+                executor.spin_until_future_complete(stopped, timeout_sec=period_s)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            raise
+        except Exception as exc:  # a callback raised out of the executor: a bug
+            failure = exc
+            logger.fatal('a callback raised, shutting down: ' + ''.join(
+                traceback.format_exception(exc)).rstrip())
         if on_shutdown is not None and context.ok():
-            on_shutdown(spin_for)
+            try:
+                on_shutdown(spin_for)
+            except Exception as exc:
+                if failure is None:
+                    raise
+                logger.fatal(f'shutdown after the failure failed too: {type(exc).__name__}: {exc}')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -215,6 +400,8 @@ def spin(nodes: Node | Sequence[Node], *,
         for node in reversed(nodes):
             node.destroy_node()
         context.try_shutdown()
+    if failure is not None:
+        raise failure
 
 
 def _schedule_process(nodes: Sequence[Node]) -> None:
@@ -242,8 +429,8 @@ def run(node_factory: Callable[[], Node], args: list[str] | None = None, *,
     """The whole life of a node process: init, build, spin, clean up; return an exit code.
 
     A node that cannot start (a parameter refused at declaration, a serial
-    port that does not exist) prints why and exits with 1 instead of a
-    traceback.
+    port that does not exist) prints why on one line and exits with 1 instead
+    of a traceback.
     """
     return run_nodes([(node_factory, on_shutdown)], args)
 
@@ -252,10 +439,14 @@ def run_nodes(factories: Sequence[tuple[Callable[[], Node], ShutdownHook | None]
               args: list[str] | None = None) -> int:
     """:func:`run` for several nodes in one process, on one executor (the composed bench).
 
-    The nodes are built in order; at SIGINT/SIGTERM their shutdown hooks run in
+    The nodes are built in order; at a shutdown signal their shutdown hooks run in
     that order too, each while every node still spins (the HV driver ramps to 0
     while the plant still steps, then the recorder closes its bag). When one
-    cannot be built, those already built are destroyed and the process exits 1.
+    cannot be built, those already built are destroyed and the process exits 1
+    with one line, ``error: <reason>``: a refused parameter (ValueError,
+    ParameterException), a device that cannot be opened (OSError, or a
+    RuntimeError such as the drivers' BackendError). Any other exception is a
+    bug: its traceback is printed as well.
     """
     from rclpy.exceptions import ParameterException
     init(args)
@@ -267,11 +458,17 @@ def run_nodes(factories: Sequence[tuple[Callable[[], Node], ShutdownHook | None]
             nodes.append(node)
             if hook is not None:
                 hooks.append((node, hook))
-    except (ValueError, ParameterException, OSError) as exc:
-        import sys
-        print(f'error: {exc}', file=sys.stderr)
+    except Exception as exc:
+        expected = isinstance(exc, (ValueError, ParameterException, OSError, RuntimeError))
+        if not expected:
+            traceback.print_exception(exc, file=sys.stderr)
+        print(f'error: {_one_line(exc)}', file=sys.stderr)
         for node in reversed(nodes):
-            node.destroy_node()
+            try:
+                node.destroy_node()
+            except Exception as destroy_exc:  # noqa: BLE001 -- the first error is the one told
+                print(f'error: destroying {node.get_name()}: {_one_line(destroy_exc)}',
+                      file=sys.stderr)
         rclpy.try_shutdown()
         return 1
 
@@ -281,6 +478,11 @@ def run_nodes(factories: Sequence[tuple[Callable[[], Node], ShutdownHook | None]
 
     spin(nodes, on_shutdown=shutdown if hooks else None)
     return 0
+
+
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (its type name when it has none)."""
+    return ' '.join(str(exc).split()) or type(exc).__name__
 
 
 def clock_ns(node: Node, *, recheck_s: float = 1.0) -> Callable[[], int]:
@@ -341,6 +543,6 @@ def parameter_overrides(values: Mapping[str, Any]) -> list[Parameter]:
 
 
 __all__ = ['LATCHED_QOS', 'ParameterBinding', 'RELIABLE_QOS', 'SENSOR_PUB_QOS', 'SENSOR_SUB_QOS',
-           'STREAM_HISTORY_DEPTH',
-           'ParameterType', 'ShutdownHook', 'clock_ns', 'init', 'parameter_overrides', 'run', 'run_nodes', 'spin',
-           'subscribe_decoded']
+           'SHUTDOWN_SIGNALS', 'STREAM_HISTORY_DEPTH',
+           'ParameterType', 'ShutdownHook', 'clock_ns', 'failure_response', 'guard_services', 'init',
+           'parameter_overrides', 'run', 'run_nodes', 'spin', 'subscribe_decoded']

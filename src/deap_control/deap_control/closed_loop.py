@@ -15,8 +15,16 @@ graph does once per load-cell sample (DESIGN.md, "The signal chain"):
    computes the next command from (set point, filtered force, stamp);
 4. the command reaches the HV driver ``delay_samples`` sample periods later
    (transport through the graph), on top of the one-period hold of step 1;
-   the driver moves V_sig towards it by at most ``driver_slew_v_per_s`` per
-   second (its ``slew_rate_v_per_s``).
+   the driver clamps it to ``driver_v_sig_limit_v`` (its V_sig limit from
+   ``v_kv_max_v``, when given) and moves V_sig towards it by at most
+   ``driver_slew_v_per_s`` per second (its ``slew_rate_v_per_s``).
+
+The node's gating on the driver's ``/hv_amplifier/status`` is modelled too:
+until ``live_from_s`` the amplifier is not live (its output 0) and the law is
+held (it does not run); it starts at ``live_from_s`` from the applied output,
+0. :func:`driver_limits` gives the law the limits the node sets from the
+driver's status (its clamp and slew), with which the law's anti-windup tracks
+what the driver applies.
 
 It is used to tune the default gains (:func:`tune_gains`) and, on
 :data:`PAPER_STAIRCASE`, by the tests. The step metrics here are
@@ -44,6 +52,7 @@ from deap_sim.model import DEFAULT_PARAMETERS, Parameters, Plant
 
 from .laws.base import ControlLaw
 from .laws.filters import FirstOrderLowPass
+from .laws.limits import OutputLimits
 from .laws.pid import PidController, PidGains
 
 
@@ -70,12 +79,17 @@ class LoopElements:
             on the measured force; 0 = off [Hz].
         driver_slew_v_per_s: the HV driver's limit on the rate of change of
             V_sig, applied once per sample period; 0 = none [V/s].
+        driver_v_sig_limit_v: the HV driver's clamp of V_sig (its
+            ``v_sig_limit_v``, (v_kv_max_v − C11)/C10 = 6.76 V by default); 0 =
+            none, the amplifier's 0–10 V input range alone (the loop the default
+            gains and the paper staircase were judged in) [V].
     """
 
     sample_period_s: float = 1e-3
     delay_samples: int = 1
     lowpass_cutoff_hz: float = 3.0
     driver_slew_v_per_s: float = 20.0
+    driver_v_sig_limit_v: float = 0.0
 
     def __post_init__(self) -> None:
         require_positive('sample_period_s', self.sample_period_s)
@@ -84,6 +98,26 @@ class LoopElements:
             raise ValueError(f'delay_samples must be an integer >= 0, got {self.delay_samples!r}')
         require_non_negative('lowpass_cutoff_hz', self.lowpass_cutoff_hz)
         require_non_negative('driver_slew_v_per_s', self.driver_slew_v_per_s)
+        require_non_negative('driver_v_sig_limit_v', self.driver_v_sig_limit_v)
+
+    @classmethod
+    def with_driver_defaults(cls, **changes: Any) -> 'LoopElements':
+        """The default loop with the HV driver's default clamp too (``hv_amplifier``'s
+        ``v_kv_max_v`` 7450 V, C10 1071, C11 210 V through Eq. 12: 6.760 V)."""
+        return cls(**{'driver_v_sig_limit_v': (7450.0 - 210.0) / 1071.0, **changes})
+
+
+def driver_limits(limits: OutputLimits, elements: LoopElements) -> OutputLimits:
+    """``limits`` tightened to the HV driver of ``elements``, as the controller node does
+    from ``/hv_amplifier/status`` (:func:`deap_control.settings.limits`)."""
+    max_v = limits.max_v
+    if elements.driver_v_sig_limit_v > 0.0:
+        max_v = max(min(max_v, elements.driver_v_sig_limit_v), limits.min_v + 1e-6)
+    rate = limits.max_rate_v_per_s
+    if elements.driver_slew_v_per_s > 0.0:
+        rate = elements.driver_slew_v_per_s if rate <= 0.0 else min(rate, elements.driver_slew_v_per_s)
+    return OutputLimits(min_v=limits.min_v, max_v=max_v, max_rate_v_per_s=rate,
+                        max_dt_s=limits.max_dt_s)
 
 
 @dataclass(frozen=True)
@@ -171,13 +205,19 @@ class ClosedLoopRun:
 
 
 def simulate(law: ControlLaw, profile: Staircase, *, params: Parameters = DEFAULT_PARAMETERS,
-             elements: LoopElements | None = None, seed: int | None = 0) -> ClosedLoopRun:
+             elements: LoopElements | None = None, seed: int | None = 0,
+             live_from_s: float = 0.0) -> ClosedLoopRun:
     """Run ``law`` against the simulated bench over ``profile``.
 
     The plant starts relaxed at 0 V with the amplifier enabled and the HV
     driver's V_sig at 0; the law is reset with a bumpless start from 0 V. The driver's calibration is the
     ideal tared cell of the default parameters (F = V_f / C_2, no offset).
     The run stops at dielectric breakdown (``breakdown_time_s``).
+
+    Until ``live_from_s`` the amplifier is not live: the driver's output is 0,
+    the law does not run and the command is 0 (the controller node's hold);
+    the law then starts from the applied output, 0. Rows before it have
+    ``gain_factor`` NaN and ``i_term_v`` 0.
     """
     elements = LoopElements() if elements is None else elements
     h = elements.sample_period_s
@@ -186,6 +226,9 @@ def simulate(law: ControlLaw, profile: Staircase, *, params: Parameters = DEFAUL
     c2 = params.load_cell_sensitivity_v_per_n
     lowpass = FirstOrderLowPass(elements.lowpass_cutoff_hz)
     max_slew_step_v = elements.driver_slew_v_per_s * h if elements.driver_slew_v_per_s > 0.0 else math.inf
+    clamp_v = elements.driver_v_sig_limit_v if elements.driver_v_sig_limit_v > 0.0 else math.inf
+    live_from_s = require_finite('live_from_s', live_from_s)
+    started = True   # the law was reset above, from 0 V
     law.reset(command_v=0.0)
     pending = deque([0.0] * elements.delay_samples)
 
@@ -197,10 +240,12 @@ def simulate(law: ControlLaw, profile: Staircase, *, params: Parameters = DEFAUL
     setpoint_of = profile.setpoint_n
     for k in range(1, n + 1):
         pending.append(cmd_out[-1] if cmd_out else 0.0)
-        target_v = pending.popleft()
+        t = k * h
+        live = t > live_from_s + 1e-12
+        delivered_v = pending.popleft()
+        target_v = min(delivered_v, clamp_v) if live else 0.0
         applied_v = min(max(target_v, applied_v - max_slew_step_v), applied_v + max_slew_step_v)
         bridge_v = plant.step(applied_v, True)
-        t = k * h
         state = plant.state
         if state.breakdown:
             breakdown_time_s = t
@@ -208,6 +253,24 @@ def simulate(law: ControlLaw, profile: Staircase, *, params: Parameters = DEFAUL
         raw = bridge_v / c2
         filtered = lowpass.update(raw, t)
         setpoint = setpoint_of(t)
+        if not live:   # held: the law does not run, the command is 0
+            started = False
+            t_out.append(t)
+            sp_out.append(setpoint)
+            meas_out.append(filtered)
+            force_out.append(state.force_n)
+            lc_out.append(state.load_cell_force_n)
+            cmd_out.append(0.0)
+            sig_out.append(applied_v)
+            volt_out.append(state.voltage_v)
+            gain_out.append(math.nan)
+            sat_out.append(False)
+            raw_out.append(raw)
+            i_out.append(0.0)
+            continue
+        if not started:
+            law.reset(command_v=applied_v)   # bumpless start from what the driver applies
+            started = True
         out = law.update(setpoint, filtered, t)
         t_out.append(t)
         sp_out.append(setpoint)

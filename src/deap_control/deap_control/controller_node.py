@@ -25,6 +25,16 @@ the node commands 0 and reports a fault until data returns *and* a new set
 point arrives. Until its first set point it commands nothing (it publishes its
 state only): the amplifier's input is free then, for an open-loop run beside
 a controller that waits (the HV driver's output is 0 without commands).
+
+It follows the HV driver's ``/hv_amplifier/status`` (deap_msgs/AmplifierStatus).
+The law's output limits are the driver's: its V_sig clamp and its slew rate
+(:func:`deap_control.settings.limits`), so the law's anti-windup tracks what the
+amplifier really applies. While the amplifier is not live (no status, a status
+older than ``settings.AMPLIFIER_STATUS_TIMEOUT_S``, not ACTIVE, faulted) the node
+commands 0, its law does not run (nothing integrates), ``/controller/state``
+says ``actuator_live: false`` with the reason, and a set point that arrives then
+is kept with a WARN; once live, the law starts from the driver's applied output
+(bumpless: 0 after arming or a reset).
 """
 
 from __future__ import annotations
@@ -33,7 +43,7 @@ import math
 import time
 from pathlib import Path
 
-from deap_msgs.msg import ControllerState
+from deap_msgs.msg import AmplifierStatus, ControllerState
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from std_msgs.msg import Float64
@@ -74,12 +84,14 @@ class ForceControllerNode(Node):
         self.params = rosutil.ParameterBinding(
             self, NODE_PARAMS + settings.controller_params(self._laws),
             validator=self._validate, on_change=self._on_change)
+        self._safety_values = {k: self.params[k] for k in settings.SAFETY_PARAMS_SAFER}
         for name, reason in self._laws.errors.items():
             self.get_logger().warning(f'control law {name!r} unavailable: {reason}')
         path = self.params['film_params_file']
         self._film = load_parameters_yaml(Path(path)) if path else DEFAULT_PARAMETERS
         self._thickness = thickness_table(self._film)
-        self._law_context = settings.law_context(self.params.values, self._film, self._thickness)
+        self._amplifier: settings.AmplifierLimits | None = None   # the HV driver's, once known
+        self._law_context = self._law_context_of(self.params.values)
         self._law: ControlLaw = self._laws.build(self.params['controller_type'], self.params.values,
                                                  self._law_context)
         self._previous_law: ControlLaw | None = None   # who takes over if the new law fails
@@ -90,6 +102,9 @@ class ForceControllerNode(Node):
         self._fault_reason = ''
         self._waiting_for_setpoint = False
         self._last_command_v = 0.0
+        self._amp_status: AmplifierStatus | None = None
+        self._amp_status_s = -math.inf        # monotonic time of the last status
+        self._actuator_was_live = False        # the law ran on the last sample
 
         self._command_pub = self.create_publisher(Float64, '/hv_amplifier/command',
                                                   rosutil.RELIABLE_QOS)
@@ -101,6 +116,8 @@ class ForceControllerNode(Node):
                                   rosutil.SENSOR_SUB_QOS)  # 1 kHz: taken raw (deap_common.cdr)
         self.create_subscription(Float64, '/force_setpoint', self._on_setpoint,
                                  rosutil.RELIABLE_QOS)
+        self.create_subscription(AmplifierStatus, '/hv_amplifier/status', self._on_amplifier_status,
+                                 rosutil.LATCHED_QOS)
         self.create_timer(0.01, self._watch_sensor)
         low, high = self._reachable_n
         self.get_logger().info(
@@ -116,13 +133,18 @@ class ForceControllerNode(Node):
         else:                 # the law chosen, and every law whose values change
             laws = [values['controller_type'], *{
                 k.split('.', 1)[0] for k, v in values.items() if '.' in k and current.get(k) != v}]
+        if current is not None:
+            refusal = settings.live_refusal(current, values,
+                                            self._actuator_live(time.monotonic())[0])
+            if refusal is not None:
+                return refusal
         return settings.check(values, self._film, thickness=self._thickness, registry=self._laws,
                               laws=[n for n in laws if n in self._laws.names])
 
     def _on_change(self, changed: dict) -> None:
         values = self.params.values
         if _SHARED.intersection(changed):
-            self._law_context = settings.law_context(values, self._film, self._thickness)
+            self._law_context = self._law_context_of(values)
         name = values['controller_type']
         if 'controller_type' in changed and name != self._law.controller_type:
             try:
@@ -146,8 +168,54 @@ class ForceControllerNode(Node):
             self._lowpass.cutoff_hz = changed['measurement_lowpass_hz']
         if 'breakdown_margin' in changed:
             self._reachable_n = settings.reachable_range_n(values, self._film)
+        safety = [f'{k} {self._safety_values[k]:g} -> {v:g}' for k, v in changed.items()
+                  if k in self._safety_values]
+        if safety:   # rclpy's set_parameters service does not say who called it
+            live, _reason = self._actuator_live(time.monotonic())
+            self.get_logger().warning(
+                f'safety limits changed while the amplifier is {"live" if live else "not live"}: '
+                + '; '.join(safety))
+            self._safety_values.update({k: v for k, v in changed.items() if k in self._safety_values})
         self.get_logger().info('parameters changed: ' + ', '.join(
             f'{k}={v}' for k, v in changed.items()))
+
+    def _law_context_of(self, values: dict):
+        return settings.law_context(values, self._film, self._thickness, self._amplifier)
+
+    # ------------------------------------------------------------ the amplifier
+    def _on_amplifier_status(self, msg: AmplifierStatus) -> None:
+        self._amp_status, self._amp_status_s = msg, time.monotonic()
+        amplifier = settings.AmplifierLimits(msg.v_sig_limit_v, msg.slew_rate_v_per_s)
+        if amplifier != self._amplifier and math.isfinite(msg.v_sig_limit_v) \
+                and msg.v_sig_limit_v > 0.0 and math.isfinite(msg.slew_rate_v_per_s):
+            self._amplifier = amplifier
+            self._law_context = self._law_context_of(self.params.values)
+            name = self._law.controller_type
+            try:
+                self._law.configure(self._laws.params_of(name, self.params.values), self._law_context)
+            except Exception as exc:  # validated, so only a faulty third-party law gets here
+                self._drop_law(f'configure failed: {type(exc).__name__}: {exc}')
+            limits = self._law_context.limits
+            self.get_logger().info(
+                f'HV driver limits: V_sig clamp {msg.v_sig_limit_v:.4f} V, slew '
+                f'{msg.slew_rate_v_per_s:g} V/s; the law\'s command range is '
+                f'{limits.min_v:g}-{limits.max_v:.4f} V at {limits.max_rate_v_per_s:g} V/s')
+
+    def _actuator_live(self, now_s: float) -> tuple[bool, str]:
+        """Whether commands reach the amplifier, and why not."""
+        msg = self._amp_status
+        if msg is None:
+            return False, 'no /hv_amplifier/status yet (is the HV driver running?)'
+        age_s = now_s - self._amp_status_s
+        if msg.live:
+            if age_s <= settings.AMPLIFIER_STATUS_TIMEOUT_S:
+                return True, ''
+            return False, f'no /hv_amplifier/status for {age_s:.2f} s'
+        if msg.fault_code:
+            return False, f'hv_amplifier is faulted ({msg.fault_name}: {msg.fault_reason})'
+        if msg.lifecycle_state == 'active':
+            return False, 'hv_amplifier is active but disarmed'
+        return False, f'hv_amplifier is {msg.lifecycle_state}'
 
     # ------------------------------------------------------------ inputs
     def _on_setpoint(self, msg: Float64) -> None:
@@ -176,6 +244,11 @@ class ForceControllerNode(Node):
             self._lowpass.reset()
             self.get_logger().info('load cell back and a new set point: control resumes')
         self._setpoint_n = value
+        live, reason = self._actuator_live(time.monotonic())
+        if not live:
+            self.get_logger().warning(
+                f'set point {value:.4f} N kept, commanding 0 V: {reason}; control starts when '
+                'the amplifier is live')
 
     def _sensor_fresh(self) -> bool:
         return (self._last_wrench_s is not None
@@ -191,6 +264,20 @@ class ForceControllerNode(Node):
         if self._setpoint_n is None or self._waiting_for_setpoint:
             self._publish(0.0, None, msg, force_n)
             return
+        live, _reason = self._actuator_live(self._last_wrench_s)
+        if not live:   # held: command 0, the law does not run (nothing integrates)
+            if self._actuator_was_live:
+                self.get_logger().warning(f'amplifier not live ({_reason}): commanding 0 V, '
+                                          'the law held')
+            self._actuator_was_live = False
+            self._publish(0.0, None, msg, force_n)
+            return
+        if not self._actuator_was_live:   # bumpless start from what the driver applies
+            applied_v = self._amp_status.output_v_sig_v
+            self._law.reset(command_v=applied_v)
+            self._actuator_was_live = True
+            self.get_logger().info(f'amplifier live: the {self._law.controller_type} law starts '
+                                   f'from the applied {applied_v:.4f} V')
         try:
             out = self._law.update(self._setpoint_n, force_n, stamp_s)
             command_v = out.command_v
@@ -262,6 +349,11 @@ class ForceControllerNode(Node):
         state.measured_force_n = force_n
         state.fault = self._waiting_for_setpoint
         state.fault_reason = self._fault_reason
+        live, reason = self._actuator_live(time.monotonic())
+        state.actuator_live = live
+        state.actuator_reason = reason
+        status = self._amp_status
+        state.applied_v_sig_v = status.output_v_sig_v if status is not None else math.nan
         if out is None:
             state.setpoint_n = self._setpoint_n if self._setpoint_n is not None else math.nan
             state.error_n = math.nan

@@ -14,6 +14,7 @@ a YAML file, ``--ros-args -p`` or ``ros2 param set``.
 from __future__ import annotations
 
 from collections.abc import Collection, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 from deap_control.laws import ControlLaw, LawContext, LawRegistry, OutputLimits
@@ -46,7 +47,8 @@ NODE_LAW_PARAMS: tuple[ParamSpec, ...] = (
               min=0.0, max=500.0),
     ParamSpec('sensor_timeout_s', 0.15, 'No load-cell sample for this long: command 0 and report '
               'a fault until data returns and a new set point arrives (below the HV driver\'s '
-              '0.2 s, so that the controller goes to 0 first)', 's', min=0.001, max=10.0),
+              '0.2 s, so that the controller goes to 0 first; at most 1 s, as the driver\'s)', 's',
+              min=0.001, max=1.0),
 )
 """The node's settings shared by every law (not under a law's prefix)."""
 
@@ -90,16 +92,48 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = controller_params(LAWS)
 """The node's tunables for :data:`LAWS` (what ``tools/param_table.py`` lists)."""
 
 
-def limits(values: Mapping[str, Any]) -> OutputLimits:
-    return OutputLimits(min_v=values['command_min_v'], max_v=values['command_max_v'],
-                        max_rate_v_per_s=values['command_rate_limit_v_per_s'],
+AMPLIFIER_STATUS_TIMEOUT_S = 1.0
+"""A live ``/hv_amplifier/status`` older than this no longer counts as live (the HV
+driver sends one at 50 Hz while live)."""
+
+
+@dataclass(frozen=True)
+class AmplifierLimits:
+    """What the HV driver does to every command (from its ``/hv_amplifier/status``).
+
+    Attributes:
+        v_sig_limit_v: the V_sig it clamps every command to [V].
+        slew_rate_v_per_s: the largest rate of change of V_sig it lets through [V/s].
+    """
+
+    v_sig_limit_v: float
+    slew_rate_v_per_s: float
+
+
+def limits(values: Mapping[str, Any], amplifier: AmplifierLimits | None = None) -> OutputLimits:
+    """The law's output limits: the node's own, tightened to what the HV driver applies.
+
+    With ``amplifier`` the command range ends at the driver's V_sig clamp and the rate
+    limit is the driver's slew (or the node's own rate limit, if lower): the law's
+    model of the actuator is then the driver itself, so its back-calculation
+    anti-windup tracks what the amplifier really gets, not the 0-10 V input range.
+    """
+    min_v, max_v = values['command_min_v'], values['command_max_v']
+    rate = values['command_rate_limit_v_per_s']
+    if amplifier is not None:
+        max_v = max(min(max_v, amplifier.v_sig_limit_v), min_v + 1e-6)
+        slew = amplifier.slew_rate_v_per_s
+        if slew > 0.0:
+            rate = slew if rate <= 0.0 else min(rate, slew)
+    return OutputLimits(min_v=min_v, max_v=max_v, max_rate_v_per_s=rate,
                         max_dt_s=values['max_dt_s'])
 
 
 def law_context(values: Mapping[str, Any], film: Parameters = DEFAULT_PARAMETERS,
-                thickness=None) -> LawContext:
-    """What every law shares, from the node's values and its film model."""
-    return LawContext(limits=limits(values), amplifier_gain_c10=values['amplifier_gain_c10'],
+                thickness=None, amplifier: AmplifierLimits | None = None) -> LawContext:
+    """What every law shares, from the node's values, its film model and, when known,
+    the HV driver's limits (:func:`limits`)."""
+    return LawContext(limits=limits(values, amplifier), amplifier_gain_c10=values['amplifier_gain_c10'],
                       amplifier_offset_c11_v=values['amplifier_offset_c11_v'], film=film,
                       thickness=thickness if thickness is not None else thickness_table(film))
 
@@ -113,6 +147,38 @@ def build_law(values: Mapping[str, Any], film: Parameters = DEFAULT_PARAMETERS,
     """
     registry = LAWS if registry is None else registry
     return registry.build(values['controller_type'], values, law_context(values, film, thickness))
+
+
+#: The controller's safety parameters and their safer direction: while the amplifier is live
+#: a change the other way is refused (as the HV driver's, deap_driver.hv_safety). The output
+#: limits (command_max_v, command_rate_limit_v_per_s) shape the law's command; the HV driver
+#: enforces the safety limits on the output, so they stay free.
+SAFETY_PARAMS_SAFER: dict[str, str] = {
+    'setpoint_min_n': 'higher', 'setpoint_max_n': 'lower', 'breakdown_margin': 'higher',
+    'sensor_timeout_s': 'lower'}
+
+#: What an operator types to disarm (the way out named by a refusal).
+DISARM_HINT = 'disarm first: ros2 lifecycle set /hv_amplifier deactivate'
+
+
+def loosened(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
+    """The changes of the controller's safety parameters from ``old`` to ``new`` that loosen
+    them (a wider set-point range, a thinner breakdown margin, a longer sensor timeout)."""
+    out = []
+    for name, safer in SAFETY_PARAMS_SAFER.items():
+        a, b = old[name], new[name]
+        if (b < a) if safer == 'higher' else (b > a):
+            out.append(f'{name} {a:g} -> {b:g}')
+    return out
+
+
+def live_refusal(old: Mapping[str, Any], new: Mapping[str, Any], actuator_live: bool) -> str | None:
+    """Why ``new`` may not replace ``old`` while the amplifier is live, or None."""
+    looser = loosened(old, new) if actuator_live else []
+    if not looser:
+        return None
+    return (f'refused while the amplifier is live: {"; ".join(looser)} would loosen a safety '
+            f'limit of the controller; {DISARM_HINT}')
 
 
 def check(values: Mapping[str, Any], film: Parameters = DEFAULT_PARAMETERS, *,

@@ -75,3 +75,11 @@ load_cell:
       # Largest drift of the board clock against the host clock assumed by the stamp
       # mapping [ppm]. Range 0 to 100000. Start-up only.
       clock_drift_ppm: 100.0
+      # A sample the stamp mapping puts more than this after its receive time (a
+      # corrupted t_us) is dropped and counted in stamp_outliers [s]. Range 1e-05 to 3600.
+      # Start-up only.
+      stamp_tolerance_s: 0.002
+      # Consecutive samples agreeing among themselves but not with the stamp mapping (the
+      # board clock jumped) after which the mapping is taken from them [samples]. Range 1
+      # to 100000. Start-up only.
+      clock_relock_samples: 5

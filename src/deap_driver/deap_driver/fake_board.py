@@ -6,10 +6,12 @@ It speaks the protocol of `deap_driver.protocol` on two ptys, one per link:
   rate (or writes exactly the lines a test asks for), with injectable
   faults: garbage bytes, truncated lines, out-of-order stamps, too-long
   lines, and unplugging (closing the pty);
-* :class:`FakeAmplifier` accepts ``V``/``E`` commands, keeps the board's
-  state (Eq. 12 gives the high voltage it reports), answers ``M`` monitor
-  lines, runs the board watchdog and sends ``F`` fault lines on demand. It
-  logs every command it received, so tests can check what the host sent.
+* :class:`FakeAmplifier` runs :class:`BoardCore`, the firmware core's
+  amplifier link in Python (``V``/``E``/``R`` commands, latched faults, the
+  board watchdog, the over-current and over-voltage trips, the slew limit, the
+  state in every ``M`` line), on a pty in real time; Eq. 12 gives the high
+  voltage it reports, and it sends ``F`` fault lines on demand. It logs every
+  command it received, so tests can check what the host sent.
 
 Each pty can be given a stable symlink (like a udev ``/dev/serial/by-id``
 name) that :meth:`FakePort.replug` re-points to a fresh pty, so the host's
@@ -36,18 +38,24 @@ import threading
 import time
 import tty
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from deap_driver.hv_safety import PAPER_C10_V_PER_V, PAPER_C11_V
 from deap_driver.load_cell_logic import PAPER_C2_V_PER_N
 from deap_driver.protocol import (
+    DISABLED,
+    ENABLED,
+    BoardMode,
+    BoardState,
     EnableCommand,
     LineFramer,
     Rejected,
+    ResetCommand,
     VoltageCommand,
     format_fault_line,
+    format_info_line,
     format_load_cell_line,
-    format_monitor_line,
+    frame,
     parse_amplifier_command,
 )
 
@@ -291,14 +299,176 @@ class FakeLoadCell:
         self.port.close()
 
 
+@dataclass(frozen=True)
+class BoardLimits:
+    """The firmware's compiled limits (firmware/core/config.h): the fake board's defaults.
+
+    ``tests/test_firmware_limits.py`` holds them equal to the firmware's.
+    """
+
+    watchdog_ms: int = 500             #: no valid V for longer than this while enabled: WD
+    over_current_na: int = 200_000     #: a current above this trips OC (200 uA)
+    over_voltage_dv: int = 105_000     #: a high voltage above this trips OV (10.5 kV)
+    slew_mv_per_ms: int = 100          #: largest rise of the output per 1 ms tick
+    monitor_period_ms: int = 10        #: one M line per period
+
+
+#: The firmware version the fake board's banner gives (firmware/core/board.h).
+FIRMWARE_VERSION = '1.1'
+
+_FAULT_TEXT = {'WD': 'no V command within the watchdog period', 'OC': 'over-current',
+               'OV': 'over-voltage'}
+
+
+def _fixed(value: int, decimals: int) -> bytes:
+    """``value / 10**decimals`` with exactly ``decimals`` decimals, as the firmware writes it."""
+    sign = b'-' if value < 0 else b''
+    whole, frac = divmod(abs(value), 10 ** decimals)
+    return sign + b'%d.%0*d' % (whole, decimals, frac)
+
+
+class BoardCore:
+    """The firmware core's amplifier link in Python (firmware/core/safety.c and the
+    amplifier half of board.c), on the firmware's clock: integer 1 ms ticks.
+
+    The same rules, in the same order, so that the shared vectors and the property
+    tests give the same lines and states on both (tests/test_firmware_properties.py):
+    power-up 0 and disabled; ``E 1`` enables, refused (the ``F`` line again) while a
+    fault is latched; a fault (WD, OC, OV, or :meth:`inject_fault`) zeroes and
+    disables in the same poll and latches until ``R``, which returns to the
+    power-up state; ``V`` changes nothing while latched; only a valid ``V`` feeds
+    the watchdog (none since power-up or ``R`` trips it as soon as enabled); the
+    output rises at most ``slew_mv_per_ms`` per tick and falls at once; every
+    ``M`` line carries the state.
+    """
+
+    def __init__(self, limits: BoardLimits | None = None, *, with_checksum: bool = False) -> None:
+        self.limits = limits if limits is not None else BoardLimits()
+        self.with_checksum = with_checksum
+        self.enabled = False
+        self.fault = ''
+        self.fed = False
+        self.setpoint_mv = 0
+        self._output_mv = 0
+        self.last_v = 0
+        self.last_step = 0
+        self.next_monitor = self.limits.monitor_period_ms
+        self.hv_dv = 0
+        self.current_na = 0
+        self.rejected = 0
+
+    # ---- state
+    @property
+    def output_mv(self) -> int:
+        """What goes to the DAC [mV]: the slewed output while enabled, else 0."""
+        return self._output_mv if self.enabled else 0
+
+    @property
+    def state(self) -> BoardState:
+        if self.fault:
+            return BoardState(BoardMode.FAULTED, self.fault)
+        return ENABLED if self.enabled else DISABLED
+
+    def banner(self) -> bytes:
+        return format_info_line(f'deap-board firmware {FIRMWARE_VERSION}',
+                                with_checksum=self.with_checksum)
+
+    def next_tick(self, tick: int) -> int:
+        """The next tick at which a poll has something to do (monitor, slew, watchdog)."""
+        due = self.next_monitor
+        if self.enabled:
+            if self._output_mv < self.setpoint_mv:
+                due = tick + 1
+            due = min(due, self.last_v + self.limits.watchdog_ms + 1 if self.fed else tick + 1)
+        return max(due, tick + 1)
+
+    # ---- inputs
+    def _zero_and_disable(self) -> None:
+        self.enabled = False
+        self.setpoint_mv = 0
+        self._output_mv = 0
+
+    def _fault_line(self, code: str, text: str) -> bytes:
+        return format_fault_line(code, text, with_checksum=self.with_checksum)
+
+    def command(self, command: VoltageCommand | EnableCommand | ResetCommand | Rejected,
+                tick: int) -> list[bytes]:
+        """One received line at ``tick``; returns the lines the board answers."""
+        if isinstance(command, Rejected):
+            self.rejected += 1
+            return [format_info_line(f'rejected {command.reason.value}',
+                                     with_checksum=self.with_checksum)]
+        if isinstance(command, ResetCommand):
+            self._zero_and_disable()
+            self.fault = ''
+            self.fed = False
+        elif isinstance(command, VoltageCommand):
+            if not self.fault:
+                self.setpoint_mv = command.millivolts
+                self.fed = True
+                self.last_v = tick
+                self._output_mv = min(self._output_mv, self.setpoint_mv)
+        elif not command.enabled:
+            self._zero_and_disable()
+        elif self.fault:
+            return [self._fault_line(self.fault, 'latched, E 1 refused until R')]
+        else:
+            self.enabled = True
+        return []
+
+    def inject_fault(self, code: str, text: str = '') -> bytes:
+        """A fault found by the board's hardware: zero, disable, latch; the ``F`` line."""
+        self._zero_and_disable()
+        self.fault = code
+        return self._fault_line(code, text)
+
+    def poll(self, tick: int, read_monitors: Callable[[], tuple[int, int]]) -> list[bytes]:
+        """The main loop's poll at ``tick``: monitors when due, watchdog, trips, slew.
+
+        ``read_monitors()`` returns the high voltage [0.1 V] and the current [nA].
+        Returns the lines sent: an ``F`` line on a new fault, an ``M`` line when due.
+        """
+        out: list[bytes] = []
+        period = self.limits.monitor_period_ms
+        monitor_due = tick >= self.next_monitor
+        if monitor_due:
+            self.next_monitor += period
+            if tick >= self.next_monitor:          # fell behind: no burst
+                self.next_monitor = tick + period
+            self.hv_dv, self.current_na = read_monitors()
+        dt = tick - self.last_step
+        self.last_step = tick
+        if self.enabled:
+            lim = self.limits
+            fault = ''
+            if not self.fed or tick - self.last_v > lim.watchdog_ms:
+                fault = 'WD'
+            elif self.current_na > lim.over_current_na:
+                fault = 'OC'
+            elif self.hv_dv > lim.over_voltage_dv:
+                fault = 'OV'
+            if fault:
+                out.append(self.inject_fault(fault, _FAULT_TEXT[fault]))
+            elif self._output_mv < self.setpoint_mv:
+                room = self.setpoint_mv - self._output_mv
+                self._output_mv += min(room, dt * lim.slew_mv_per_ms)
+        if monitor_due:
+            out.append(frame(b'M %s,%s %s' % (_fixed(self.hv_dv, 1), _fixed(self.current_na, 3),
+                                              self.state.wire()),
+                             with_checksum=self.with_checksum))
+        return out
+
+
 @dataclass
 class AmplifierState:
     """What the fake amplifier board is doing."""
 
     enabled: bool = False
-    millivolts: int = 0
+    millivolts: int = 0          #: the output now (0 while disabled), at the slew limit
     hv_v: float = 0.0
     current_a: float = 0.0
+    setpoint_mv: int = 0         #: the last valid V (0 after E 0, a fault or R)
+    fault: str = ''              #: the latched fault's code, '' for none
 
 
 @dataclass
@@ -306,7 +476,7 @@ class ReceivedCommand:
     """One line the fake amplifier received, parsed (or the reason it was rejected)."""
 
     time_s: float
-    command: VoltageCommand | EnableCommand | Rejected
+    command: VoltageCommand | EnableCommand | ResetCommand | Rejected
 
 
 @dataclass
@@ -316,8 +486,8 @@ class AmplifierModel:
     c10_v_per_v: float = PAPER_C10_V_PER_V
     c11_v: float = PAPER_C11_V
     leakage_ohm: float = 1.0e9
-    over_current_limit_a: float = 1.0e-3
-    extra_current_a: float = 0.0  # tests set this to provoke an over-current
+    extra_current_a: float = 0.0  # tests set this to provoke an over-current (while enabled)
+    extra_hv_v: float = 0.0       # tests set this to provoke an over-voltage (while enabled)
 
     def hv_of(self, enabled: bool, millivolts: int) -> float:
         if not enabled or millivolts <= 0:
@@ -326,11 +496,13 @@ class AmplifierModel:
 
 
 class FakeAmplifier:
-    """The amplifier link of the fake board, served by its own thread."""
+    """The amplifier link of the fake board: a :class:`BoardCore` on a pty, in real time,
+    served by its own thread (one tick per millisecond of ``time.monotonic()``)."""
 
     def __init__(self, link_path: str | None = None, *, monitor_rate_hz: float = 100.0,
                  watchdog_s: float = 0.5, with_checksum: bool = False,
-                 model: AmplifierModel | None = None) -> None:
+                 model: AmplifierModel | None = None,
+                 limits: BoardLimits | None = None) -> None:
         if not (math.isfinite(monitor_rate_hz) and monitor_rate_hz > 0.0):
             raise ValueError(f'monitor_rate_hz must be > 0, got {monitor_rate_hz}')
         self.port = FakePort(link_path)
@@ -338,14 +510,23 @@ class FakeAmplifier:
         self.monitor_rate_hz = monitor_rate_hz
         self.watchdog_s = watchdog_s
         self.with_checksum = with_checksum
+        base = limits if limits is not None else BoardLimits()
+        self.limits = replace(base, watchdog_ms=round(watchdog_s * 1000.0),
+                              monitor_period_ms=max(1, round(1000.0 / monitor_rate_hz)))
+        self.core = BoardCore(self.limits, with_checksum=with_checksum)
         self._state = AmplifierState()
         self._framer = LineFramer(sync=False)
         self._cond = threading.Condition()
         self.log: list[ReceivedCommand] = []
         self.monitor_lines_sent = 0
         self.faults_sent: list[str] = []
-        self._last_v_s = time.monotonic()
+        self.lines_sent: list[bytes] = []
+        #: tests set this to corrupt or drop (return None) lines on their way to the host;
+        #: :attr:`lines_sent` and :attr:`faults_sent` hold what the board meant to send
+        self.line_filter: Callable[[bytes], bytes | None] | None = None
+        self._t0 = time.monotonic()
         self._stop = threading.Event()
+        self._send([self.core.banner()])
         self._thread = threading.Thread(target=self._serve, name='fake-amplifier', daemon=True)
         self._thread.start()
 
@@ -355,73 +536,85 @@ class FakeAmplifier:
             return AmplifierState(**vars(self._state))
 
     def wait_for(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
-        """Block until ``predicate()`` holds (re-checked after every received line)."""
+        """Block until ``predicate()`` holds (re-checked after every received line and poll)."""
         with self._cond:
             return self._cond.wait_for(predicate, timeout_s)
 
-    def commands(self) -> list[VoltageCommand | EnableCommand | Rejected]:
+    def commands(self) -> list[VoltageCommand | EnableCommand | ResetCommand | Rejected]:
         with self._cond:
             return [entry.command for entry in self.log]
 
     def inject_fault(self, code: str, text: str = '') -> None:
-        """Zero and disable the output and send an ``F`` line, as the firmware would."""
+        """Zero, disable and latch the output and send an ``F`` line, as the firmware would."""
         with self._cond:
-            self._fault_locked(code, text)
+            line = self.core.inject_fault(code, text)
+            self._sync_locked()
+            self._send([line])
 
-    def _fault_locked(self, code: str, text: str) -> None:
-        self._state.enabled = False
-        self._state.millivolts = 0
-        self._state.hv_v = 0.0
-        self.faults_sent.append(code)
-        self.port.write(format_fault_line(code, text, with_checksum=self.with_checksum))
+    def misread(self, command: VoltageCommand | EnableCommand | ResetCommand) -> None:
+        """Act on ``command`` as if the host had sent it (a corrupted line the board read as
+        this one); it is not logged as received."""
+        with self._cond:
+            lines = self.core.command(command, self._tick(time.monotonic()))
+            self._sync_locked()
+            self._send(lines)
+
+    def _tick(self, now: float) -> int:
+        return int((now - self._t0) * 1000.0)
+
+    def _read_monitors(self) -> tuple[int, int]:
+        core, model = self.core, self.model
+        hv_v = model.hv_of(core.enabled, core.output_mv)
+        current_a = 0.0
+        if core.enabled:
+            hv_v += model.extra_hv_v
+            current_a = hv_v / model.leakage_ohm + model.extra_current_a
+        return round(hv_v * 10.0), round(current_a * 1e9)
+
+    def _sync_locked(self) -> None:
+        core, st = self.core, self._state
+        st.enabled, st.millivolts = core.enabled, core.output_mv
+        st.setpoint_mv, st.fault = core.setpoint_mv, core.fault
+        st.hv_v = self.model.hv_of(core.enabled, core.output_mv)
+        st.current_a = core.current_na * 1e-9 if core.enabled else 0.0
         self._cond.notify_all()
 
-    def _apply(self, command: VoltageCommand | EnableCommand | Rejected, now: float) -> None:
-        self.log.append(ReceivedCommand(now, command))
-        if isinstance(command, VoltageCommand):
-            self._state.millivolts = command.millivolts
-            self._last_v_s = now
-        elif isinstance(command, EnableCommand):
-            self._state.enabled = command.enabled
-            if command.enabled:
-                self._last_v_s = now
-            else:
-                self._state.millivolts = 0  # protocol: E 0 disables *and* sets the output to 0
-        self._state.hv_v = self.model.hv_of(self._state.enabled, self._state.millivolts)
-        self._cond.notify_all()
+    def _send(self, lines: list[bytes]) -> None:
+        for line in lines:
+            if line.startswith(b'F '):
+                self.faults_sent.append(line[2:].split(b' ')[0].split(b'*')[0].rstrip(b'\n')
+                                        .decode('ascii'))
+            elif line.startswith(b'M '):
+                self.monitor_lines_sent += 1
+            self.lines_sent.append(line)
+            if len(self.lines_sent) > 10000:
+                del self.lines_sent[:5000]
+            if self.line_filter is not None:
+                line = self.line_filter(line)
+                if line is None:
+                    continue
+            self.port.write(line)
 
     def _serve(self) -> None:
-        period = 1.0 / self.monitor_rate_hz
-        next_monitor = time.monotonic() + period
         while not self._stop.is_set():
             if not self.port.plugged:
                 self._stop.wait(0.01)
                 continue
-            data = self.port.read(max(0.0, min(next_monitor - time.monotonic(), 0.05)))
+            with self._cond:
+                wake_s = self._t0 + self.core.next_tick(self._tick(time.monotonic())) / 1000.0
+            data = self.port.read(max(0.0, min(wake_s - time.monotonic(), 0.05)))
             now = time.monotonic()
-            if data:
-                with self._cond:
-                    for item in self._framer.feed(data):
-                        if isinstance(item, Rejected):
-                            self._apply(item, now)
-                        else:
-                            self._apply(parse_amplifier_command(
-                                item, require_checksum=self.with_checksum), now)
-            if now >= next_monitor:
-                next_monitor = max(next_monitor + period, now)
-                with self._cond:
-                    st = self._state
-                    if st.enabled and now - self._last_v_s > self.watchdog_s:
-                        self._fault_locked('WD', f'no V command for {self.watchdog_s} s')
-                    st.current_a = (st.hv_v / self.model.leakage_ohm + self.model.extra_current_a
-                                    if st.enabled else 0.0)
-                    if st.current_a > self.model.over_current_limit_a:
-                        self._fault_locked('OC', f'{st.current_a * 1e6:.0f} uA')
-                        st.current_a = 0.0
-                    line = format_monitor_line(st.hv_v, st.current_a,
-                                               with_checksum=self.with_checksum)
-                self.port.write(line)
-                self.monitor_lines_sent += 1
+            tick = self._tick(now)
+            with self._cond:
+                lines: list[bytes] = []
+                for item in self._framer.feed(data) if data else []:
+                    command = item if isinstance(item, Rejected) else parse_amplifier_command(
+                        item, require_checksum=self.with_checksum)
+                    self.log.append(ReceivedCommand(now, command))
+                    lines += self.core.command(command, tick)
+                lines += self.core.poll(tick, self._read_monitors)
+                self._sync_locked()
+                self._send(lines)
 
     def close(self) -> None:
         self._stop.set()

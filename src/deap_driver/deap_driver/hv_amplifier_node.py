@@ -4,15 +4,24 @@
 (std_msgs/Float64, V_sig in V at the amplifier input, 0-10 V) to its backend
 **only in the ACTIVE state**, through ``deap_driver.hv_safety.HvSafety``:
 absolute V_sig and kV limits, a slew-rate limit, the command and load-cell
-watchdogs, NaN/negative rejection, breakdown (force jump, over-current)
-detection with a latched fault that only ``~/reset`` (std_srvs/Trigger)
-clears. It publishes the monitored high voltage on ``/hv_amplifier/voltage``
-(V) and its state on ``/diagnostics``.
+watchdogs, NaN/negative rejection, breakdown (a persistent force step, an HV
+collapse, over-current) and oscillation detection with a latched fault that
+only ``~/reset`` (std_srvs/Trigger) clears. Its safety limits loosen only while
+it is disarmed (``HvSafety.change_refusal``); every change is logged at WARN. It publishes the monitored high voltage on ``/hv_amplifier/voltage``
+(V), its state on ``/diagnostics`` and on ``/hv_amplifier/status``
+(deap_msgs/AmplifierStatus: live or not, lifecycle and fault, the applied V_sig,
+the clamp and slew it applies; reliable, transient local), on every change and
+at ``STATUS_RATE_HZ`` while live. A command that arrives while the output cannot
+follow it (unconfigured, inactive, faulted) is dropped: counted
+(``dropped_commands``) and reported with a WARN at most once a second that names
+the state and what makes the amplifier live.
 
 Lifecycle: ``configure`` opens the backend (output 0, amplifier disabled),
 ``activate`` arms (refused while a fault is latched or the load cell is
-stale), ``deactivate`` and ``shutdown`` -- SIGINT and SIGTERM included --
-ramp the output to 0 at the slew limit before anything is closed.
+stale), ``deactivate`` and ``shutdown`` -- SIGINT, SIGTERM, SIGHUP and SIGQUIT
+included -- ramp the output to 0 at the slew limit before anything is closed.
+A transition the current state does not have is refused (``success: false``,
+the reason in the log; ``deap_common.rosutil.guard_services``).
 ``auto_activate`` brings the *sim* bench up by itself once the load cell
 streams; with the serial backend it is refused: real high voltage needs an
 explicit ``ros2 lifecycle set /hv_amplifier activate``.
@@ -24,6 +33,7 @@ import math
 import time
 from collections.abc import Callable
 
+from deap_msgs.msg import AmplifierStatus
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from lifecycle_msgs.msg import State
@@ -33,7 +43,9 @@ from std_srvs.srv import Trigger
 
 from deap_driver import diagnostics
 from deap_driver.backends.base import AmplifierBackend
-from deap_driver.hv_safety import HV_SAFETY_PARAMS, FaultCode, HvSafety, HvSafetySettings
+from deap_driver.hv_safety import (HV_SAFETY_PARAMS, FaultCode, HvSafety, HvSafetySettings,
+                                   changed_settings, limits_in_force)
+from deap_driver.protocol import OutputSchedule
 from deap_common import rosutil
 from deap_common.cdr import Wrench
 from deap_common.params import ParamSpec, settings_from_mapping, with_prefix
@@ -53,6 +65,14 @@ NODE_PARAMS = (
 )
 
 
+STATUS_RATE_HZ = 50.0
+"""Rate of ``/hv_amplifier/status`` while live (and of the check for a change)."""
+STATUS_KEEPALIVE_S = 1.0
+"""While not live, the status is sent again after this long without a change."""
+DROP_WARN_PERIOD_S = 1.0
+"""At most one WARN about dropped commands per this period."""
+
+
 def _serial_specs() -> tuple[ParamSpec, ...]:
     from deap_driver.backends.serial_amplifier import SERIAL_AMPLIFIER_PARAMS
     return with_prefix(SERIAL_AMPLIFIER_PARAMS, 'serial.')
@@ -69,13 +89,20 @@ class HvAmplifierNode(LifecycleNode):
         self.safety = HvSafety(self._settings(self.params.values), now_s=time.monotonic())
         self._backend: AmplifierBackend | None = None
         self._update_timer = None
-        self._last_written: tuple[float, bool | None] = (math.nan, None)  # (DAC, enable) last written
-        self._last_write_s = 0.0
+        self._writes = OutputSchedule()  # when V, E and R go to the backend (the host rules)
         self._reported_fault = None
         self._last_monitor_s = None
         self._hv_pub = self.create_publisher(Float64, '/hv_amplifier/voltage',
                                              rosutil.SENSOR_PUB_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._status_pub = self.create_publisher(AmplifierStatus, '/hv_amplifier/status',
+                                                 rosutil.LATCHED_QOS)
+        self._status = AmplifierStatus()   # re-used by _publish_status
+        self._status_key: tuple | None = None   # what a change of status means
+        self._status_sent_s = -math.inf
+        self.dropped_commands = 0
+        self._drop_warned_s = -math.inf
+        self._drops_since_warn = 0
         # the two 1 kHz streams are taken raw and decoded (deap_common.cdr)
         rosutil.subscribe_decoded(self, Float64, '/hv_amplifier/command', self._on_command,
                                   rosutil.RELIABLE_QOS)
@@ -83,6 +110,7 @@ class HvAmplifierNode(LifecycleNode):
                                   rosutil.SENSOR_SUB_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._diag_timer = self.create_timer(self.params['diagnostics_period_s'], self._diagnose)
+        self._status_timer = self.create_timer(1.0 / STATUS_RATE_HZ, self._publish_status)
         self._auto_timer = None
         self._stream_since_s: float | None = None
         self._last_wrench_s: float | None = None
@@ -102,14 +130,25 @@ class HvAmplifierNode(LifecycleNode):
             HvSafetySettings, {s.name: values[s.name] for s in HV_SAFETY_PARAMS})
 
     def _validate(self, values: dict) -> str | None:
+        """Ranges and consistency of the settings, then the safety core's live rule."""
         try:
-            self._settings(values)
+            settings = self._settings(values)
         except ValueError as exc:
             return str(exc)
-        return None
+        safety = getattr(self, 'safety', None)  # None while the parameters are declared
+        return safety.change_refusal(settings) if safety is not None else None
 
     def _on_change(self, changed: dict) -> None:
-        self.safety.reconfigure(self._settings(self.params.values))
+        old = self.safety.settings
+        new = self._settings(self.params.values)
+        changes = changed_settings(old, new)
+        if changes:
+            # rclpy's set_parameters service does not say who called it: the log says when
+            self.get_logger().warning(
+                f'safety limits changed while {self.safety.state.value} '
+                f'({self._state_machine.current_state[1]}): {"; ".join(changes)}; in force: '
+                f'{limits_in_force(new)}')
+        self.safety.reconfigure(new)
         if 'diagnostics_period_s' in changed:
             self._diag_timer.cancel()
             self._diag_timer = self.create_timer(changed['diagnostics_period_s'], self._diagnose)
@@ -169,8 +208,15 @@ class HvAmplifierNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.safety.raise_fault(FaultCode.EXTERNAL, 'lifecycle error', time.monotonic())
-        self._apply_output(force=True)
+        """A transition callback raised (logged by rosutil's guard): latch a fault, put 0 V and
+        "disabled" on the amplifier and close it; the node goes to UNCONFIGURED and may be
+        configured again."""
+        self.safety.raise_fault(FaultCode.EXTERNAL, f'lifecycle error in {state.label}',
+                                time.monotonic())
+        try:
+            self._apply_output(force=True)
+        finally:
+            self._close_backend()
         return TransitionCallbackReturn.SUCCESS
 
     def _make_backend(self) -> AmplifierBackend:
@@ -210,7 +256,8 @@ class HvAmplifierNode(LifecycleNode):
             self._backend = None
 
     def shutdown_hook(self, spin_for: Callable[[float], None]) -> None:
-        """SIGINT/SIGTERM: ramp to 0 and close while the node can still publish.
+        """A shutdown signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT; rosutil.SHUTDOWN_SIGNALS), or a
+        callback that raised: ramp to 0 and close while the node can still publish.
 
         The ramp runs on the update timer while ``spin_for`` keeps every node
         of the process running -- in the composed bench the plant steps
@@ -228,7 +275,8 @@ class HvAmplifierNode(LifecycleNode):
             if self.safety.output_v == 0.0:
                 self.get_logger().info(
                     f'signal: output ramped to 0 V in {time.monotonic() - now:.3f} s')
-            self.trigger_deactivate()
+            if self._state_id() == State.PRIMARY_STATE_ACTIVE:  # a request may have deactivated it
+                self.trigger_deactivate()
         if self.safety.output_v > 0.0:
             self._ramp_down('signal')
         else:
@@ -238,6 +286,8 @@ class HvAmplifierNode(LifecycleNode):
 
     # ------------------------------------------------------------ inputs
     def _on_command(self, command_v: float) -> None:
+        if not self._live():
+            self._count_dropped(command_v)
         fault = self.safety.command(command_v, time.monotonic())
         if fault is not None:
             self._on_fault()
@@ -276,9 +326,15 @@ class HvAmplifierNode(LifecycleNode):
             self._last_monitor_s = monitor.stamp_s
             self._hv_pub.publish(Float64(data=monitor.hv_v))
             self.safety.monitor(now, current_a=monitor.current_a,
-                                over_current=monitor.over_current)
+                                over_current=monitor.over_current, hv_v=monitor.hv_v)
         for fault in backend.take_faults():
             self.safety.board_fault(fault.code, fault.text, now)
+        # the board's own state against the host's (the serial board says it in every
+        # monitor line): a board enabled, disabled or silent against the host's wish is BACKEND
+        take_mismatches = getattr(backend, 'take_state_mismatches', None)
+        if take_mismatches is not None:
+            for reason in take_mismatches():
+                self.safety.raise_fault(FaultCode.BACKEND, f'amplifier board state: {reason}', now)
         # (cheapest test first: ``connected`` asks the graph on the sim backend)
         if self.params['backend'] == 'serial' and self.safety.armed and not backend.connected:
             self.safety.raise_fault(FaultCode.BACKEND, 'amplifier link lost', now)
@@ -291,23 +347,26 @@ class HvAmplifierNode(LifecycleNode):
         backend = self._backend
         if backend is None:
             return
-        value = self.safety.output_v
-        enabled = self.safety.amplifier_enabled and self._state_id() in (
+        s = self.safety
+        enabled = s.amplifier_enabled and self._state_id() in (
             State.PRIMARY_STATE_ACTIVE, State.TRANSITION_STATE_ACTIVATING,
             State.TRANSITION_STATE_DEACTIVATING)
-        now = time.monotonic()
-        last_value, last_enabled = self._last_written
-        # each line is written when it changes, and both again every 50 ms (a keep-alive):
-        # the enable line rarely changes, and a write costs ~25 us of a 1 ms period
-        keepalive = force or now - self._last_write_s > 0.05
-        output = value if enabled else 0.0
-        if keepalive or output != last_value:
-            backend.write(output)
-        if keepalive or enabled != last_enabled:
-            backend.set_enabled(enabled)
-        self._last_written = (output, enabled)
-        if keepalive:
-            self._last_write_s = now
+        # V when it changes, before an E 1 and again every 50 ms (the board watchdog's only
+        # feed); E only when it changes -- E 1 when arming or after a reset, never as a
+        # keep-alive -- and E 0 again when forced; R first after each fault the safety core
+        # cleared (only ~/reset clears one), as the board latches its faults until R (the
+        # sim backend's enable wire is latched, so a late subscriber reads its level)
+        for kind, arg in self._writes.due(s.output_v, enabled, faulted=s.fault is not None,
+                                          fault_count=s.fault_count, now_s=time.monotonic(),
+                                          force=force):
+            if kind == 'V':
+                backend.write(arg)
+            elif kind == 'E':
+                backend.set_enabled(arg)
+            else:
+                reset_board = getattr(backend, 'reset_board', None)   # the serial board's R
+                if reset_board is not None:
+                    reset_board()
 
     def _on_fault(self) -> None:
         self._apply_output(force=True)
@@ -319,6 +378,71 @@ class HvAmplifierNode(LifecycleNode):
                                 'call ~/reset to clear')
         self._diagnose()
 
+    def _live(self) -> bool:
+        """Commands reach the amplifier: ACTIVE, armed, no fault latched."""
+        s = self.safety
+        return (s.fault is None and s.armed
+                and self._state_machine.current_state[0] == State.PRIMARY_STATE_ACTIVE)
+
+    def _not_live_reason(self) -> str:
+        """Why commands do not reach the amplifier, and the command that makes it live."""
+        name = self.get_fully_qualified_name()
+        fault = self.safety.fault
+        state_id, label = self._state_machine.current_state
+        if fault is not None:
+            return (f'{name} is faulted ({fault.code.name}: {fault.reason}); '
+                    f'ros2 service call {name}/reset std_srvs/srv/Trigger')
+        if state_id == State.PRIMARY_STATE_UNCONFIGURED:
+            return (f'{name} is unconfigured; ros2 lifecycle set {name} configure, '
+                    f'then ros2 lifecycle set {name} activate')
+        if state_id == State.PRIMARY_STATE_INACTIVE:
+            return f'{name} is inactive; ros2 lifecycle set {name} activate'
+        if state_id == State.PRIMARY_STATE_ACTIVE:   # active, disarmed (a ramp down on the way)
+            return (f'{name} is active but disarmed; ros2 lifecycle set {name} deactivate, '
+                    f'then ros2 lifecycle set {name} activate')
+        return f'{name} is {label}'
+
+    def _count_dropped(self, command_v: float) -> None:
+        """A command the output will not follow: count it, WARN at most once a period."""
+        self.dropped_commands += 1
+        self._drops_since_warn += 1
+        now = time.monotonic()
+        if now - self._drop_warned_s >= DROP_WARN_PERIOD_S:
+            more = (f' ({self._drops_since_warn} dropped since the last warning, '
+                    f'{self.dropped_commands} in all)' if self._drops_since_warn > 1 else '')
+            self.get_logger().warning(
+                f'command {command_v:.3f} V dropped: {self._not_live_reason()}{more}')
+            self._drop_warned_s = now
+            self._drops_since_warn = 0
+
+    def _publish_status(self, force: bool = False) -> None:
+        """``/hv_amplifier/status``: on a change, at STATUS_RATE_HZ while live or the output is
+        not 0, else every STATUS_KEEPALIVE_S."""
+        s = self.safety
+        live = self._live()
+        fault = s.fault
+        state_id, label = self._state_machine.current_state
+        settings = s.settings
+        key = (live, s.armed, state_id, fault, settings.v_sig_limit_v, settings.slew_rate_v_per_s)
+        now = time.monotonic()
+        if not (force or live or s.output_v > 0.0 or key != self._status_key   # (or ramping down)
+                or now - self._status_sent_s >= STATUS_KEEPALIVE_S):
+            return
+        self._status_key, self._status_sent_s = key, now
+        msg = self._status
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.live, msg.armed = live, s.armed
+        msg.lifecycle_state, msg.safety_state = label, s.state.value
+        msg.fault_code = int(fault.code) if fault else 0
+        msg.fault_name = fault.code.name if fault else 'NONE'
+        msg.fault_reason = fault.reason if fault else ''
+        msg.output_v_sig_v = s.output_v
+        msg.target_v_sig_v = s.target_v
+        msg.v_sig_limit_v = settings.v_sig_limit_v
+        msg.slew_rate_v_per_s = settings.slew_rate_v_per_s
+        msg.dropped_commands = self.dropped_commands
+        self._status_pub.publish(msg)
+
     def _diagnose(self) -> None:
         s = self.safety
         fault = s.fault
@@ -329,6 +453,8 @@ class HvAmplifierNode(LifecycleNode):
             'fault_code': fault.code.name if fault else 'NONE',
             'fault_reason': fault.reason if fault else '',
             'rejected_commands': s.rejected_commands, 'faults': s.fault_count,
+            'limits': limits_in_force(s.settings),
+            'dropped_commands': self.dropped_commands,
         }
         if self._backend is not None:
             values.update(self._backend.stats())
@@ -336,6 +462,7 @@ class HvAmplifierNode(LifecycleNode):
         message = f'FAULT {fault.code.name}: {fault.reason}' if fault else s.state.value
         self._diag_pub.publish(diagnostics.status_array(
             self, 'hv_amplifier', level, message, values, self.params['backend']))
+        self._publish_status()   # a fault or a reset (both report here) goes out at once
 
 
 def main(args: list[str] | None = None) -> int:

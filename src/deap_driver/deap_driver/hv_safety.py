@@ -36,21 +36,38 @@ Rules
   first command after arming or reset -- before it the output is 0 anyway,
   so a bench armed before its controller starts does not trip
   (``COMMAND_TIMEOUT``); no force sample for longer than
-  ``sensor_timeout_s`` while armed (``SENSOR_STALE``); a force jump -- the
-  spread max(F) - min(F) over the last ``breakdown_window_s`` above
-  ``breakdown_force_jump_n`` while the output may be live -- the signature
-  of a dielectric breakdown (``BREAKDOWN``); an over-current flag from the
+  ``sensor_timeout_s`` while armed (``SENSOR_STALE``); while the output
+  may be live (armed or ramping down), a persistent step of the force -- the
+  mean over ``breakdown_window_s`` against the mean over the
+  ``breakdown_reference_s`` before it, above ``breakdown_force_jump_n`` --
+  or a collapse of the monitored HV with the output held, the signatures of
+  a dielectric breakdown (``BREAKDOWN``; a ring of the clamp mode averages
+  out of the reference mean and is no step); a sustained oscillation of the
+  force, its 5 Hz high-passed RMS above ``oscillation_rms_n`` for
+  ``oscillation_persist_s`` (``OSCILLATION``); an over-current flag from the
   backend or a monitored current above ``over_current_limit_a``
-  (``OVER_CURRENT``); a backend failure reported by the node (``BACKEND``);
-  any other reason the node raises (``EXTERNAL``).
+  (``OVER_CURRENT``); a monitored current that is NaN, infinite or negative
+  (``MONITOR_INVALID``); a backend failure reported by the node
+  (``BACKEND``); any other reason the node raises (``EXTERNAL``). The
+  detectors of the force live in :mod:`deap_driver.force_watch`.
 * **On a fault the output steps to 0 in the same call** that detects it (a
   fast fall is the safe direction; the slew limit bounds rises and the
   orderly disarm ramp only), the amplifier is disabled, and
   :attr:`HvSafety.fault_time_s` and :attr:`HvSafety.zero_time_s` are set.
-  Event faults (invalid command, force jump, over-current) are detected in
-  the event call itself; timeouts are detected by the next ``update`` after
-  the deadline, so their latency is at most one update period; a driver
-  stall by the update that ends it.
+  ``OSCILLATION`` (:data:`RAMPED_FAULTS`) is the exception: the film is
+  intact, so its output ramps down at the slew limit, the amplifier enabled
+  until it reaches 0; a fault that steps to 0 during that ramp replaces it.
+  Event faults (invalid command, force step, oscillation, monitor readings)
+  are detected in the event call itself; timeouts are detected by the next
+  ``update`` after the deadline, so their latency is at most one update
+  period; a driver stall by the update that ends it.
+* **Live limits.** :meth:`HvSafety.change_refusal` refuses, while the output
+  is armed or ramping down, a change of settings that loosens a limit
+  (:func:`loosened`: a higher HV or V_sig limit, a faster slew, a longer
+  timeout, a higher trip threshold, a longer detection window, an amplifier
+  model that raises the V_sig limit); tightening is accepted live and
+  :meth:`HvSafety.reconfigure` applies it within one update; disarmed,
+  every change within the ranges is accepted.
 * **Reset.** Only :meth:`HvSafety.reset` clears a latched fault. It keeps
   the arm state, clears the target to 0 and restarts the watchdogs, so the
   output stays at 0 and then ramps from 0 under the slew limit following
@@ -66,16 +83,21 @@ Each rule is checked in ``tests/test_driver_hv_safety.py``.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 from enum import Enum, IntEnum
 
 from deap_common.params import param_specs, setting, validate_settings
+from deap_driver.force_watch import Oscillation, OscillationDetector, StepDetector
 
 # Eq. 12 fit of the paper: V_kv = C10 * V_sig + C11.
 PAPER_C10_V_PER_V = 1071.0
 PAPER_C11_V = 210.0
 
+
+#: A monitored current below minus this is negative, not a monitor's offset [A].
+MONITOR_CURRENT_TOLERANCE_A = 1.0e-6
+#: Two monitor readings further apart than this are not compared for an HV collapse [s].
+MONITOR_GAP_MAX_S = 0.1
 
 AMPLIFIER_INPUT_RANGE_V = 10.0
 """Full scale of the amplifier input V_sig (0-10 V; about 0-10.9 kV through Eq. 12): a
@@ -87,39 +109,69 @@ class HvSafetySettings:
     """Tunables of the HV safety core (ROS parameters of ``hv_amplifier``)."""
 
     v_sig_max_v: float = setting(
-        10.0, 'Absolute limit of the command at the amplifier input V_sig', 'V',
-        min=0.0, max=10.0)
+        10.0, 'Absolute limit of the command at the amplifier input V_sig (the amplifier\'s '
+        'input range is 0-10 V)', 'V', min=0.0, max=10.0)
     v_kv_max_v: float = setting(
         7450.0, 'Absolute limit of the high voltage V_kv; converted to a V_sig limit '
         'through Eq. 12 (the default film breaks down at 7.5 kV, paper Sec. 5.2; set this '
-        'below the breakdown voltage of the film on the bench)', 'V',
-        min=0.0, max=10000.0)
+        'below the breakdown voltage of the film on the bench; at most the amplifier\'s '
+        '10 kV full scale)', 'V', min=0.0, max=10000.0)
     c10_v_per_v: float = setting(
-        PAPER_C10_V_PER_V, 'Gain C10 of the amplifier model Eq. 12, V_kv = C10*V_sig + C11',
-        'V/V', min=1.0, max=10000.0)
+        PAPER_C10_V_PER_V, 'Gain C10 of the amplifier model Eq. 12, V_kv = C10*V_sig + C11 '
+        '(the paper fits 1071; a 10 kV amplifier with a 10 V input has about 1000)',
+        'V/V', min=500.0, max=2000.0)
     c11_v: float = setting(
-        PAPER_C11_V, 'Offset C11 of the amplifier model Eq. 12', 'V',
+        PAPER_C11_V, 'Offset C11 of the amplifier model Eq. 12 (the paper fits 210 V)', 'V',
         min=-1000.0, max=1000.0)
     slew_rate_v_per_s: float = setting(
         20.0, 'Largest rate of change of V_sig, up or down, whatever is commanded '
-        '(20 V/s = 21 kV/s, about the amplifier\'s own slew)', 'V/s',
-        min=0.01, max=1000.0)
+        '(20 V/s = 21 kV/s, about the amplifier\'s own slew; at most 100 V/s, five times it)',
+        'V/s', min=0.01, max=100.0)
     command_timeout_s: float = setting(
-        0.5, 'While armed, longer than this without a command latches a fault', 's',
-        min=0.001, max=60.0)
+        0.5, 'While armed, longer than this without a command latches a fault (at most 1 s: '
+        'the board\'s own watchdog is 0.5 s, and a silent controller must not leave a live '
+        'film unsupervised longer)', 's', min=0.02, max=1.0)
     sensor_timeout_s: float = setting(
         0.2, 'While armed, longer than this without a load-cell force sample '
-        'latches a fault; arming needs a sample at most this old', 's',
-        min=0.001, max=60.0)
+        'latches a fault; arming needs a sample at most this old (at most 1 s, as the '
+        'command timeout; at least four updates of the driver at its default 200 Hz)', 's',
+        min=0.02, max=1.0)
     breakdown_force_jump_n: float = setting(
-        0.5, 'Breakdown signature: a spread of the force above this within '
-        'breakdown_window_s latches a fault', 'N', min=0.001, max=100.0)
+        0.5, 'Breakdown signature: a persistent step of the force, the mean over '
+        'breakdown_window_s against the mean over the breakdown_reference_s before it, above '
+        'this latches BREAKDOWN (at most 1 N: a breakdown of the default film drops the force '
+        'by more than 1.3 N)', 'N', min=0.05, max=1.0)
     breakdown_window_s: float = setting(
-        0.01, 'Time window of the breakdown force-jump detector', 's',
-        min=0.0001, max=10.0)
+        0.005, 'Length of the mean after a force step of the breakdown detector (at most '
+        '10 ms: a breakdown must latch within 10 ms)', 's', min=0.001, max=0.01)
+    breakdown_reference_s: float = setting(
+        0.025, 'Length of the mean before a force step of the breakdown detector: one period '
+        'of the clamp and load-cell mode (40 Hz with the default film), so that a ring '
+        'averages out and is no step', 's', min=0.005, max=0.1)
+    oscillation_rms_n: float = setting(
+        0.1, 'A sustained oscillation: the RMS of the force high-passed at 5 Hz above this '
+        'for oscillation_persist_s latches OSCILLATION and ramps the output down (0.1 N RMS '
+        'is a ring of 0.28 N peak to peak; the load cell\'s noise is about 0.015 N RMS)',
+        'N', min=0.02, max=0.5)
+    oscillation_window_s: float = setting(
+        0.5, 'Averaging time of the oscillation detector\'s mean square', 's',
+        min=0.05, max=2.0)
+    oscillation_persist_s: float = setting(
+        1.0, 'How long the oscillation must last above oscillation_rms_n before it latches '
+        '(longer than the step response of a set-point change)', 's', min=0.1, max=5.0)
+    hv_collapse_fraction: float = setting(
+        0.5, 'Breakdown signature: the monitored high voltage falling by more than this '
+        'fraction between two monitor readings while the output is held (a short across the '
+        'film) latches BREAKDOWN', '-', min=0.1, max=0.9)
+    hv_collapse_min_v: float = setting(
+        1000.0, 'The HV collapse is watched only from a monitored high voltage of at least '
+        'this', 'V', min=100.0, max=10000.0)
+    amplifier_rated_current_a: float = setting(
+        5.0e-4, 'Rated output current of the amplifier: over_current_limit_a may not be set '
+        'above it', 'A', min=1.0e-6, max=1.0e-2)
     over_current_limit_a: float = setting(
-        2.0e-4, 'A monitored amplifier output current above this latches a fault', 'A',
-        min=1.0e-7, max=1.0)
+        2.0e-4, 'A monitored amplifier output current above this latches a fault (at most '
+        'amplifier_rated_current_a)', 'A', min=1.0e-7, max=1.0e-2)
 
     def __post_init__(self) -> None:
         validate_settings(self)
@@ -127,6 +179,10 @@ class HvSafetySettings:
             raise ValueError(
                 f'v_kv_max_v = {self.v_kv_max_v} V must exceed c11_v = {self.c11_v} V '
                 '(otherwise Eq. 12 allows no V_sig above 0)')
+        if self.over_current_limit_a > self.amplifier_rated_current_a:
+            raise ValueError(
+                f'over_current_limit_a = {self.over_current_limit_a} A must not exceed '
+                f'amplifier_rated_current_a = {self.amplifier_rated_current_a} A')
 
     @property
     def v_sig_limit_v(self) -> float:
@@ -153,6 +209,74 @@ class FaultCode(IntEnum):
     BACKEND = 6
     EXTERNAL = 7
     DRIVER_STALL = 8
+    OSCILLATION = 9
+    MONITOR_INVALID = 10
+
+
+#: Faults after which the output ramps down at the slew limit instead of stepping to 0: the
+#: film is intact and the amplifier works, so the orderly way down is the gentle one.
+RAMPED_FAULTS = frozenset({FaultCode.OSCILLATION})
+
+#: The safety settings whose lower value is the safer one: raising any of them while the
+#: output is armed loosens a limit (a higher HV or V_sig limit, a faster slew, a longer
+#: timeout, a higher trip threshold, a longer detection window or persistence).
+LOWER_IS_SAFER: tuple[str, ...] = (
+    'v_sig_max_v', 'v_kv_max_v', 'slew_rate_v_per_s', 'command_timeout_s', 'sensor_timeout_s',
+    'breakdown_force_jump_n', 'breakdown_window_s', 'oscillation_rms_n', 'oscillation_window_s',
+    'oscillation_persist_s', 'hv_collapse_fraction', 'hv_collapse_min_v',
+    'amplifier_rated_current_a', 'over_current_limit_a')
+#: Safety settings with no safer direction: any change of them while armed is refused.
+FIXED_WHILE_ARMED: tuple[str, ...] = ('breakdown_reference_s',)
+#: The amplifier model (Eq. 12): a change is refused while armed when it raises the V_sig limit.
+AMPLIFIER_MODEL: tuple[str, ...] = ('c10_v_per_v', 'c11_v')
+
+#: What an operator types to disarm (the way out named by a refusal).
+DISARM_HINT = 'disarm first: ros2 lifecycle set /hv_amplifier deactivate'
+
+
+def _unit(name: str) -> str:
+    return next((spec.unit for spec in HV_SAFETY_PARAMS if spec.name == name), '')
+
+
+def describe_change(name: str, old: float, new: float) -> str:
+    """``'v_kv_max_v 7450 -> 9500 V'``: one setting's change, for logs and refusals."""
+    unit = _unit(name)
+    return f'{name} {old:g} -> {new:g}{" " + unit if unit else ""}'
+
+
+def loosened(old: HvSafetySettings, new: HvSafetySettings) -> list[str]:
+    """The changes from ``old`` to ``new`` that make the bench less safe, described.
+
+    A setting of :data:`LOWER_IS_SAFER` raised, one of :data:`FIXED_WHILE_ARMED`
+    changed, or an amplifier model (:data:`AMPLIFIER_MODEL`) that raises the
+    enforced V_sig limit :attr:`HvSafetySettings.v_sig_limit_v`.
+    """
+    out = [describe_change(n, getattr(old, n), getattr(new, n))
+           for n in LOWER_IS_SAFER if getattr(new, n) > getattr(old, n)]
+    out += [describe_change(n, getattr(old, n), getattr(new, n))
+            for n in FIXED_WHILE_ARMED if getattr(new, n) != getattr(old, n)]
+    model_changed = any(getattr(new, n) != getattr(old, n) for n in AMPLIFIER_MODEL)
+    if model_changed and new.v_sig_limit_v > old.v_sig_limit_v:
+        changes = ', '.join(describe_change(n, getattr(old, n), getattr(new, n))
+                            for n in AMPLIFIER_MODEL if getattr(new, n) != getattr(old, n))
+        out.append(f'{changes} (raises the V_sig limit {old.v_sig_limit_v:.4f} -> '
+                   f'{new.v_sig_limit_v:.4f} V)')
+    return out
+
+
+def limits_in_force(s: HvSafetySettings) -> str:
+    """The limits a run has, in one line (the diagnostics' ``limits``, the change log)."""
+    return (f'HV {s.v_kv_max_v:g} V (V_sig {s.v_sig_limit_v:.4f} V), slew '
+            f'{s.slew_rate_v_per_s:g} V/s, command timeout {s.command_timeout_s:g} s, '
+            f'sensor timeout {s.sensor_timeout_s:g} s, breakdown step {s.breakdown_force_jump_n:g} N, '
+            f'oscillation {s.oscillation_rms_n:g} N RMS for {s.oscillation_persist_s:g} s, '
+            f'over-current {s.over_current_limit_a * 1e6:g} uA')
+
+
+def changed_settings(old: HvSafetySettings, new: HvSafetySettings) -> list[str]:
+    """Every safety setting that differs between ``old`` and ``new``, described."""
+    return [describe_change(spec.name, getattr(old, spec.name), getattr(new, spec.name))
+            for spec in HV_SAFETY_PARAMS if getattr(new, spec.name) != getattr(old, spec.name)]
 
 
 @dataclass(frozen=True)
@@ -193,9 +317,9 @@ class HvSafety:
         self._last_command_s: float | None = None
         self._last_force_s: float | None = None
         self._last_force_stamp_s: float | None = None
-        # Monotonic deques of (stamp_s, force_n) for the sliding max and min.
-        self._force_max: deque[tuple[float, float]] = deque()
-        self._force_min: deque[tuple[float, float]] = deque()
+        self._step = self._step_detector(self._settings)
+        self._oscillation = self._oscillation_detector(self._settings)
+        self._last_monitor: tuple[float, float, float] | None = None  # (now_s, hv_v, output_v)
         self._zero_pending = False
         self._fault_time_s: float | None = None
         self._zero_time_s: float | None = None
@@ -244,10 +368,19 @@ class HvSafety:
 
     @property
     def amplifier_enabled(self) -> bool:
-        """The amplifier's enable line: on while armed without fault, or while ramping down."""
+        """The amplifier's enable line: on while armed without fault, or while ramping down.
+
+        A fault disables it at once, but for the faults of :data:`RAMPED_FAULTS`, which
+        keep it on while their ramp runs down to 0.
+        """
         if self._fault is not None:
-            return False
+            return self._fault.code in RAMPED_FAULTS and self._output_v > 0.0
         return self._armed or self._output_v > 0.0
+
+    @property
+    def live(self) -> bool:
+        """True while the output may be non-zero: armed without fault, or ramping down."""
+        return (self._armed and self._fault is None) or self._output_v > 0.0
 
     @property
     def fault_time_s(self) -> float | None:
@@ -270,12 +403,41 @@ class HvSafety:
                 and now_s - self._last_force_s <= self._settings.sensor_timeout_s)
 
     # ---------------------------------------------------------------- inputs
+    def change_refusal(self, settings: HvSafetySettings) -> str | None:
+        """Why ``settings`` may not replace the present ones now, or None when they may.
+
+        While the output is armed or still ramping down, a change that loosens a
+        limit (:func:`loosened`) is refused, with the changes and the way out; a
+        change that tightens one is accepted. While disarmed every change (within
+        the settings' ranges) is accepted.
+        """
+        if not (self._armed or self._output_v > 0.0):
+            return None
+        looser = loosened(self._settings, settings)
+        if not looser:
+            return None
+        return (f'refused while the amplifier is armed: {"; ".join(looser)} would loosen a '
+                f'safety limit; {DISARM_HINT}')
+
     def reconfigure(self, settings: HvSafetySettings) -> None:
-        """Apply new settings live; the output is re-clamped to the new limit at once."""
+        """Apply new settings live; the output is re-clamped to the new limit at once.
+
+        The node checks :meth:`change_refusal` first; this applies what it accepted. A
+        lower limit clamps the target and the output in this call (a fall is the safe
+        direction), a slower slew and shorter timeouts apply from the next update.
+        """
+        old = self._settings
         self._settings = settings
         limit = settings.v_sig_limit_v
         self._target_v = min(self._target_v, limit)
         self._output_v = min(self._output_v, limit)
+        if (settings.breakdown_window_s, settings.breakdown_reference_s) != (
+                old.breakdown_window_s, old.breakdown_reference_s):
+            self._step = self._step_detector(settings)
+        if (settings.oscillation_rms_n, settings.oscillation_window_s,
+                settings.oscillation_persist_s) != (old.oscillation_rms_n, old.oscillation_window_s,
+                                                    old.oscillation_persist_s):
+            self._oscillation = self._oscillation_detector(settings)
 
     def arm(self, now_s: float) -> tuple[bool, str]:
         """Arm the output. Returns ``(ok, reason)``; refused with a reason when unsafe."""
@@ -293,6 +455,8 @@ class HvSafety:
             self._last_command_s = None
             self._last_update_s = now_s
             self._zero_pending = False
+            self._last_monitor = None
+            self._oscillation.hold()
         return True, 'armed'
 
     def disarm(self, now_s: float) -> None:
@@ -337,11 +501,13 @@ class HvSafety:
                      stamp_s: float | None = None) -> Fault | None:
         """A load-cell force [N] received at ``now_s``, taken at ``stamp_s`` (default ``now_s``).
 
-        Refreshes the sensor watchdog; feeds the breakdown detector, which
-        latches ``BREAKDOWN`` when the force spread within
-        ``breakdown_window_s`` exceeds ``breakdown_force_jump_n`` while the
-        output may be live (armed or still ramping down). Non-finite forces
-        are ignored (they neither refresh the watchdog nor feed the detector).
+        Refreshes the sensor watchdog and feeds the two force detectors
+        (:mod:`deap_driver.force_watch`) while the output may be live (armed or
+        still ramping down): a persistent step of the mean force above
+        ``breakdown_force_jump_n`` latches ``BREAKDOWN``; a sustained oscillation
+        above ``oscillation_rms_n`` for ``oscillation_persist_s`` latches
+        ``OSCILLATION``, whose output ramps down. Non-finite forces are ignored
+        (they neither refresh the watchdog nor feed the detectors).
         """
         now_s = _check_time(now_s)
         if not math.isfinite(force_n):
@@ -351,42 +517,65 @@ class HvSafety:
         if self._last_force_stamp_s is not None and stamp < self._last_force_stamp_s:
             stamp = self._last_force_stamp_s
         self._last_force_stamp_s = stamp
-        horizon = stamp - self._settings.breakdown_window_s
-        hi, lo = self._force_max, self._force_min
-        while hi and hi[0][0] < horizon:
-            hi.popleft()
-        while lo and lo[0][0] < horizon:
-            lo.popleft()
-        while hi and hi[-1][1] <= force_n:
-            hi.pop()
-        hi.append((stamp, force_n))
-        while lo and lo[-1][1] >= force_n:
-            lo.pop()
-        lo.append((stamp, force_n))
-        spread = hi[0][1] - lo[0][1]
-        if (spread > self._settings.breakdown_force_jump_n and self._fault is None
-                and (self._armed or self._output_v > 0.0)):
+        step_n = self._step.add(stamp, force_n)
+        ramping = self._fault is not None and self._fault.code in RAMPED_FAULTS
+        watching = (self._fault is None or ramping) and (self._armed or self._output_v > 0.0)
+        ring = self._oscillation.add(stamp, force_n, live=watching and not ramping)
+        s = self._settings
+        if watching and step_n is not None and step_n > s.breakdown_force_jump_n:
             return self._latch(
                 FaultCode.BREAKDOWN,
-                f'force jumped by {spread:.3f} N within {self._settings.breakdown_window_s} s '
-                f'(threshold {self._settings.breakdown_force_jump_n} N): breakdown suspected',
-                now_s)
+                f'force stepped by {step_n:.3f} N (mean over {s.breakdown_window_s * 1e3:g} ms '
+                f'against the {s.breakdown_reference_s * 1e3:g} ms before; threshold '
+                f'{s.breakdown_force_jump_n} N): breakdown suspected', now_s)
+        if ring is not None and self._fault is None:
+            return self._latch(FaultCode.OSCILLATION, _describe_ring(ring, s), now_s)
         return None
 
     def monitor(self, now_s: float, *, current_a: float | None = None,
-                over_current: bool = False, detail: str = '') -> Fault | None:
-        """A monitor reading from the backend: over-current flag and/or output current [A]."""
+                over_current: bool = False, detail: str = '',
+                hv_v: float | None = None) -> Fault | None:
+        """A monitor reading from the backend: over-current flag, output current [A], HV [V].
+
+        An over-current flag, or a current above ``over_current_limit_a``, latches
+        ``OVER_CURRENT``. A current that is NaN, infinite or negative (below
+        ``-MONITOR_CURRENT_TOLERANCE_A``) is a broken monitor: ``MONITOR_INVALID``.
+        A monitored HV that falls by more than ``hv_collapse_fraction`` between two
+        readings (from at least ``hv_collapse_min_v``, at most
+        ``MONITOR_GAP_MAX_S`` apart) while the output was held -- it fell by less
+        than that fraction itself -- is a short across the film: ``BREAKDOWN``.
+        """
         now_s = _check_time(now_s)
+        s = self._settings
         if over_current:
             suffix = f': {detail}' if detail else ''
             return self._latch(FaultCode.OVER_CURRENT, 'amplifier reported over-current' + suffix,
                                now_s)
-        if current_a is not None and math.isfinite(current_a) and \
-                abs(current_a) > self._settings.over_current_limit_a:
+        if current_a is not None:
+            if not math.isfinite(current_a) or current_a < -MONITOR_CURRENT_TOLERANCE_A:
+                return self._latch(
+                    FaultCode.MONITOR_INVALID,
+                    f'monitored output current {current_a!r} A is not a current (NaN, infinite '
+                    'or negative): the current monitor is broken', now_s)
+            if current_a > s.over_current_limit_a:
+                return self._latch(
+                    FaultCode.OVER_CURRENT,
+                    f'output current {current_a * 1e6:.1f} uA above limit '
+                    f'{s.over_current_limit_a * 1e6:.1f} uA', now_s)
+        if hv_v is None or not math.isfinite(hv_v):
+            return None
+        last, self._last_monitor = self._last_monitor, (now_s, float(hv_v), self._output_v)
+        if last is None or self._fault is not None or not self._armed:
+            return None
+        last_s, last_hv_v, last_output_v = last
+        kept = 1.0 - s.hv_collapse_fraction
+        if (now_s - last_s <= MONITOR_GAP_MAX_S and last_hv_v >= s.hv_collapse_min_v
+                and hv_v < kept * last_hv_v and self._output_v >= kept * last_output_v):
             return self._latch(
-                FaultCode.OVER_CURRENT,
-                f'output current {current_a * 1e6:.1f} uA above limit '
-                f'{self._settings.over_current_limit_a * 1e6:.1f} uA', now_s)
+                FaultCode.BREAKDOWN,
+                f'monitored HV collapsed from {last_hv_v:.0f} V to {hv_v:.0f} V within '
+                f'{(now_s - last_s) * 1e3:.0f} ms with the output held: breakdown suspected',
+                now_s)
         return None
 
     def board_fault(self, code: str, text: str, now_s: float) -> Fault | None:
@@ -415,8 +604,9 @@ class HvSafety:
         self._output_v = 0.0
         self._last_command_s = None
         self._last_update_s = now_s
-        self._force_max.clear()
-        self._force_min.clear()
+        self._step.clear()
+        self._oscillation.hold()
+        self._last_monitor = None
         return True, f'cleared {previous.code.name}: {previous.reason}'
 
     def update(self, now_s: float) -> float:
@@ -444,7 +634,7 @@ class HvSafety:
                 self._latch(FaultCode.SENSOR_STALE,
                             f'load cell stale: last force sample {age} '
                             f'(timeout {s.sensor_timeout_s} s)', now_s)
-        if self._fault is None:
+        if self._fault is None or self._fault.code in RAMPED_FAULTS:
             target = self.target_v
             step = s.slew_rate_v_per_s * dt
             out = self._output_v
@@ -477,14 +667,42 @@ class HvSafety:
         return steps
 
     # -------------------------------------------------------------- internal
+    @staticmethod
+    def _step_detector(s: HvSafetySettings) -> StepDetector:
+        return StepDetector(s.breakdown_window_s, s.breakdown_reference_s)
+
+    @staticmethod
+    def _oscillation_detector(s: HvSafetySettings) -> OscillationDetector:
+        return OscillationDetector(s.oscillation_rms_n, s.oscillation_window_s,
+                                   s.oscillation_persist_s)
+
     def _latch(self, code: FaultCode, reason: str, now_s: float) -> Fault | None:
-        if self._fault is not None:
-            return None  # the first cause stays latched
+        """Latch a fault: the output to 0 now, or (:data:`RAMPED_FAULTS`) down at the slew limit.
+
+        The first cause stays latched; only a fault that steps to 0 replaces a ramped
+        one whose ramp is still running (a breakdown during the ramp of an
+        oscillation): its output steps to 0 too.
+        """
+        current = self._fault
+        if current is not None and not (current.code in RAMPED_FAULTS and self._output_v > 0.0
+                                        and code not in RAMPED_FAULTS):
+            return None
         self._fault = Fault(code, reason, now_s)
         self.fault_count += 1
         self._fault_time_s = now_s
-        self._output_v = 0.0
         self._target_v = 0.0
+        if code in RAMPED_FAULTS and self._output_v > 0.0:
+            self._zero_pending = True
+            self._zero_time_s = None
+            return self._fault
+        self._output_v = 0.0
         self._zero_pending = False
         self._zero_time_s = now_s
         return self._fault
+
+
+def _describe_ring(ring: Oscillation, s: HvSafetySettings) -> str:
+    frequency = 'unknown frequency' if math.isnan(ring.frequency_hz) else f'{ring.frequency_hz:.1f} Hz'
+    return (f'sustained oscillation of the force: {ring.amplitude_n:.3f} N amplitude at '
+            f'{frequency} for {ring.duration_s:.2f} s (RMS above {s.oscillation_rms_n} N for '
+            f'{s.oscillation_persist_s} s); output ramped down')

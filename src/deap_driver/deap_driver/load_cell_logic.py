@@ -40,6 +40,10 @@ RATED_CAPACITY_N = 22.24
 FULL_SCALE_SIGNAL_V = 3.0e-3
 #: C2 of Eq. 14 [V/N].
 PAPER_C2_V_PER_N = FULL_SCALE_SIGNAL_V / RATED_CAPACITY_N
+#: The smallest |C2| of a real load cell [V/N]: a strain-gauge bridge gives at least
+#: ~0.5 mV/V, at 1 V of excitation over a 100 kN capacity 5e-9 V/N. A smaller one is a
+#: typing error (a force of 1e-320 V/N is infinite), refused (docs/topics-and-parameters.md).
+C2_MIN_MAGNITUDE_V_PER_N = 1e-9
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,11 @@ class LoadCellSettings:
         validate_settings(self)
         if self.c2_v_per_n == 0.0:
             raise ValueError('c2_v_per_n must not be 0')
+        if abs(self.c2_v_per_n) < C2_MIN_MAGNITUDE_V_PER_N:
+            raise ValueError(f'c2_v_per_n = {self.c2_v_per_n!r} V/N is not a load cell\'s '
+                             f'sensitivity: |c2_v_per_n| must be at least '
+                             f'{C2_MIN_MAGNITUDE_V_PER_N:g} V/N (a bridge of 0.5 mV/V at 1 V '
+                             'over 100 kN)')
         if not self.force_min_n < self.force_max_n:
             raise ValueError(f'force_min_n ({self.force_min_n} N) must be below '
                              f'force_max_n ({self.force_max_n} N)')

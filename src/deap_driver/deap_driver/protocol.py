@@ -67,31 +67,57 @@ Host -> board:
 
     V <millivolts>[*HH]\n     set the amplifier input V_sig, integer 0-10000 mV
     E 0[*HH]\n                disable the HV output (and set it to 0)
-    E 1[*HH]\n                enable the HV output (V_sig applies)
+    E 1[*HH]\n                enable the HV output (V_sig applies); refused while
+                              a fault is latched
+    R[*HH]\n                  reset: clear a latched fault; the board returns to
+                              its power-up state (0, disabled)
 
 Board -> host:
 
-    M <hv_v>,<current_ua>[*HH]\n   monitor reading, at 50-200 Hz
+    M <hv_v>,<current_ua> <state>[*HH]\n   monitor reading and the board's state,
+                                           at 50-200 Hz
     F <CODE>[ <text>][*HH]\n       fault; the board has already zeroed and
                                    disabled its output
-    I <text>[*HH]\n                information (banner, version); ignored
+    I <text>[*HH]\n                information (banner, version, rejected
+                                   commands); ignored
 
 * `hv_v`: measured high voltage [V]; `current_ua`: output current [uA];
   decimal numbers, optional sign and up to 6 decimals.
+* `state`: `E` enabled, `D` disabled, `F <CODE>` faulted (latched, with the
+  code of its `F` line), e.g. `M 0.0,0.000 F OC`. Every `M` line carries
+  it, so a lost or corrupted `F` line cannot hide a fault: the next `M`
+  line reports it.
 * Fault codes: `OC` over-current, `OV` over-voltage, `WD` board watchdog
-  (no `V` line for 500 ms), other upper-case codes of 2-8 letters are
-  generic faults.
+  (no valid `V` line within the watchdog period, 500 ms, while enabled),
+  other upper-case codes of 2-8 letters are generic faults.
 
 Board rules (the firmware's half of the safety): at power-up the output is
 0 and disabled; it is enabled only by `E 1`; a fault or a watchdog expiry
-zeroes and disables it until the next `E 1`; values above 10000 mV are
-rejected, not clamped.
+zeroes and disables it in the same step and latches: `E 1` is then refused
+(the board answers with its `F` line again, text `latched, E 1 refused
+until R`) and `V` changes nothing until `R`; `E 0` does not clear a latched
+fault; only a valid `V` feeds the watchdog, so the host sends a `V` before
+its `E 1` (an `E 1` without a `V` within the watchdog period trips `WD` at
+once); the output rises at most at the board's compiled slew limit and
+falls at once; values above 10000 mV are rejected, not clamped.
 
-Host rules (`SerialAmplifier`): on every (re)connection and on close it
-sends `E 0` then `V 0`; it sends a non-zero `V` or `E 1` only when the
-driver's safety core says so; the driver repeats `V` at its update rate
-(>= 20 Hz), which keeps the board watchdog fed; after a reconnection the
-output stays disabled until the driver enables it again.
+Host rules (`SerialAmplifier`, `OutputSchedule`): on every (re)connection
+and on close it sends `E 0` then `V 0`; it sends a non-zero `V` or `E 1`
+only when the driver's safety core says so; it repeats `V` at least every
+50 ms (the board watchdog's feed), but sends `E 1` only when arming or after
+a reset, never as a keep-alive; the driver's reset (`~/reset`) sends `R`
+first. It compares the state of every `M` line with its own
+(`BoardStateCheck`): a board faulted while the host is not latches the
+host's fault with the board's code; a board enabled while the host has it
+disabled latches `BACKEND` and is sent `E 0`; a board disabled while the
+host has it enabled (a lost `E 1`, a restarted board, a reconnection)
+latches `BACKEND`; so does a silent monitor while enabled (no valid `M` line
+for 0.5 s). Lines in flight when the host changes the state are not
+compared: a state command starts a grace of 0.1 s (`STATE_GRACE_S`).
+`E 0` and `E 1` are one bit apart: without checksums required on commands
+(`BOARD_REQUIRE_CHECKSUM`, `serial.use_checksum`) a corrupted `E 0` can
+enable the board, which the state check then disables within the grace and
+one monitor period (its output stays 0: the host sends `V 0` with its `E 0`).
 """
 
 from __future__ import annotations
@@ -108,14 +134,23 @@ DEFAULT_BAUDRATE = 1_000_000
 MAX_LINE_BYTES = 64
 #: Largest V command [mV] (10 V at the amplifier input).
 MAX_COMMAND_MV = 10000
+#: The host repeats ``V`` at least this often [s] (the board watchdog's feed).
+KEEPALIVE_PERIOD_S = 0.05
+#: After a state command (``E`` change, ``R``, the safe state at a connection) the
+#: board's state in ``M`` lines is not compared for this long [s]: lines in flight.
+STATE_GRACE_S = 0.1
+#: While enabled, longer than this without a valid ``M`` line is a fault [s].
+MONITOR_TIMEOUT_S = 0.5
 
 _PRINTABLE = bytes(range(0x20, 0x7F))
 _LOAD_CELL_RE = re.compile(rb'(\d{1,20}),(-?\d{1,10})')
-_MONITOR_RE = re.compile(rb'M (-?\d{1,7}(?:\.\d{1,6})?),(-?\d{1,9}(?:\.\d{1,6})?)')
+_MONITOR_RE = re.compile(
+    rb'M (-?\d{1,7}(?:\.\d{1,6})?),(-?\d{1,9}(?:\.\d{1,6})?) (E|D|F ([A-Z]{2,8}))')
 _FAULT_RE = re.compile(rb'F ([A-Z]{2,8})(?: ([\x20-\x7e]*))?')
 _INFO_RE = re.compile(rb'I(?: ([\x20-\x7e]*))?')
 _VOLTAGE_CMD_RE = re.compile(rb'V (\d{1,5})')
 _ENABLE_CMD_RE = re.compile(rb'E ([01])')
+_RESET_CMD = b'R'
 _HEX = b'0123456789abcdefABCDEF'
 
 
@@ -149,11 +184,43 @@ class RawLoadCellSample(NamedTuple):
     counts: int
 
 
+class BoardMode(str, Enum):
+    """The board's state as its ``M`` lines say it (the value is the line's letter)."""
+
+    ENABLED = 'E'
+    DISABLED = 'D'
+    FAULTED = 'F'
+
+
+class BoardState(NamedTuple):
+    """The board's state: its mode and, when faulted, the latched fault's code."""
+
+    mode: BoardMode
+    code: str = ''
+
+    @property
+    def faulted(self) -> bool:
+        return self.mode is BoardMode.FAULTED
+
+    @property
+    def enabled(self) -> bool:
+        return self.mode is BoardMode.ENABLED
+
+    def wire(self) -> bytes:
+        """The state as written in an ``M`` line: ``E``, ``D`` or ``F <CODE>``."""
+        return b'F ' + self.code.encode('ascii') if self.faulted else self.mode.value.encode()
+
+
+ENABLED = BoardState(BoardMode.ENABLED)
+DISABLED = BoardState(BoardMode.DISABLED)
+
+
 class MonitorLine(NamedTuple):
-    """A parsed ``M`` line: high voltage [V] and output current [A]."""
+    """A parsed ``M`` line: high voltage [V], output current [A] and the board's state."""
 
     hv_v: float
     current_a: float
+    state: BoardState
 
 
 class FaultLine(NamedTuple):
@@ -183,6 +250,10 @@ class EnableCommand(NamedTuple):
     """A parsed ``E`` command."""
 
     enabled: bool
+
+
+class ResetCommand(NamedTuple):
+    """A parsed ``R`` command (no argument)."""
 
 
 def checksum(payload: bytes) -> int:
@@ -260,7 +331,10 @@ def parse_amplifier_line(line: bytes, *, require_checksum: bool = False
         return payload
     match = _MONITOR_RE.fullmatch(payload)
     if match is not None:
-        return MonitorLine(float(match.group(1)), float(match.group(2)) * 1e-6)
+        code = match.group(4)
+        state = (BoardState(BoardMode.FAULTED, code.decode('ascii')) if code is not None
+                 else BoardState(BoardMode(match.group(3).decode('ascii'))))
+        return MonitorLine(float(match.group(1)), float(match.group(2)) * 1e-6, state)
     match = _FAULT_RE.fullmatch(payload)
     if match is not None:
         return FaultLine(match.group(1).decode('ascii'), (match.group(2) or b'').decode('ascii'))
@@ -270,14 +344,22 @@ def parse_amplifier_line(line: bytes, *, require_checksum: bool = False
     return Rejected(Reject.MALFORMED, repr(payload[:24]))
 
 
-def format_monitor_line(hv_v: float, current_a: float, *, with_checksum: bool = False) -> bytes:
+def format_monitor_line(hv_v: float, current_a: float, state: BoardState, *,
+                        with_checksum: bool = False) -> bytes:
     """The board's ``M`` line (used by the fake board)."""
-    return frame(b'M %.1f,%.3f' % (hv_v, current_a * 1e6), with_checksum=with_checksum)
+    return frame(b'M %.1f,%.3f %s' % (hv_v, current_a * 1e6, state.wire()),
+                 with_checksum=with_checksum)
 
 
 def format_fault_line(code: str, text: str = '', *, with_checksum: bool = False) -> bytes:
     """The board's ``F`` line (used by the fake board)."""
     payload = f'F {code} {text}' if text else f'F {code}'
+    return frame(payload.encode('ascii'), with_checksum=with_checksum)
+
+
+def format_info_line(text: str = '', *, with_checksum: bool = False) -> bytes:
+    """The board's ``I`` line (used by the fake board)."""
+    payload = f'I {text}' if text else 'I'
     return frame(payload.encode('ascii'), with_checksum=with_checksum)
 
 
@@ -298,8 +380,13 @@ def format_enable_command(enabled: bool, *, with_checksum: bool = False) -> byte
     return frame(b'E 1' if enabled else b'E 0', with_checksum=with_checksum)
 
 
+def format_reset_command(*, with_checksum: bool = False) -> bytes:
+    """``R``: clear the board's latched fault."""
+    return frame(_RESET_CMD, with_checksum=with_checksum)
+
+
 def parse_amplifier_command(line: bytes, *, require_checksum: bool = False
-                            ) -> VoltageCommand | EnableCommand | Rejected:
+                            ) -> VoltageCommand | EnableCommand | ResetCommand | Rejected:
     """Parse one host -> board line (the board's side; used by the fake board)."""
     payload = _unwrap(line, require_checksum)
     if isinstance(payload, Rejected):
@@ -313,6 +400,8 @@ def parse_amplifier_command(line: bytes, *, require_checksum: bool = False
     match = _ENABLE_CMD_RE.fullmatch(payload)
     if match is not None:
         return EnableCommand(match.group(1) == b'1')
+    if payload == _RESET_CMD:
+        return ResetCommand()
     return Rejected(Reject.MALFORMED, repr(payload[:24]))
 
 
@@ -508,3 +597,162 @@ class AmplifierStreamDecoder:
         truncated = self._framer.reset(sync=False)
         if truncated is not None:
             self._reject(truncated)
+
+
+class StateFinding(NamedTuple):
+    """A disagreement between the board's state and the host's (:class:`BoardStateCheck`).
+
+    ``kind``: ``fault`` (the board is faulted; ``code`` is its fault code),
+    ``enabled`` (the board is enabled while the host has it disabled: send ``E 0``),
+    ``disabled`` (the board is disabled while the host has it enabled) or
+    ``silent`` (no valid ``M`` line for ``monitor_timeout_s`` while enabled).
+    """
+
+    kind: str
+    code: str
+    text: str
+
+
+class BoardStateCheck:
+    """The host's half of the board-state rule: the state of every ``M`` line
+    against what the host last sent. Pure: every call takes the time.
+
+    The host tells it what it sent (:meth:`enable_sent`, :meth:`reset_sent`,
+    :meth:`safe_state_sent`) and what the board said (:meth:`fault_line`,
+    :meth:`monitor`); :meth:`monitor` and :meth:`poll` return the findings.
+
+    * A faulted board is a ``fault`` finding (with the board's code) once per
+      fault: after an ``F`` line or a finding, again only after an ``R`` -- or at
+      every ``M`` line while the host has it enabled. ``M`` lines received within
+      ``grace_s`` after an ``R`` are not taken as faulted (the board may not have
+      read the ``R`` yet).
+    * An enabled board while the host has it disabled is an ``enabled``
+      finding; a disabled or faulted board while the host has it enabled, a
+      ``disabled`` one (or a ``fault`` one). Neither is looked for within
+      ``grace_s`` of a change of the host's enable state, an ``R`` or the safe
+      state of a connection; after a finding the grace starts again, so a
+      lasting disagreement is found again every ``grace_s``.
+    * While the host has the board enabled, no valid ``M`` line for
+      ``monitor_timeout_s`` is a ``silent`` finding (once per silence).
+    """
+
+    def __init__(self, *, grace_s: float = STATE_GRACE_S,
+                 monitor_timeout_s: float = MONITOR_TIMEOUT_S) -> None:
+        self.grace_s = grace_s
+        self.monitor_timeout_s = monitor_timeout_s
+        self.wanted_enabled = False
+        self.board_state: BoardState | None = None
+        self._quiet_until = -math.inf        # no enabled/disabled findings before
+        self._reset_until = -math.inf        # no fault findings before
+        self._fault_reported = False
+        self._last_monitor_s: float | None = None
+        self._enabled_since_s = -math.inf
+        self._silent_reported = False
+
+    def _quiet(self, now_s: float) -> None:
+        self._quiet_until = now_s + self.grace_s
+
+    def enable_sent(self, enabled: bool, now_s: float) -> None:
+        """The host sent (or tried to send) ``E 1`` / ``E 0``."""
+        if enabled != self.wanted_enabled:
+            self._quiet(now_s)
+            if enabled:
+                self._enabled_since_s = now_s
+                self._silent_reported = False
+        self.wanted_enabled = enabled
+
+    def safe_state_sent(self, now_s: float) -> None:
+        """The host sent ``E 0``/``V 0`` by itself (a connection): its wish is unchanged."""
+        self._quiet(now_s)
+
+    def reset_sent(self, now_s: float) -> None:
+        """The host sent ``R``: the board's fault, if any, is cleared from now."""
+        self._fault_reported = False
+        self._reset_until = now_s + self.grace_s
+        self._quiet(now_s)
+
+    def fault_line(self, code: str, now_s: float) -> None:
+        """The board sent an ``F`` line (the host reports it itself)."""
+        self._fault_reported = True
+
+    def monitor(self, state: BoardState, now_s: float) -> list[StateFinding]:
+        """A valid ``M`` line with the board's ``state``: the findings it makes."""
+        self.board_state = state
+        self._last_monitor_s = now_s
+        self._silent_reported = False
+        out: list[StateFinding] = []
+        quiet = now_s < self._quiet_until
+        if state.faulted:
+            if now_s >= self._reset_until and (not self._fault_reported
+                                               or (self.wanted_enabled and not quiet)):
+                self._fault_reported = True
+                out.append(StateFinding('fault', state.code,
+                                        f'the board reports {state.code} in its monitor line'))
+                if self.wanted_enabled:
+                    self._quiet(now_s)
+            return out
+        if quiet:
+            return out
+        if state.enabled and not self.wanted_enabled:
+            out.append(StateFinding('enabled', '', 'the board is enabled while the host has '
+                                    'it disabled (a corrupted E 0?); E 0 sent'))
+            self._quiet(now_s)
+        elif not state.enabled and self.wanted_enabled:
+            out.append(StateFinding('disabled', '', 'the board is disabled while the host has '
+                                    'it enabled (a lost E 1, a restarted board or a '
+                                    'reconnection)'))
+            self._quiet(now_s)
+        return out
+
+    def poll(self, now_s: float) -> StateFinding | None:
+        """The ``silent`` finding, if the monitor went quiet while enabled."""
+        if not self.wanted_enabled or self._silent_reported:
+            return None
+        since = max(self._enabled_since_s, self._last_monitor_s or -math.inf)
+        if now_s - since > self.monitor_timeout_s:
+            self._silent_reported = True
+            return StateFinding('silent', '', f'no valid monitor line from the board for '
+                                f'{now_s - since:.3f} s while enabled (timeout '
+                                f'{self.monitor_timeout_s} s)')
+        return None
+
+
+class OutputSchedule:
+    """When the host writes ``R``, ``V`` and ``E`` (the host rules). Pure: the caller
+    passes the time and writes what :meth:`due` returns, in order.
+
+    * ``V`` when the value changes, before every ``E 1`` and at least every
+      ``keepalive_s`` (the board watchdog's feed, also while disabled: ``V 0``);
+    * ``E`` when the enable state changes -- so ``E 1`` only when arming or
+      after a reset, never as a keep-alive -- and ``E 0`` again on a forced write;
+    * ``R`` first, once after each fault the safety core cleared: a latched
+      fault is cleared only by a reset, so the host resets the board too.
+    """
+
+    def __init__(self, keepalive_s: float = KEEPALIVE_PERIOD_S) -> None:
+        self.keepalive_s = keepalive_s
+        self._value = math.nan
+        self._enabled: bool | None = None
+        self._write_s = -math.inf
+        self._faults_reset = 0
+
+    def due(self, value_v: float, enabled: bool, *, faulted: bool, fault_count: int,
+            now_s: float, force: bool = False) -> list[tuple[str, float | bool | None]]:
+        """The writes due now: ``('R', None)``, ``('V', volts)``, ``('E', enabled)``."""
+        out: list[tuple[str, float | bool | None]] = []
+        reset = not faulted and fault_count != self._faults_reset
+        if reset:
+            self._faults_reset = fault_count
+            out.append(('R', None))
+        output = value_v if enabled else 0.0
+        # a V always goes before an E 1: an R clears the board's watchdog feed
+        enabling = enabled and self._enabled is not True
+        keepalive = force or reset or enabling or now_s - self._write_s > self.keepalive_s
+        if keepalive or output != self._value:
+            out.append(('V', output))
+        if enabled != self._enabled or (force and not enabled):
+            out.append(('E', enabled))
+        self._value, self._enabled = output, enabled
+        if keepalive:
+            self._write_s = now_s
+        return out

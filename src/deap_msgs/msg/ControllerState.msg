@@ -43,3 +43,15 @@ bool saturated
 bool fault
 # Human-readable reason for the fault, empty when none.
 string fault_reason
+
+# True while the HV amplifier is live: the driver's last /hv_amplifier/status says
+# ACTIVE, armed, no fault, and is at most 1 s old (deap_control.settings.
+# AMPLIFIER_STATUS_TIMEOUT_S; it comes at 50 Hz while live). While false
+# the controller commands 0 and its law does not integrate (it restarts, bumplessly,
+# from the driver's applied output once live).
+bool actuator_live
+# Why the actuator is not live ("" while live), e.g. "hv_amplifier is inactive".
+string actuator_reason
+# V_sig the HV driver last reported applying (/hv_amplifier/status), NaN before its
+# first status [V].
+float64 applied_v_sig_v

@@ -19,6 +19,14 @@ with the time of the last step (:attr:`WallClockStepper.last_step_s`), not
 with the time of the tick; with ``catch_up_max_s`` 0 (one step per tick) it
 is the time of the tick.
 
+The amplifier wires pass through the board's watchdog
+(:class:`deap_sim.watchdog.AmplifierWatchdog`, as the firmware's): enabled
+and with no input-wire write for 0.5 s, the amplifier is disabled and its
+input taken as 0 V until the enable line is written on again, so that an HV
+driver that dies leaves no high voltage; the trip is written on
+``deap_common.wires.AMPLIFIER_WATCHDOG`` (high until the enable line is written on
+again), which the HV driver's ``sim`` backend reports as the board's ``WD`` fault.
+
 The model parameters are read-only ROS parameters (defaults in
 ``config/plant.yaml``): another film or geometry is another YAML file. After
 a breakdown the film stays destroyed until ``~/reset`` (std_srvs/Trigger).
@@ -37,6 +45,7 @@ from std_srvs.srv import Trigger
 from deap_common import rosutil, wires
 from deap_common.clocks import clock_stamp_ns, read_clock_pair
 from deap_sim.stepping import WallClockStepper
+from deap_sim.watchdog import AmplifierWatchdog
 from deap_sim.model import Parameters, Plant, parameter_specs
 from deap_common.params import ParamSpec
 from deap_common.scheduling import THREAD_PRIORITY_PARAM
@@ -79,7 +88,7 @@ class PlantNode(Node):
         dt_s = 1.0 / self.params['rate_hz']
         self._plant = Plant(self._model, seed=self.params['seed'], dt_s=dt_s)
         self._v_sig_v = 0.0
-        self._enabled = False
+        self._watchdog = AmplifierWatchdog()
         self._steps = 0  # physics steps done
         catch_up_s = self.params['catch_up_max_s']
         self._stepper = (WallClockStepper(dt_s, max(1, int(round(catch_up_s / dt_s))))
@@ -94,12 +103,15 @@ class PlantNode(Node):
                                                      rosutil.SENSOR_PUB_QOS)
         self._current_pub = self.create_publisher(Float64, wires.CURRENT_MONITOR,
                                                   rosutil.SENSOR_PUB_QOS)
+        self._watchdog_pub = self.create_publisher(Float64, wires.AMPLIFIER_WATCHDOG,
+                                                   rosutil.RELIABLE_QOS)
+        self._watchdog_tripped = False
         self._state_pub = self.create_publisher(ActuatorState, '/sim/actuator_state',
                                                 rosutil.RELIABLE_QOS)
         rosutil.subscribe_decoded(self, Float64, wires.AMPLIFIER_INPUT, self._on_input,
                                   rosutil.RELIABLE_QOS)  # 1 kHz: taken raw
         self.create_subscription(Float64, wires.AMPLIFIER_ENABLE, self._on_enable,
-                                 rosutil.RELIABLE_QOS)
+                                 rosutil.LATCHED_QOS)   # a level: read as it stands
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._timer = self.create_timer(dt_s, self._step)
         self.get_logger().info(
@@ -115,12 +127,18 @@ class PlantNode(Node):
         return None
 
     def _on_input(self, v_sig_v: float) -> None:
-        # A NaN on the wire is an electrical impossibility; hold the last value.
+        # A NaN on the wire is an electrical impossibility; hold the last value (and do not
+        # feed the watchdog: the firmware feeds it with valid V lines only).
         if math.isfinite(v_sig_v):
             self._v_sig_v = v_sig_v
+            self._watchdog.command()
 
     def _on_enable(self, msg: Float64) -> None:
-        self._enabled = msg.data > wires.ENABLE_THRESHOLD_V
+        on = msg.data > wires.ENABLE_THRESHOLD_V
+        self._watchdog.enable(on)
+        if on and self._watchdog_tripped:
+            self._watchdog_tripped = False
+            self._watchdog_pub.publish(Float64(data=0.0))
 
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         was_broken = self._plant.breakdown
@@ -147,8 +165,17 @@ class PlantNode(Node):
         now_s, clock_now_ns = read_clock_pair(self._clock_ns)
         was_broken = self._plant.breakdown
         before = self._steps
+        watchdog = self._watchdog
+        if watchdog.tick(now_s):
+            self._v_sig_v = 0.0
+            self._watchdog_tripped = True
+            self._watchdog_pub.publish(Float64(data=wires.ENABLE_ON_V))
+            self.get_logger().error(
+                f'amplifier watchdog: no input-wire write for {watchdog.silent_s:.3f} s: output '
+                '0 V and disabled until the enable line is written on again')
+        enabled = watchdog.enabled
         for _ in range(self._steps_due(now_s)):
-            bridge_v = self._plant.step(self._v_sig_v, self._enabled)
+            bridge_v = self._plant.step(self._v_sig_v, enabled)
             self._steps += 1
         # stamped with the end of the last step run (module docstring)
         sample_s = now_s if self._stepper is None else self._stepper.last_step_s
@@ -177,7 +204,8 @@ class PlantNode(Node):
         msg.header.stamp = stamp
         msg.header.frame_id = 'actuator'
         msg.voltage_v = s.voltage_v
-        msg.force_n = s.force_n
+        msg.force_n = s.force_n  # the film's, before the clamp mode
+        msg.load_cell_force_n = s.load_cell_force_n  # what the load cell senses, before noise
         msg.electrostatic_force_n = s.electrostatic_force_n
         msg.thickness_m = s.thickness_m
         msg.stretch_x = s.stretch_x

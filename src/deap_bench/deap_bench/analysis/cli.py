@@ -14,7 +14,13 @@ chooses the force of the step metrics: the load cell's ``/load_cell/wrench`` (de
 the simulator's ground truth ``/sim/actuator_state``; the table says which, and the band
 rule (:mod:`.metrics`).
 
-Exit status: 0 on success, 1 if a bag cannot be read or analysed, 2 on bad usage.
+A damaged bag is analysed from what is readable: each damaged part is one line
+``analyze: warning: FILE: byte N: what is wrong; what was skipped`` on stderr (a damaged
+chunk costs its own messages only), and the exit status stays 0. An unusable ``metadata.yaml``
+is a warning too when the bag's ``.mcap`` files can be read without it.
+
+Exit status: 0 on success (also with warnings), 1 if a bag cannot be read at all or not
+analysed (one line ``analyze: error: ...``), 2 on bad usage.
 """
 
 from __future__ import annotations
@@ -104,6 +110,9 @@ def _slug(text: str) -> str:
 def _load(path: Path) -> RunData:
     run = load_run(path)
     if not (len(run.force) or len(run.setpoint) or len(run.hv_voltage)):
+        if run.damage:
+            raise BagError(f'no message of the bench topics in {path} can be read: {run.damage[0]}'
+                           + (f' (and {len(run.damage) - 1} more damaged part(s))' if len(run.damage) > 1 else ''))
         raise BagError(f'{path} holds none of the bench topics (/load_cell/wrench, /force_setpoint, '
                        '/hv_amplifier/voltage)')
     return run
@@ -152,6 +161,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         except BagError as exc:
             print(f'analyze: error: {exc}', file=err)
             return 1
+        except OSError as exc:
+            print(f'analyze: error: {exc.filename or path}: {exc.strerror or exc}', file=err)
+            return 1
+        except Exception as exc:  # noqa: BLE001 - e.g. a damaged message in a chunk without CRC
+            print(f'analyze: error: {path} cannot be read ({type(exc).__name__}: {exc})', file=err)
+            return 1
+        for line in runs[-1].warnings + runs[-1].damage:
+            print(f'analyze: warning: {line}', file=err)
     try:
         reports = [analyze_run(r, settling_band=args.band, band_basis=args.band_basis,
                                min_step_n=args.min_step, model=model,

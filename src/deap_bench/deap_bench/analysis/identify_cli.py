@@ -11,8 +11,11 @@ base parameter file (default: the simulator's documented defaults), as a paramet
 the ``deap_sim`` ``config/plant.yaml`` format, usable as the plant's ``--params-file`` and
 the controller's ``film_params_file``.
 
-Exit status: 0 on success; 1 if the bag cannot be read or identified (nothing is written);
-2 on bad usage.
+A damaged bag is identified from what is readable; each damaged part is one line
+``identify: warning: FILE: byte N: what is wrong; what was skipped`` on stderr.
+
+Exit status: 0 on success (also with warnings); 1 if the bag cannot be read or identified
+(one line ``identify: error: ...``; nothing is written); 2 on bad usage.
 """
 
 from __future__ import annotations
@@ -54,11 +57,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     try:
         run = load_run(args.bag)
-        result = identify(run, base, fit_prony=args.fit_prony)
     except FileNotFoundError:
         print(f'identify: error: {args.bag} does not exist', file=err)
         return 1
-    except (BagError, IdentificationError) as exc:
+    except BagError as exc:
+        print(f'identify: error: {exc}', file=err)
+        return 1
+    except OSError as exc:
+        print(f'identify: error: {exc.filename or args.bag}: {exc.strerror or exc}', file=err)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - e.g. a damaged message in a chunk without CRC
+        print(f'identify: error: {args.bag} cannot be read ({type(exc).__name__}: {exc})', file=err)
+        return 1
+    for line in run.warnings + run.damage:
+        print(f'identify: warning: {line}', file=err)
+    try:
+        result = identify(run, base, fit_prony=args.fit_prony)
+    except IdentificationError as exc:
         print(f'identify: error: {exc}', file=err)
         return 1
     lines = result.summary_lines()

@@ -64,6 +64,10 @@ class RunData:
     hv_voltage: Signal  #: ``voltage_v``, HV monitor [V]
     controller: Signal  #: every ControllerState field (``setpoint_n``, ``command_v`` ...)
     actuator: Signal  #: every ActuatorState field (``voltage_v``, ``force_n`` ...)
+    #: One line per damaged part of the bag (file, byte offset, what, what was skipped).
+    damage: list[str] = field(default_factory=list)
+    #: Other things to tell the user: an unusable metadata.yaml, topics rebuilt, a recovered bag's loss.
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def duration_s(self) -> float:
@@ -115,7 +119,8 @@ def load_run(path: Path | str, topics: Mapping[str, str] | None = None) -> RunDa
     """Load a run's bench topics into arrays.
 
     Args:
-        path: Bag folder or ``.mcap`` file (unfinished bags load up to their last chunk).
+        path: Bag folder or ``.mcap`` file (unfinished bags load up to their last chunk;
+            damaged chunks are skipped and listed in ``damage``).
         topics: Topic name per role, overriding :data:`~deap_bench.bag.schemas.BENCH_TOPICS`
             (roles: setpoint, wrench, command, hv_voltage, controller_state, actuator_state).
 
@@ -146,6 +151,8 @@ def load_run(path: Path | str, topics: Mapping[str, str] | None = None) -> RunDa
             hv_voltage=_signal(cols.get(names['hv_voltage']), start_ns, 'hv_voltage'),
             controller=_signal(cols.get(names['controller_state']), start_ns, 'controller_state'),
             actuator=_signal(cols.get(names['actuator_state']), start_ns, 'actuator_state'),
+            damage=reader.damage_lines(),  # complete: read_columns read every chunk
+            warnings=list(reader.warnings),
         )
     return run
 

@@ -47,6 +47,18 @@ half of the previous step) about its trend.
 So the measured force of a real bench and the simulator's true force give the same
 verdicts: the noise can neither settle nor unsettle a step, nor make it oscillate.
 
+Growth (:func:`hold_ring`, :func:`~.spectrum.ring_growth`): over the hold, from
+``RING_START_AFTER_RISE_S`` after the rise to the step's end (or to where the smoothed force
+first leaves the set point by half the step, :func:`held_until_s`), the unsmoothed force is
+band-passed about its dominant spectral peak and the amplitude fitted log-linearly against
+time, giving the ring's growth rate σ [1/s] and damping ratio ζ = -σ/√(σ² + ω²). A step's
+``stability`` is ``growing`` when σ is significantly above 0, ``sustained`` when a ring larger
+than the band neither grows nor decays and has the steady envelope of a limit cycle, else
+``stable`` -- only on a hold of at least ``MIN_STABILITY_HOLD_S`` (20 s), which resolves
+σ ≥ 0.1 /s; on a shorter hold ``undecided``. A ring that noise drives through a damped mode
+(its envelope varies like a Rayleigh variable) is reported with its amplitude, not as an
+oscillation.
+
 For a second-order step response (damping ζ < 1, natural frequency ω_n) these give the
 textbook values: overshoot ``exp(-ζπ/√(1-ζ²))``, oscillation frequency ``ω_n√(1-ζ²)/2π``.
 """
@@ -60,10 +72,24 @@ from typing import Any
 import numpy as np
 
 from .noise import noise_aware_band_n, smoothed, steady_sigma_n
-from .spectrum import dominant_peak
+from .spectrum import DETERMINISTIC_ENVELOPE_VARIATION, RingGrowth, dominant_peak, ring_growth
 from .steps import Step
 
 BAND_BASES = ('step', 'setpoint')
+
+#: The shortest hold on which a step can be called stable [s]: a ring growing ×e in 10 s
+#: (σ = 0.1 /s) grows ×e² in it, which :func:`~.spectrum.ring_growth` tells from a steady one.
+MIN_STABILITY_HOLD_S = 20.0
+#: The ring is judged from this long after the response first reaches 90 % of the step [s].
+RING_START_AFTER_RISE_S = 0.5
+#: A hold ends this long before the force leaves the set point by half the step (:func:`held_until_s`) [s].
+HOLD_MARGIN_S = 0.25
+#: A ring that is not decaying, larger than the band and with an envelope varying less than
+#: this (a deterministic ring: a limit cycle) is a sustained oscillation; a ring that noise
+#: drives through a damped mode has a Rayleigh envelope (variation ≈ 0.52) [-].
+SUSTAINED_ENVELOPE_VARIATION = DETERMINISTIC_ENVELOPE_VARIATION
+#: :attr:`StepMetrics.stability` verdicts.
+STABILITY_VERDICTS = ('growing', 'sustained', 'stable', 'undecided')
 
 
 def _check_xy(t_s: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -212,10 +238,42 @@ class StepMetrics:
     #: frequency (NaN and 0 otherwise) [Hz], [N].
     spectral_peak_hz: float = math.nan
     spectral_peak_amplitude_n: float = 0.0
+    #: The ring of the force over the hold (from :data:`RING_START_AFTER_RISE_S` after the rise to
+    #: the step's end or :func:`held_until_s`; :func:`~.spectrum.ring_growth`): its frequency [Hz],
+    #: growth rate σ and its standard error [1/s], damping ratio ζ = -σ/√(σ² + ω²) of that trend
+    #: [-], fitted amplitude at the end of the fit [N], envelope variation [-], verdict
+    #: (``growing``, ``decaying``, ``steady``, ``none``), whether it grew into a limit cycle, and
+    #: the hold it was judged on [s].
+    ring_frequency_hz: float = math.nan
+    ring_growth_per_s: float = math.nan
+    ring_growth_stderr_per_s: float = math.nan
+    ring_damping_ratio: float = math.nan
+    ring_amplitude_n: float = 0.0
+    ring_envelope_variation: float = math.nan
+    ring_verdict: str = 'none'
+    ring_saturated: bool = False
+    hold_s: float = 0.0
 
     @property
     def size_n(self) -> float:
         return self.to_n - self.from_n
+
+    @property
+    def stability(self) -> str:
+        """``growing`` (the ring grows), ``sustained`` (a ring larger than the band that does
+        not decay, with the steady envelope of a limit cycle), else ``stable`` on a hold of at
+        least :data:`MIN_STABILITY_HOLD_S`, ``undecided`` on a shorter one."""
+        if self.ring_verdict == 'growing':
+            return 'growing'
+        if (self.ring_verdict == 'steady' and self.ring_amplitude_n > self.band_n
+                and self.ring_envelope_variation < SUSTAINED_ENVELOPE_VARIATION):
+            return 'sustained'
+        return 'stable' if self.hold_s >= MIN_STABILITY_HOLD_S else 'undecided'
+
+    @property
+    def oscillation_grows_or_persists(self) -> bool:
+        """The ring grows or is sustained (:attr:`stability`), on any hold."""
+        return self.stability in ('growing', 'sustained')
 
     @property
     def settled(self) -> bool:
@@ -223,7 +281,9 @@ class StepMetrics:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict; NaN becomes None (JSON null)."""
-        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in asdict(self).items()}
+        d = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in asdict(self).items()}
+        d['stability'] = self.stability
+        return d
 
 
 def largest_gap_s(t_s: np.ndarray, stamps_s: np.ndarray, t_from_s: float, t_to_s: float) -> float:
@@ -263,6 +323,7 @@ def step_metrics(
     settling_smoothing_hz: float = 5.0,
     false_alarm: float = 1e-3,
     previous_start_s: float | None = None,
+    ring_start_after_rise_s: float = RING_START_AFTER_RISE_S,
 ) -> StepMetrics:
     """Metrics of the measured force's response to one step.
 
@@ -283,6 +344,8 @@ def step_metrics(
         false_alarm: Probability that noise alone gives a clear spectral peak.
         previous_start_s: Start of the previous step, if any: the steady window is then at
             most the second half of it, so that its transient is not taken for noise.
+        ring_start_after_rise_s: The ring (:func:`hold_ring`) is judged from this long after
+            the response first reaches 90 % of the step to the step's end [s].
 
     Raises:
         ValueError: A zero-size step, bad options, or fewer than two samples in the step.
@@ -338,6 +401,10 @@ def step_metrics(
     oscillates = peak.clear and crossings >= 3
     amp, freq = (amp, peak.frequency_hz) if oscillates else (0.0, math.nan)
     peak_idx = int(np.argmax(r))
+    ring_from_s = t_risen + ring_start_after_rise_s
+    ring_to_s = held_until_s(t, y, step, t_risen)
+    ring = hold_ring(t_s, y_raw, ring_from_s, ring_to_s, false_alarm=false_alarm,
+                     frequency_hz=peak.frequency_hz if peak.clear else None)
     return StepMetrics(
         index=step.index,
         t_start_s=step.t_start_s,
@@ -356,4 +423,33 @@ def step_metrics(
         oscillation_peak_to_floor=peak.peak_to_floor,
         spectral_peak_hz=peak.frequency_hz if peak.clear else math.nan,
         spectral_peak_amplitude_n=peak.amplitude if peak.clear else 0.0,
+        ring_frequency_hz=ring.frequency_hz,
+        ring_growth_per_s=ring.growth_rate_per_s,
+        ring_growth_stderr_per_s=ring.growth_rate_stderr_per_s,
+        ring_damping_ratio=ring.damping_ratio,
+        ring_amplitude_n=ring.amplitude_end,
+        ring_envelope_variation=ring.envelope_variation,
+        ring_verdict=ring.verdict,
+        ring_saturated=ring.saturated,
+        hold_s=max(0.0, ring_to_s - ring_from_s),
     )
+
+
+def held_until_s(t_s: np.ndarray, smoothed_force_n: np.ndarray, step: Step, t_risen_s: float) -> float:
+    """The end of the step's hold: the step's end, or where the force (smoothed) first leaves the
+    set point by more than half the step after the rise, less :data:`HOLD_MARGIN_S` (a fault
+    that ramps the output down, a breakdown: the ring after it is not the loop's)."""
+    after = (t_s >= t_risen_s) & (np.abs(smoothed_force_n - step.to_n) > 0.5 * abs(step.size_n))
+    if not np.any(after):
+        return step.t_end_s
+    return max(t_risen_s, float(t_s[np.flatnonzero(after)[0]]) - HOLD_MARGIN_S)
+
+
+def hold_ring(t_s: np.ndarray, force_n: np.ndarray, t_from_s: float, t_to_s: float, *,
+              false_alarm: float = 1e-3, frequency_hz: float | None = None) -> RingGrowth:
+    """:func:`~.spectrum.ring_growth` of the force in [t_from_s, t_to_s): whether its ring grows or
+    decays over the hold, at what rate. The ring is at ``frequency_hz`` (a peak already found
+    clear of the noise), else the window's dominant spectral peak if it is clear."""
+    t_s, y = _check_xy(t_s, force_n)
+    sel = (t_s >= t_from_s) & (t_s < t_to_s) & np.isfinite(y)
+    return ring_growth(t_s[sel], y[sel], false_alarm=false_alarm, frequency_hz=frequency_hz)

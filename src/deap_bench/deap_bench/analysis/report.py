@@ -25,18 +25,46 @@ from .steps import detect_steps
 #: The forces a run can be analysed on: the load cell's (all a real bench has) or the simulator's truth.
 FORCE_SOURCES = {
     'measured': 'measured force (/load_cell/wrench)',
-    'true': 'true force (/sim/actuator_state)',
+    'true': 'true force at the load cell (/sim/actuator_state load_cell_force_n)',
 }
+#: What ``true`` is on a bag recorded before ``ActuatorState`` had ``load_cell_force_n``.
+FILM_FORCE_SOURCE = "film's force before the clamp mode (/sim/actuator_state force_n; an older bag)"
 
 #: How the settling band is chosen (:mod:`.metrics`, :mod:`.noise`), for tables and reports.
 BAND_RULE = ('settling band max({pct:g} % of the {basis}, 3 σ of the steady force before the step); '
              'a noisy force is low-passed with zero phase (10 Hz; 5 Hz for σ, band and settling) for every '
              'metric but the spectrum; '
-             'oscillation only where a spectral peak stands clear of the noise floor')
+             'oscillation only where a spectral peak stands clear of the noise floor; '
+             'the ring\'s growth σ and ζ over the hold from 0.5 s after the rise (stable only on a hold '
+             'of at least 20 s)')
+
+
+def true_force(run: RunData) -> tuple[Signal, str] | None:
+    """The simulator's true force at the load cell, and its description; None without one.
+
+    ``/sim/actuator_state``'s ``load_cell_force_n`` (the film's force through the clamp mode,
+    before noise: what the load cell senses), on the plant's step stamps (``stamp_s``, on the
+    bag's time base: the 40 Hz ring sampled at 100 Hz keeps its shape, which the receive
+    times' jitter would blur); a bag recorded before that field existed gives the film's
+    ``force_n`` (:data:`FILM_FORCE_SOURCE`).
+    """
+    if not len(run.actuator):
+        return None
+    cols = run.actuator.columns
+    name = 'load_cell_force_n' if 'load_cell_force_n' in cols else 'force_n' if 'force_n' in cols else None
+    if name is None:
+        return None
+    t_s = run.actuator.t_s
+    stamps = cols.get('stamp_s')
+    if stamps is not None and len(stamps) == len(t_s) and np.all(np.isfinite(stamps)) \
+            and np.all(np.diff(stamps) > 0):
+        t_s = np.asarray(stamps, dtype=float)
+    source = FORCE_SOURCES['true'] if name == 'load_cell_force_n' else FILM_FORCE_SOURCE
+    return Signal(t_s, {'force_n': run.actuator[name]}), source
 
 
 def force_signal(run: RunData, force: str) -> RunData:
-    """The run with ``force`` (``measured`` or ``true``) as its force signal.
+    """The run with ``force`` (``measured`` or ``true``, :func:`true_force`) as its force signal.
 
     Raises:
         ValueError: an unknown choice, or ``true`` for a run without ``/sim/actuator_state`` forces.
@@ -45,9 +73,10 @@ def force_signal(run: RunData, force: str) -> RunData:
         raise ValueError(f'force must be one of {sorted(FORCE_SOURCES)}, got {force!r}')
     if force == 'measured':
         return run
-    if not len(run.actuator) or 'force_n' not in run.actuator.columns:
+    truth = true_force(run)
+    if truth is None:
         raise ValueError(f'{run.path} has no true force (/sim/actuator_state); analyse the measured force')
-    return dataclasses.replace(run, force=Signal(run.actuator.t_s, {'force_n': run.actuator['force_n']}))
+    return dataclasses.replace(run, force=truth[0])
 
 
 @dataclass
@@ -103,6 +132,10 @@ def summarize(steps: Sequence[StepMetrics]) -> dict[str, Any]:
         'max_abs_steady_state_error_n': agg('steady_state_error_n', lambda v: np.max(np.abs(v))),
         'total_iae_n_s': agg('iae_n_s', np.sum),
         'max_oscillation_amplitude_n': agg('oscillation_amplitude_n', np.max),
+        'max_ring_growth_per_s': agg('ring_growth_per_s', np.max),
+        'growing_steps': sum(1 for s in steps if s.stability == 'growing'),
+        'sustained_steps': sum(1 for s in steps if s.stability == 'sustained'),
+        'stable_steps': sum(1 for s in steps if s.stability == 'stable'),
     }
 
 
@@ -132,11 +165,14 @@ def analyze_run(
             system time [s] (:attr:`deap_bench.machine_probe.ProbeResult.pauses`): each
             step's ``machine_pause_s`` is how much of its largest loop gap lay in them.
     """
+    source = FORCE_SOURCES['measured'] if force == 'measured' else None
+    if force == 'true' and (truth := true_force(run)) is not None:
+        source = truth[1]
     run = force_signal(run, force)
     report = RunReport(
         path=str(run.path), label=run.label, controller_type=run.controller_type,
         complete=run.complete, duration_s=run.duration_s, settling_band=settling_band,
-        band_basis=band_basis, config=run.config, force_source=FORCE_SOURCES[force],
+        band_basis=band_basis, config=run.config, force_source=source or FORCE_SOURCES[force],
     )
     steps = []
     if len(run.setpoint) >= 2:
@@ -184,6 +220,11 @@ _COLUMNS = (
     ('osc. freq. [Hz]', 'oscillation_frequency_hz', 1.0),
     ('spectral peak [Hz]', 'spectral_peak_hz', 1.0),
     ('peak amp. [mN]', 'spectral_peak_amplitude_n', 1e3),
+    ('ring σ [1/s]', 'ring_growth_per_s', 1.0),
+    ('ring ζ', 'ring_damping_ratio', 1.0),
+    ('ring amp. [mN]', 'ring_amplitude_n', 1e3),
+    ('hold [s]', 'hold_s', 1.0),
+    ('stability', 'stability', None),
     ('max loop gap [ms]', 'max_loop_gap_s', 1e3),
     ('of it, machine paused [ms]', 'machine_pause_s', 1e3),
 )
@@ -193,7 +234,8 @@ def _row(step: StepMetrics, run_label: str | None = None) -> list[str]:
     cells = [str(step.index), f'{step.t_start_s:.2f}', f'{step.from_n:.3f} → {step.to_n:.3f}']
     if run_label is not None:
         cells.append(run_label)
-    cells += [_fmt(getattr(step, attr), scale) for _, attr, scale in _COLUMNS]
+    cells += [str(getattr(step, attr)) if scale is None else _fmt(getattr(step, attr), scale)
+              for _, attr, scale in _COLUMNS]
     return cells
 
 
@@ -231,7 +273,9 @@ def comparison_table_markdown(a: RunReport, b: RunReport) -> str:
             f'max overshoot {_fmt(s["max_overshoot_pct"])} %, '
             f'mean settling {_fmt(s["mean_settling_time_s"])} s, '
             f'total IAE {_fmt(s["total_iae_n_s"])} N·s, '
-            f'max oscillation {_fmt(s["max_oscillation_amplitude_n"], 1e3)} mN'
+            f'max oscillation {_fmt(s["max_oscillation_amplitude_n"], 1e3)} mN; '
+            f'ring growing in {s["growing_steps"]}, sustained in {s["sustained_steps"]}, '
+            f'stable (held ≥ 20 s) in {s["stable_steps"]} steps'
         )
     sources = sorted({a.force_source, b.force_source})
     summary.append(f'- force used: {" / ".join(sources)}; '

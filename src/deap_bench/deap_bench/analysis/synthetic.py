@@ -110,10 +110,12 @@ class _BenchMessages:
 
     def actuator_state(self, ns: int, voltage_v: float, force_n: float, *, breakdown: bool = False,
                        **fields: float) -> bytes:
-        """``deap_msgs/ActuatorState``; the fields not given are NaN."""
+        """``deap_msgs/ActuatorState``; ``load_cell_force_n`` not given is ``force_n`` (no clamp
+        mode: the load cell senses the film's force), the other fields not given are NaN."""
         values = {name: fields.get(name, math.nan) for name in (
             'electrostatic_force_n', 'thickness_m', 'stretch_x', 'stretch_y',
             'electric_field_v_per_m', 'maxwell_pressure_pa')}
+        values['load_cell_force_n'] = float(fields.get('load_cell_force_n', force_n))
         return self._cdr('deap_msgs/msg/ActuatorState', header=self.header(ns, 'film'),
                          voltage_v=float(voltage_v), force_n=float(force_n), breakdown=bool(breakdown),
                          **values)
@@ -163,7 +165,8 @@ def write_run(
                     setpoint_n=sp, measured_force_n=f, error_n=sp - f, p_term_v=0.0, i_term_v=c,
                     d_term_v=0.0, gain_factor=1.0, raw_gain_factor=math.nan,
                     thickness_estimate_m=math.nan, electrostatic_force_estimate_n=math.nan, command_v=c,
-                    saturated=False, fault=False, fault_reason=''), ns + 20_000)
+                    saturated=False, fault=False, fault_reason='', actuator_live=True,
+                    actuator_reason='', applied_v_sig_v=c), ns + 20_000)
             w.write(top['command'], msgs.float64(c), ns + 30_000)
             w.write(top['hv_voltage'], msgs.float64(v), ns + 40_000)
             if include_actuator:
@@ -230,13 +233,16 @@ def write_bench_run(
     true_decimation: int = 10,
     controller_type: str = 'pid',
     start_ns: int = 1_700_000_000_000_000_000,
+    load_cell_force_n: np.ndarray | None = None,
 ) -> Path:
     """A bag like the simulated bench's: the load cell's noisy force on ``/load_cell/wrench`` at
-    every sample, the plant's true force on ``/sim/actuator_state`` every ``true_decimation``
-    samples (the plant node's ``state_decimation``), set point and HV monitor.
+    every sample, the plant's true forces on ``/sim/actuator_state`` every ``true_decimation``
+    samples (the plant node's ``state_decimation``; ``force_n`` the film's, ``true_force_n``,
+    ``load_cell_force_n`` the load cell's before noise, default the film's), with header stamps
+    at the samples, set point and HV monitor.
 
     For tests that analyse the same run on both forces (e.g. arrays from
-    ``deap_control.closed_loop.simulate``: ``raw_force_n`` and ``force_n``).
+    ``deap_control.closed_loop.simulate``: ``raw_force_n``, ``force_n`` and ``load_cell_force_n``).
     """
     if isinstance(true_decimation, bool) or not isinstance(true_decimation, int) or true_decimation < 1:
         raise ValueError(f'true_decimation must be an integer >= 1, got {true_decimation!r}')
@@ -258,8 +264,9 @@ def write_bench_run(
             w.write(top['wrench'], msgs.wrench(ns, measured_force_n[i]), ns + 10_000)
             if i % true_decimation == 0:
                 v, f = float(voltage_v[i]), float(true_force_n[i])
+                lc = f if load_cell_force_n is None else float(load_cell_force_n[i])
                 w.write(top['hv_voltage'], msgs.float64(v), ns + 40_000)
-                w.write(top['actuator_state'], msgs.actuator_state(ns, v, f), ns + 50_000)
+                w.write(top['actuator_state'], msgs.actuator_state(ns, v, f, load_cell_force_n=lc), ns + 50_000)
     return Path(path)
 
 

@@ -2,8 +2,11 @@
 
 * :class:`BagWriter` writes a rosbag2 bag (folder, ``metadata.yaml``, ``NAME_0.mcap``)
   from serialized CDR messages, flushing a chunk at least every 50 ms of bench time.
-* :class:`BagReader` reads ours, ``ros2 bag record -s mcap`` ones and unfinished ones.
-* :func:`recover_bag` rewrites an unfinished bag as a finished one.
+* :class:`BagReader` reads ours, ``ros2 bag record -s mcap`` ones, unfinished and damaged
+  ones (a damaged chunk costs that chunk only; :meth:`BagReader.damage_lines` says what was
+  lost, one line per damaged part).
+* :func:`recover_bag` rewrites an unfinished or damaged bag as a finished one that records
+  what was lost.
 """
 
 from .qos import RELIABLE_QOS, SENSOR_DATA_QOS, QosProfile

@@ -129,19 +129,76 @@ def write_metadata_file(bag_dir: Path, data: Mapping[str, Any]) -> Path:
     return path
 
 
+#: PyYAML's safe loader, libyaml's C implementation where PyYAML was built with it (10x faster).
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
+class MetadataError(ValueError):
+    """``metadata.yaml`` exists but cannot be used; the message names the file and the problem."""
+
+
+#: Keys the reader needs, the types they must have, and what the type means.
+_REQUIRED = (
+    ('storage_identifier', str, 'a string'),
+)
+#: Keys that are optional here but, when present, must have these types.
+_OPTIONAL = (
+    ('relative_file_paths', list, 'a list of file names'),
+    ('message_count', int, 'an integer'),
+    ('compression_mode', str, 'a string'),
+    ('compression_format', str, 'a string'),
+    ('topics_with_message_count', list, 'a list'),
+)
+
+
 def read_metadata_file(bag_dir: Path) -> dict[str, Any] | None:
     """Return the ``rosbag2_bagfile_information`` mapping, or None if there is no file.
 
+    The keys this package uses are checked: ``storage_identifier`` (string) must be there;
+    ``relative_file_paths`` (list of file names), ``message_count`` (integer >= 0),
+    ``compression_mode``, ``compression_format`` (strings) and ``topics_with_message_count``
+    (list) must have those types where present (null counts as absent).
+
     Raises:
-        ValueError: The file exists but is not a rosbag2 metadata file.
+        MetadataError: The file exists but cannot be read, is not UTF-8, not YAML, or not a
+            rosbag2 metadata file of the expected types; one line naming the file and why.
     """
     path = Path(bag_dir) / METADATA_FILENAME
-    if not path.is_file():
+    if not path.exists():
         return None
     try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise MetadataError(f'{path} cannot be read: {exc.strerror or exc}') from None
+    try:
+        text = raw.decode('utf-8')
+    except UnicodeDecodeError as exc:
+        raise MetadataError(f'{path} is not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r})') \
+            from None
+    try:
+        doc = yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader (libyaml's where built)
     except yaml.YAMLError as exc:
-        raise ValueError(f'{path} is not valid YAML: {exc}') from None
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' (line {mark.line + 1}, column {mark.column + 1})' if mark is not None else ''
+        problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+        raise MetadataError(f'{path} is not valid YAML{where}: {problem}') from None
     if not isinstance(doc, dict) or not isinstance(doc.get('rosbag2_bagfile_information'), dict):
-        raise ValueError(f'{path} has no rosbag2_bagfile_information mapping')
-    return doc['rosbag2_bagfile_information']
+        raise MetadataError(f'{path} has no rosbag2_bagfile_information mapping')
+    info = doc['rosbag2_bagfile_information']
+    for key, typ, meaning in _REQUIRED:
+        if key not in info or info[key] is None:
+            raise MetadataError(f'{path} has no {key}')
+        if not isinstance(info[key], typ) or isinstance(info[key], bool):
+            raise MetadataError(f'{path}: {key} must be {meaning}, got {type(info[key]).__name__} '
+                                f'{info[key]!r:.40}')
+    for key, typ, meaning in _OPTIONAL:
+        value = info.get(key)
+        if value is not None and (not isinstance(value, typ) or isinstance(value, bool)):
+            raise MetadataError(f'{path}: {key} must be {meaning}, got {type(value).__name__} {value!r:.40}')
+    bad = [rel for rel in info.get('relative_file_paths') or [] if not isinstance(rel, str) or not rel]
+    if bad:
+        raise MetadataError(f'{path}: relative_file_paths must be file names, got {bad[0]!r:.40}')
+    count = info.get('message_count')
+    if count is not None and count < 0:
+        raise MetadataError(f'{path}: message_count must be >= 0, got {count}')
+    return info

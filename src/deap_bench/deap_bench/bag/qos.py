@@ -164,11 +164,15 @@ def qos_profiles_to_yaml(profiles: Sequence[QosProfile], version: int = 9) -> st
     return text.rstrip('\n')
 
 
+#: PyYAML's safe loader, libyaml's C implementation where PyYAML was built with it.
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
 def parse_qos_profiles(value: str | Sequence[Mapping[str, Any]] | None) -> list[QosProfile]:
     """Parse ``offered_qos_profiles`` given as a YAML string or an already loaded list."""
     if value is None or value == '':
         return []
-    items = yaml.safe_load(value) if isinstance(value, str) else value
+    items = yaml.load(value, Loader=_SAFE_LOADER) if isinstance(value, str) else value  # noqa: S506 - safe
     if items is None:
         return []
     if not isinstance(items, list):

@@ -5,7 +5,16 @@ long recordings into ``name_0.mcap``, ``name_1.mcap`` ...); a lone ``.mcap`` fil
 accepted too. Files are read with :mod:`.mcap_scan`, which does not need the footer and
 summary, so a bag whose writer was killed reads up to its last complete chunk (``complete``
 is then False and ``problems`` says where the file stops; see :mod:`.recover` to rewrite
-it as a clean bag).
+it as a clean bag). A damaged chunk costs that chunk only: it is skipped and listed in
+:attr:`BagReader.damage` (:meth:`BagReader.damage_lines` says it in one line each, with
+the messages and time span lost); :meth:`BagReader.verify` reads every chunk once so that
+the list is complete before the messages are used. A ``metadata.yaml`` that cannot be used
+(not UTF-8, not YAML, wrong types, missing keys) is ignored with a line in
+:attr:`BagReader.warnings` when the folder's ``.mcap`` files can be read without it, and
+is a :class:`BagError` otherwise. Where a damaged chunk held the only Channel or Schema
+record of a topic, the topic is rebuilt from ``metadata.yaml`` (by name for a schema; by
+position for a channel of this package's writer, which numbers channels in the order
+``metadata.yaml`` lists the topics), and said so in :attr:`BagReader.warnings`.
 
 Messages come out in receive-time (``log_time``) order, as ``ros2 bag play`` plays them.
 """
@@ -23,17 +32,22 @@ from typing import Any, NamedTuple
 import numpy as np
 from rosbags.typesys.store import Typestore
 
-from .bag_metadata import METADATA_FILENAME, read_metadata_file
+from .bag_metadata import METADATA_FILENAME, MetadataError, read_metadata_file
 from .columnar import decode_columns
-from .mcap_scan import ChannelInfo, McapFile, McapFormatError, McapScan, Segment
-from .qos import QosProfile, parse_qos_profiles
+from .mcap_scan import ChannelInfo, Damage, McapFile, McapFormatError, McapScan, SchemaInfo, Segment
+from .qos import QosProfile, parse_qos_profiles, qos_profiles_to_yaml
 from .run_config import (
     CONFIG_RECORD,
     CONFIG_UPDATE_RECORD,
     LOG_TIME_KEY,
     config_from_record,
 )
-from .schemas import bench_typestore, new_bench_typestore, register_schema
+from .schemas import bench_typestore, message_definition, new_bench_typestore, register_schema
+
+#: The MCAP Header ``library`` of :class:`.writer.BagWriter`.
+OUR_LIBRARY = 'deap_bench.bag.writer'
+#: MCAP Metadata record :mod:`.recover` writes into a recovered bag: what the source lost.
+RECOVERY_RECORD = 'deap_bench.recovery'
 
 
 class BagError(ValueError):
@@ -79,18 +93,31 @@ class TopicInfo:
     schema_text: str = ''
 
 
-def _resolve(path: Path) -> tuple[Path, list[Path], dict[str, Any] | None]:
-    """Return (bag folder, .mcap files, metadata.yaml contents) for a folder or a file."""
+def _resolve(path: Path) -> tuple[Path, list[Path], dict[str, Any] | None, list[str]]:
+    """Return (bag folder, .mcap files, metadata.yaml contents, warnings) for a folder or a file.
+
+    A ``metadata.yaml`` that cannot be used is ignored, with a warning, where the folder
+    holds ``.mcap`` files; without any it is a BagError.
+    """
     if not path.exists():
         raise FileNotFoundError(f'bag {path} does not exist')
     if path.is_file():
         if path.suffix != '.mcap':
             raise BagError(f'{path} is neither a rosbag2 bag folder nor an .mcap file')
-        return path.parent, [path], None
-    meta = read_metadata_file(path)
+        return path.parent, [path], None, []
+    warnings: list[str] = []
+    in_folder = sorted(p for p in path.glob('*.mcap') if p.is_file())
+    try:
+        meta = read_metadata_file(path)
+    except MetadataError as exc:
+        if not in_folder:
+            raise BagError(f'{exc}, and {path} holds no .mcap file to read instead') from None
+        warnings.append(f'{exc}; ignored, reading the .mcap file(s) in the folder instead '
+                        f'({", ".join(p.name for p in in_folder)})')
+        meta = None
     files: list[Path] = []
     if meta is not None:
-        storage = meta.get('storage_identifier', 'mcap')
+        storage = meta['storage_identifier']
         if storage != 'mcap':
             raise BagError(
                 f'{path} uses storage {storage!r}; only mcap is read here '
@@ -99,13 +126,21 @@ def _resolve(path: Path) -> tuple[Path, list[Path], dict[str, Any] | None]:
         if meta.get('compression_mode') == 'file':
             raise BagError(f'{path} is compressed per file ({meta.get("compression_format")}); '
                            'decompress it first (ros2 bag decompress)')
-        files = [path / rel for rel in meta.get('relative_file_paths') or [] if (path / rel).is_file()]
+        listed = meta.get('relative_file_paths') or []
+        files = [path / rel for rel in listed if (path / rel).is_file()]
+        absent = [rel for rel in listed if not (path / rel).is_file()]
+        if absent:
+            warnings.append(f'{path / METADATA_FILENAME} lists {", ".join(absent)}, which '
+                            f'{"is" if len(absent) == 1 else "are"} not in the folder')
     if not files:
-        files = sorted(path.glob('*.mcap'))
+        files = in_folder
+        if meta is not None and files:
+            warnings.append(f'{path / METADATA_FILENAME} lists no .mcap file of the folder; reading '
+                            f'{", ".join(p.name for p in files)}')
     if not files:
         raise BagError(f'{path} is not a rosbag2 MCAP bag (no {METADATA_FILENAME} '
                        'listing an .mcap file, and no .mcap file in it)')
-    return path, files, meta
+    return path, files, meta, warnings
 
 
 class BagReader:
@@ -118,30 +153,51 @@ class BagReader:
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        BagError: ``path`` is not a bag, or a file in it is not MCAP.
+        BagError: ``path`` is not a bag, a file in it is not MCAP, or its ``metadata.yaml``
+            cannot be used and there is no ``.mcap`` file to read instead.
     """
 
     def __init__(self, path: Path | str, *, typestore: Typestore | None = None) -> None:
         self.path = Path(path)
-        self.bag_dir, self.files, self.bag_metadata = _resolve(self.path)
+        self.bag_dir, self.files, self.bag_metadata, self.warnings = _resolve(self.path)
         self._mcaps: list[McapFile] = []
+        self._indexed: list[bool] = []
+        self._typestore = typestore
+        self._own_typestore = typestore is not None
         try:
             for file in self.files:
                 try:
                     mc = McapFile(file)
+                except OSError as exc:
+                    raise BagError(f'{file}: cannot be read: {exc.strerror or exc}') from None
                 except McapFormatError as exc:
                     raise BagError(str(exc)) from None
                 self._mcaps.append(mc)
-                if mc.needs_index():
+                indexed = mc.needs_index()
+                if indexed:
                     mc.build_index()
+                else:
+                    mc.settle_times()
+                self._indexed.append(indexed)
+                self._rebuild_topics(mc)
         except BaseException:
             self.close()
             raise
-        self._typestore = typestore
-        self._own_typestore = typestore is not None
         self._channels: dict[tuple[int, int], TopicInfo] = {}
         self.topics: dict[str, TopicInfo] = {}
+        self._counted: set[int] = set()
         self._collect_topics()
+        for name, data in self.metadata_records:
+            if name == RECOVERY_RECORD and data.get('complete') != 'true':
+                spans = data.get('lost_spans_ns') or ''
+                after = data.get('lost_after_ns') or ''
+                self.warnings.append(
+                    f'{self.path} was recovered from an incomplete bag ({data.get("source", "?")}): '
+                    f'{data.get("lost_messages", "unknown")} messages of damaged parts lost'
+                    + (f' (receive times {spans.replace(",", ", ")} ns)' if spans else '')
+                    + (f', and the end of an unfinished chunk (until {after} ns)' if after else '')
+                    + ('; the source was unfinished: what its writer had not flushed is not in it'
+                       if data.get('source_finished') == 'false' else ''))
 
     # -- lifecycle -----------------------------------------------------------------------
     def close(self) -> None:
@@ -155,6 +211,73 @@ class BagReader:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    # -- topics rebuilt from metadata.yaml ----------------------------------------------------
+    def _metadata_topics(self) -> list[tuple[str, str, Any, str]]:
+        """(name, type, offered QoS, type hash) of each topic ``metadata.yaml`` lists, in order."""
+        out = []
+        for item in (self.bag_metadata or {}).get('topics_with_message_count') or []:
+            meta = item.get('topic_metadata') if isinstance(item, dict) else None
+            if not isinstance(meta, dict) or not isinstance(meta.get('name'), str) \
+                    or not isinstance(meta.get('type'), str):
+                return []
+            hash_ = meta.get('type_description_hash')
+            out.append((meta['name'], meta['type'], meta.get('offered_qos_profiles'),
+                        hash_ if isinstance(hash_, str) else ''))
+        return out
+
+    def _rebuilt_schema(self, scan: McapScan, sid: int, msgtype: str) -> None:
+        try:
+            definition = message_definition(msgtype, self._typestore)
+            encoding, text = definition.encoding, definition.text.encode('utf-8')
+        except Exception:  # noqa: BLE001 - a type the typestore does not know: name only
+            encoding, text = 'ros2msg', b''
+        scan.schemas[sid] = SchemaInfo(sid, msgtype, encoding, text)
+
+    def _rebuild_topics(self, mc: McapFile) -> None:
+        """Give channels whose Schema or Channel record was lost with a damaged chunk their
+        topic from ``metadata.yaml`` (module docstring)."""
+        scan = mc.scan
+        lost_schema = [ch for ch in scan.channels.values() if ch.schema_id and ch.schema_id not in scan.schemas]
+        if not (lost_schema or scan.orphan_counts):
+            return
+        listed = self._metadata_topics()
+        by_name = {name: (name, msgtype, qos, hash_) for name, msgtype, qos, hash_ in listed}
+        for ch in lost_schema:
+            if ch.topic in by_name:
+                self._rebuilt_schema(scan, ch.schema_id, by_name[ch.topic][1])
+                self.warnings.append(f'{mc.path}: the schema of {ch.topic} was in a damaged chunk; '
+                                     f'its type {by_name[ch.topic][1]} is taken from {METADATA_FILENAME}')
+        if not scan.orphan_counts:
+            return
+        consistent = scan.library == OUR_LIBRARY and listed and all(
+            cid <= len(listed) and listed[cid - 1][0] == ch.topic for cid, ch in scan.channels.items())
+        rebuilt = []
+        for cid in sorted(scan.orphan_counts):
+            if not consistent or not 1 <= cid <= len(listed):
+                continue
+            name, msgtype, qos, hash_ = listed[cid - 1]
+            try:
+                qos_text = qos_profiles_to_yaml(parse_qos_profiles(qos))
+            except (ValueError, TypeError, KeyError, AttributeError):
+                qos_text = ''
+            sid = next((s.id for s in scan.schemas.values() if s.name == msgtype), None)
+            if sid is None:
+                sid = 0x10000 + cid  # beyond MCAP's u16 schema ids: cannot clash
+                self._rebuilt_schema(scan, sid, msgtype)
+            scan.channels[cid] = ChannelInfo(cid, sid, name, 'cdr',
+                                             {'offered_qos_profiles': qos_text, 'topic_type_hash': hash_})
+            rebuilt.append(name)
+            del scan.orphan_counts[cid]
+        if rebuilt:
+            self.warnings.append(f'{mc.path}: the Channel records of {", ".join(rebuilt)} were in a damaged '
+                                 f'chunk; rebuilt from {METADATA_FILENAME}')
+        if scan.orphan_counts:
+            n = sum(scan.orphan_counts.values())
+            first = min((d.offset for d in scan.damage), default=0)  # the chunk that held the records
+            scan.damage.append(Damage(
+                first, f'channel(s) {", ".join(map(str, sorted(scan.orphan_counts)))} are defined only in a damaged '
+                   'chunk', lost_messages=n, lost_per_channel=dict(scan.orphan_counts)))
 
     # -- what the bag holds ---------------------------------------------------------------
     def _collect_topics(self) -> None:
@@ -188,13 +311,73 @@ class BagReader:
 
     @property
     def complete(self) -> bool:
-        """True if every file was closed properly (footer present, nothing truncated)."""
+        """True if the writer finished every file (its DataEnd record or footer is there).
+
+        A finished file may still be damaged: see :attr:`damage`."""
         return all(mc.scan.complete for mc in self._mcaps)
 
     @property
     def problems(self) -> list[str]:
         """Why files end early (empty for a finished bag)."""
         return [f'{mc.path.name}: {mc.scan.problem}' for mc in self._mcaps if mc.scan.problem]
+
+    @property
+    def damage(self) -> list[tuple[Path, Damage]]:
+        """Damaged parts of the files found so far, as (file, damage), in file order.
+
+        Chunks are checked when read; after :meth:`verify` (or reading every message) the
+        list is complete.
+        """
+        return [(mc.path, d) for mc in self._mcaps for d in mc.scan.damage]
+
+    @property
+    def lost_message_count(self) -> int | None:
+        """Messages lost with the damage found so far (None if some loss is of unknown size)."""
+        counts = [d.lost_messages for _, d in self.damage]
+        return None if None in counts else sum(counts)
+
+    def damage_lines(self) -> list[str]:
+        """One line per damaged part: file, byte offset, what is wrong, what was skipped."""
+        for mc in self._mcaps:
+            mc.check_data_crc()
+            mc.fill_spans()
+        self._discount_lost()
+        starts = [self.start_ns] + [d.start_ns for _, d in self.damage]
+        origin = min((t for t in starts if t is not None), default=None)
+        lines = []
+        for fi, mc in enumerate(self._mcaps):
+            for d in mc.scan.damage:
+                text = f'{mc.path}: byte {d.offset}: {d.what.replace(f" at offset {d.offset}", "")}; ' \
+                       f'{d.skipped_text(origin)}'
+                per_topic: dict[str, int] = {}
+                for cid, n in sorted(d.lost_per_channel.items()):
+                    info = self._channels.get((fi, cid))
+                    name = info.name if info is not None else f'channel {cid}'
+                    per_topic[name] = per_topic.get(name, 0) + n
+                if per_topic and d.lost_messages:
+                    text += ' (' + ', '.join(f'{name} {n}' for name, n in per_topic.items() if n) + ')'
+                lines.append(text)
+        return lines
+
+    def verify(self) -> list[str]:
+        """Read every chunk once (decompress, CRC check) and return :meth:`damage_lines`."""
+        for mc in self._mcaps:
+            mc.verify()
+        return self.damage_lines()
+
+    def _discount_lost(self) -> None:
+        """Take the messages of skipped chunks off the per-topic counts of a summary."""
+        for fi, mc in enumerate(self._mcaps):
+            if self._indexed[fi]:
+                continue  # counted from what was read
+            for d in mc.scan.damage:
+                if id(d) in self._counted:
+                    continue
+                self._counted.add(id(d))
+                for cid, n in d.lost_per_channel.items():
+                    info = self._channels.get((fi, cid))
+                    if info is not None:
+                        info.message_count = max(0, info.message_count - n)
 
     @property
     def scans(self) -> list[McapScan]:

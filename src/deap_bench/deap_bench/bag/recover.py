@@ -1,10 +1,22 @@
-"""Rewrite an unfinished (killed) MCAP bag as a clean one, and say what was recovered.
+"""Rewrite an unfinished (killed) or damaged MCAP bag as a clean one, and say what was recovered and lost.
 
 A writer killed with SIGKILL leaves ``NAME_0.mcap`` without summary or footer, perhaps
 ending inside a chunk, and ``metadata.yaml`` as it was at open (zero counts). This reads
 every complete record (:mod:`.mcap_scan`), keeps the complete messages of a chunk cut
-short if it was not compressed, and writes a new bag with the same topics, schemas, QoS
-and metadata records, a summary, and a final ``metadata.yaml``.
+short if it was not compressed, skips damaged chunks (each costs its own messages only),
+and writes a new bag with the same topics, schemas, QoS and metadata records, a summary,
+and a final ``metadata.yaml``.
+
+What was lost is written into the recovered bag, so that it never passes for a complete
+recording: an MCAP Metadata record ``deap_bench.recovery`` (source, messages recovered,
+``lost_messages``, ``lost_spans_ns``, one line per damaged part, ``complete`` true only
+if nothing was lost), and the same counts in ``custom_data`` of ``metadata.yaml``
+(``deap_bench.recovery.*``). :class:`.reader.BagReader` reads the record back and warns
+about the loss (:attr:`.reader.BagReader.warnings`).
+
+Exit status: 0 when the bag was written (a line ``warning: ...`` on stderr says when
+messages were lost); 1 if the source is unusable (not a bag, not MCAP, or damaged so that
+no message could be read; nothing is written) or the output exists.
 
 Usage::
 
@@ -26,7 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .bag_metadata import METADATA_FILENAME
-from .reader import BagError, BagReader
+from .reader import RECOVERY_RECORD, BagError, BagReader
 from .run_config import CONFIG_RECORD, config_from_record, flatten_config
 from .writer import BagWriter
 
@@ -47,6 +59,14 @@ class RecoveryReport:
     lost_until_ns: int | None  #: end time of a chunk cut short (what it would have held)
     metadata_yaml_count: int | None  #: message count metadata.yaml claimed, if any
     problems: list[str] = field(default_factory=list)
+    damage: list[str] = field(default_factory=list)  #: one line per damaged part of the source
+    lost_messages: int | None = 0  #: messages of damaged parts (None: some loss of unknown size)
+    lost_spans_ns: list[tuple[int, int]] = field(default_factory=list)  #: receive-time spans lost
+
+    @property
+    def lossless(self) -> bool:
+        """True if nothing of the source is known to be lost (no damage, no chunk cut short)."""
+        return not self.damage and self.lost_until_ns is None and not self.discarded_bytes
 
     @property
     def duration_s(self) -> float:
@@ -57,8 +77,12 @@ class RecoveryReport:
 
     def summary(self) -> str:
         """Human-readable report, one fact per line."""
+        state = 'finished' if self.was_complete else 'unfinished'
+        if self.damage:
+            lost = 'an unknown number of' if self.lost_messages is None else str(self.lost_messages)
+            state += f'; damaged: {len(self.damage)} part(s), {lost} messages lost'
         lines = [
-            f'source:     {self.source}' + (' (complete)' if self.was_complete else ' (unfinished)'),
+            f'source:     {self.source} ({state})',
             f'recovered:  {self.messages} messages, {self.duration_s:.3f} s of bench time',
         ]
         for topic, n in sorted(self.per_topic.items()):
@@ -70,6 +94,8 @@ class RecoveryReport:
         if self.lost_until_ns is not None and self.end_ns is not None:
             lost = max(0, self.lost_until_ns - self.end_ns) * 1e-9
             lines.append(f'lost:       up to {lost * 1e3:.1f} ms of a chunk cut short')
+        for line in self.damage:
+            lines.append(f'damaged:    {line}')
         if self.metadata_yaml_count:
             lines.append(f'metadata.yaml claimed {self.metadata_yaml_count} messages')
         for problem in self.problems:
@@ -99,7 +125,8 @@ def recover_bag(
     Raises:
         FileNotFoundError: ``source`` does not exist.
         FileExistsError: ``output`` exists and ``overwrite`` is False.
-        BagError: ``source`` is not an MCAP bag.
+        BagError: ``source`` is not an MCAP bag, or no message of it can be read while
+            some of it is damaged (nothing is written then).
     """
     src = Path(source)
     dst = Path(output) if output is not None else _default_output(src)
@@ -111,6 +138,12 @@ def recover_bag(
         shutil.rmtree(dst)
 
     with BagReader(src) as reader:
+        damage = reader.verify()
+        if damage and reader.message_count == 0:
+            raise BagError(f'no message of {src} can be read: {damage[0]}')
+        lost = reader.lost_message_count
+        spans = sorted((d.start_ns, d.end_ns) for _, d in reader.damage
+                       if d.lost_messages != 0 and d.start_ns is not None and d.end_ns is not None)
         scans = reader.scans
         truncated = [seg for scan in scans for seg in scan.segments if seg.truncated]
         salvaged = reader.salvaged_message_count()
@@ -122,6 +155,20 @@ def recover_bag(
         meta_count = None
         if reader.bag_metadata is not None:
             meta_count = int(reader.bag_metadata.get('message_count') or 0)
+        truncated_lost = max((seg.end_ns for seg in truncated), default=None)
+        complete = reader.complete and not damage and truncated_lost is None
+        recovery = {
+            'source': str(src),
+            'source_finished': str(reader.complete).lower(),
+            'lost_messages': 'unknown' if lost is None else str(lost),
+            'lost_spans_ns': ','.join(f'{a}-{b}' for a, b in spans),
+            'lost_after_ns': '' if truncated_lost is None else str(truncated_lost),
+            'damage': '\n'.join(damage),
+            'complete': str(complete).lower(),
+        }
+        custom = dict(flatten_config(config)) if config else {}
+        custom.update({f'{RECOVERY_RECORD}.{key}': recovery[key]
+                       for key in ('complete', 'lost_messages', 'lost_spans_ns', 'lost_after_ns')})
 
         per_topic: dict[str, int] = {}
         start = end = None
@@ -130,9 +177,9 @@ def recover_bag(
             flush_interval_s=3600.0,
             flush_bytes=4 << 20,
             fsync=False,
-            custom_data=flatten_config(config) if config else None,
+            custom_data=custom,
         )
-        problems = list(reader.problems)
+        problems = list(reader.warnings) + list(reader.problems)
         skipped = {name for name, info in reader.topics.items() if not info.msgtype}
         problems += [f'topic {name} has no schema; not copied' for name in sorted(skipped)]
         try:
@@ -143,13 +190,15 @@ def recover_bag(
                     info.name,
                     info.msgtype,
                     qos=info.offered_qos_profiles,
-                    msgdef=(info.schema_encoding or 'ros2msg', info.schema_text),
+                    msgdef=(info.schema_encoding or 'ros2msg', info.schema_text)
+                    if info.schema_text or info.msgtype not in reader.typestore.fielddefs else None,
                     type_hash=info.type_description_hash,
                     serialization_format=info.serialization_format,
                 )
             for name, data in reader.metadata_records:
-                if name != 'rosbag2':
+                if name not in ('rosbag2', RECOVERY_RECORD):
                     writer.add_metadata(name, data)
+            writer.add_metadata(RECOVERY_RECORD, recovery)
             copied = [name for name in reader.topics if name not in skipped]
             for info, t, pub, data in reader.iter_records(copied):
                 writer.write(info.name, data, t, publish_time_ns=pub)
@@ -168,9 +217,12 @@ def recover_bag(
             end_ns=end,
             salvaged_messages=salvaged,
             discarded_bytes=sum(scan.size - scan.data_end for scan in scans if not scan.complete),
-            lost_until_ns=max((seg.end_ns for seg in truncated), default=None),
+            lost_until_ns=truncated_lost,
             metadata_yaml_count=meta_count,
             problems=problems,
+            damage=damage,
+            lost_messages=lost,
+            lost_spans_ns=spans,
         )
 
 
@@ -191,7 +243,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (FileNotFoundError, FileExistsError, BagError) as exc:
         print(f'recover: error: {exc}', file=sys.stderr)
         return 1
+    except OSError as exc:
+        print(f'recover: error: {exc.filename or args.bag}: {exc.strerror or exc}', file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - e.g. a damaged message in a chunk without CRC
+        print(f'recover: error: {args.bag} cannot be recovered ({type(exc).__name__}: {exc})', file=sys.stderr)
+        return 1
     print(report.summary())
+    if report.damage:
+        lost = 'an unknown number of' if report.lost_messages is None else str(report.lost_messages)
+        print(f'recover: warning: {args.bag} is damaged ({len(report.damage)} part(s), {lost} messages lost); '
+              f'{report.output} holds the rest and records the loss', file=sys.stderr)
     return 0
 
 

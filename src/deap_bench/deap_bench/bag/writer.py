@@ -185,6 +185,7 @@ class BagWriter:
             compression=_COMPRESSION[compression],
             index_types=IndexType.ALL,
             enable_crcs=True,
+            enable_data_crcs=True,  # DataEnd's CRC also covers the records outside chunks
         )
         self._mcap.start(profile='ros2', library=_LIBRARY)
         self._mcap.add_metadata('rosbag2', {'serialized_metadata': serialized_metadata(self._bag_metadata())})

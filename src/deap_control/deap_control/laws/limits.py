@@ -24,7 +24,10 @@ class OutputLimits:
     :meth:`deap_control.laws.pid.PidController.update`).
 
     The amplifier driver enforces its own absolute and slew limits whatever
-    the law asks; these are the law's, and they feed its anti-windup.
+    the law asks; these are the law's, and they feed its anti-windup. The
+    controller node sets them to the driver's (its V_sig clamp and slew rate,
+    from ``/hv_amplifier/status``; :func:`deap_control.settings.limits`), so
+    the back-calculation tracks what the driver really applies.
     """
 
     min_v: float = 0.0

@@ -1,19 +1,27 @@
 """HV-amplifier backend for the acquisition board over a serial port (pyserial, no rclpy).
 
-Sends ``V <mV>`` and ``E 0|1`` lines and reads ``M``/``F``/``I`` lines back
-(see `deap_driver.protocol`). It is only I/O: it sends exactly what the
-driver's safety core (`deap_driver.hv_safety`) tells it, with two
-additions that only ever make things safer:
+Sends ``V <mV>``, ``E 0|1`` and ``R`` lines and reads ``M``/``F``/``I`` lines
+back (see `deap_driver.protocol`). It is only I/O: it sends exactly what the
+driver's safety core (`deap_driver.hv_safety`) tells it, with additions that
+only ever make things safer:
 
 * on every (re)connection, and on :meth:`SerialAmplifier.close`, it sends
   ``E 0`` then ``V 0``; after a reconnection the output stays disabled
   until the driver calls ``set_enabled(True)`` again;
 * :meth:`SerialAmplifier.write` refuses a value outside 0-10 V or NaN: it
-  sends ``E 0``/``V 0`` and raises ``ValueError``.
+  sends ``E 0``/``V 0`` and raises ``ValueError``;
+* the board's state in every ``M`` line is compared with what the driver
+  asked (`deap_driver.protocol.BoardStateCheck`): a faulted board is reported
+  through :meth:`SerialAmplifier.take_faults` with the board's code even when
+  its ``F`` line was lost; a board enabled while the driver has it disabled
+  is sent ``E 0``/``V 0`` at once; that one, a board disabled while the
+  driver has it enabled and a silent monitor while enabled are reported by
+  :meth:`SerialAmplifier.take_state_mismatches`.
 
 A reader thread parses the board's lines; :meth:`SerialAmplifier.read_monitor`
-returns the latest reading and :meth:`SerialAmplifier.take_faults` the
-fault lines since the previous call. Neither blocks.
+returns the latest reading, :meth:`SerialAmplifier.take_faults` the faults
+and :meth:`SerialAmplifier.take_state_mismatches` the disagreements since the
+previous call. None blocks.
 """
 
 from __future__ import annotations
@@ -31,9 +39,12 @@ from deap_driver.protocol import (
     DEFAULT_BAUDRATE,
     MAX_COMMAND_MV,
     AmplifierStreamDecoder,
+    BoardState,
+    BoardStateCheck,
     FaultLine,
     MonitorLine,
     format_enable_command,
+    format_reset_command,
     format_voltage_command,
 )
 from deap_common.params import param_specs, setting, validate_settings
@@ -79,7 +90,12 @@ class SerialAmplifier(AmplifierBackend):
         self._monitor: AmplifierMonitor | None = None
         self._over_current = False
         self._faults: deque[BoardFault] = deque(maxlen=_MAX_FAULTS)
+        self._mismatches: deque[str] = deque(maxlen=_MAX_FAULTS)
+        self._check = BoardStateCheck()
         self.faults_received = 0
+        self.faults_from_monitor = 0
+        self.state_mismatches = 0
+        self.resets_sent = 0
         self.monitor_lines = 0
         self.commands_sent = 0
         self._last_v_sig_v = 0.0
@@ -122,13 +138,45 @@ class SerialAmplifier(AmplifierBackend):
             self._last_v_sig_v = float(v_sig_v)
         return ok
 
+    @property
+    def board_state(self) -> BoardState | None:
+        """The board's state in its latest valid ``M`` line (``None`` before the first)."""
+        with self._lock:
+            return self._check.board_state
+
     def set_enabled(self, enabled: bool) -> bool:
         ok = self._link.write(format_enable_command(bool(enabled),
                                                     with_checksum=self._settings.use_checksum))
+        with self._lock:
+            # what the driver wants, sent or not: the board's state is held against it
+            self._check.enable_sent(bool(enabled), self._clock())
         if ok:
             self.commands_sent += 1
             self._enabled = bool(enabled)
         return ok
+
+    def reset_board(self) -> bool:
+        """Send ``R``: the board clears its latched fault (and returns to 0, disabled)."""
+        ok = self._link.write(format_reset_command(with_checksum=self._settings.use_checksum))
+        if ok:
+            with self._lock:
+                self._check.reset_sent(self._clock())
+            self.commands_sent += 1
+            self.resets_sent += 1
+            self._enabled = False
+        return ok
+
+    def take_state_mismatches(self) -> list[str]:
+        """Why the board's state disagreed with the driver's since the previous call
+        (each a reason for a ``BACKEND`` fault); a silent monitor is looked for here."""
+        with self._lock:
+            silent = self._check.poll(self._clock())
+            if silent is not None:
+                self.state_mismatches += 1
+                self._mismatches.append(silent.text)
+            out = list(self._mismatches)
+            self._mismatches.clear()
+        return out
 
     def read_monitor(self) -> AmplifierMonitor | None:
         with self._lock:
@@ -163,6 +211,11 @@ class SerialAmplifier(AmplifierBackend):
                 'commands_sent': self.commands_sent,
                 'monitor_lines': self.monitor_lines,
                 'faults': self.faults_received,
+                'faults_from_monitor': self.faults_from_monitor,
+                'state_mismatches': self.state_mismatches,
+                'resets_sent': self.resets_sent,
+                'board_state': (self._check.board_state.wire().decode('ascii')
+                                if self._check.board_state is not None else ''),
                 'rejected': sum(self._decoder.rejected.values()),
                 'last_error': link.last_error,
             }
@@ -185,20 +238,41 @@ class SerialAmplifier(AmplifierBackend):
         self._link.write(format_voltage_command(0.0, with_checksum=checksum))
         self._enabled = False
         self._last_v_sig_v = 0.0
+        with self._lock:
+            self._check.safe_state_sent(self._clock())
 
     def _on_data(self, data: bytes, received_s: float) -> None:
+        disable = False
         with self._lock:
             for item in self._decoder.feed(data):
                 if isinstance(item, MonitorLine):
                     self.monitor_lines += 1
                     self._monitor = AmplifierMonitor(received_s, item.hv_v, item.current_a, False)
+                    for finding in self._check.monitor(item.state, received_s):
+                        if finding.kind == 'fault':
+                            # a faulted board whose F line did not arrive: reported as one
+                            self.faults_from_monitor += 1
+                            self._faults.append(BoardFault(received_s, finding.code,
+                                                           finding.text))
+                            self._over_current |= finding.code == 'OC'
+                            self._enabled = False
+                        else:
+                            self.state_mismatches += 1
+                            self._mismatches.append(finding.text)
+                            disable |= finding.kind == 'enabled'
                 elif isinstance(item, FaultLine):
                     self.faults_received += 1
                     self._faults.append(BoardFault(received_s, item.code, item.text))
+                    self._check.fault_line(item.code, received_s)
                     if item.over_current:
                         self._over_current = True
                     # The board zeroed and disabled its output.
                     self._enabled = False
+        if disable:   # outside the lock: a failed write reconnects, which takes it
+            checksum = self._settings.use_checksum
+            self._link.write(format_enable_command(False, with_checksum=checksum))
+            self._link.write(format_voltage_command(0.0, with_checksum=checksum))
+            self._enabled = False
 
     def _on_disconnect(self, reason: str) -> None:
         with self._lock:

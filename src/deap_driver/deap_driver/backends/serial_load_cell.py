@@ -14,10 +14,16 @@ Sample stamps are on the host's monotonic clock (the ``clock`` argument,
 follows the lower envelope of ``received - board time`` (:class:`BoardClock`),
 so the spacing of the board's stamps is kept (the low-pass uses it) while
 the stamps stay within the smallest transport latency of the receive time.
+A line the decoder accepts but whose ``t_us`` that mapping puts after its
+receive time by more than ``stamp_tolerance_s`` (a corrupted stamp) is
+dropped, counted in ``stamp_outliers``, and leaves the mapping as it was;
+``clock_relock_samples`` such samples in a row that agree among themselves
+(the board clock jumped) re-take the mapping from them (``clock_relocks``).
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
@@ -69,6 +75,14 @@ class SerialLoadCellSettings:
     clock_drift_ppm: float = setting(
         100.0, 'Largest drift of the board clock against the host clock assumed by the '
         'stamp mapping', 'ppm', min=0.0, max=100000.0, read_only=True)
+    stamp_tolerance_s: float = setting(
+        0.002, 'A sample the stamp mapping puts more than this after its receive time '
+        '(a corrupted t_us) is dropped and counted in stamp_outliers', 's',
+        min=1e-5, max=3600.0, read_only=True)
+    clock_relock_samples: int = setting(
+        5, 'Consecutive samples agreeing among themselves but not with the stamp mapping '
+        '(the board clock jumped) after which the mapping is taken from them', 'samples',
+        min=1, max=100000, read_only=True)
 
     def __post_init__(self) -> None:
         validate_settings(self)
@@ -79,30 +93,95 @@ class SerialLoadCellSettings:
 SERIAL_LOAD_CELL_PARAMS = param_specs(SerialLoadCellSettings)
 
 
+class _Estimate:
+    """One estimate of host minus board time: the lower envelope of ``received - board time``.
+
+    Fed board times in order: :meth:`fits` says whether one agrees with it (after the
+    last one, and not put after its chunk's receive time by more than the tolerance),
+    :meth:`add` takes it, :meth:`commit` folds the chunk's last one in at the chunk's
+    receive time. Before its first commit it has no envelope, and any later board time
+    fits.
+    """
+
+    __slots__ = ('floor_s', 'last_s', 'previous_s', 'committed_s', 'pending_s', 'count')
+
+    def __init__(self) -> None:
+        self.floor_s: float | None = None    #: host minus board time after the last commit [s]
+        self.last_s = -math.inf              #: the last board time added [s]
+        self.previous_s = -math.inf          #: the board time added before it [s]
+        self.committed_s = -math.inf         #: the board time of the last commit [s]
+        self.pending_s: float | None = None  #: the last board time added since then [s]
+        self.count = 0                       #: board times added
+
+    def fits(self, board_s: float, received_s: float, drift: float, tolerance_s: float) -> bool:
+        if board_s <= self.last_s:
+            return False
+        if self.floor_s is None:
+            return True
+        return (board_s + self.floor_s - received_s
+                <= tolerance_s + drift * (board_s - self.committed_s))
+
+    def add(self, board_s: float) -> None:
+        self.previous_s, self.last_s = self.last_s, board_s
+        self.pending_s = board_s
+        self.count += 1
+
+    def commit(self, received_s: float, drift: float) -> None:
+        last = self.pending_s
+        if last is None:
+            return
+        candidate = received_s - last
+        self.floor_s = (candidate if self.floor_s is None
+                        else min(self.floor_s + drift * (last - self.committed_s), candidate))
+        self.committed_s = last
+        self.pending_s = None
+
+
 class BoardClock:
     """Maps board time to host time through an offset on the lower envelope of latency.
 
-    The samples of one received chunk share one offset, so their host
-    stamps keep the board's spacing exactly. Per chunk,
-    ``offset = min(offset + drift * dt_board, received - last_board_time)``:
-    it tracks the smallest latency seen (the last sample of a chunk can not
-    have been received before it was taken, so its stamp is never after the
-    receive time once converged) and may grow by the assumed clock drift, so
-    a slow board clock is followed too. To keep the host stamps strictly
-    increasing, the offset falls by at most ``max_fall_fraction`` of the
-    board time elapsed between chunks. A board time going backwards (the
-    board restarted) restarts the mapping.
+    The estimate of host minus board time follows, per chunk,
+    ``floor = min(floor + drift * dt_board, received - last_board_time)``: the
+    smallest latency seen (the last sample of a chunk can not have been
+    received before it was taken), allowed to grow by the assumed clock drift
+    so that a slow board clock is followed too. The samples of one chunk share
+    one offset, so their host stamps keep the board's spacing exactly. The
+    offset is the estimate, except that it falls by at most
+    ``max_fall_fraction`` of the board time since the previous sample, so
+    that the host stamps strictly increase.
+
+    A sample the estimate can not explain -- a board time not after the
+    previous one, or one the estimate puts more than ``tolerance_s`` (plus the
+    drift allowance) after its chunk was received, i.e. taken after it
+    arrived, as a line with a corrupted ``t_us`` -- is an outlier: it gets no
+    stamp (``None``), is counted in :attr:`outliers`, and moves nothing. The
+    outliers in a row that agree among themselves form a candidate estimate
+    of their own; when ``relock_samples`` of them do (the board's clock did
+    jump: it restarted or wrapped; or the first chunk came late and the
+    estimate is too high), the candidate becomes the estimate (counted in
+    :attr:`relocks`) and the sample that completed it is stamped.
     """
 
-    def __init__(self, drift_ppm: float = 100.0, max_fall_fraction: float = 0.5) -> None:
+    def __init__(self, drift_ppm: float = 100.0, max_fall_fraction: float = 0.5, *,
+                 tolerance_s: float = 0.002, relock_samples: int = 5) -> None:
         if drift_ppm < 0.0:
             raise ValueError(f'drift_ppm must be >= 0, got {drift_ppm}')
         if not 0.0 < max_fall_fraction < 1.0:
             raise ValueError(f'max_fall_fraction must be in (0, 1), got {max_fall_fraction}')
+        if not tolerance_s > 0.0:
+            raise ValueError(f'tolerance_s must be > 0, got {tolerance_s}')
+        if relock_samples < 1:
+            raise ValueError(f'relock_samples must be >= 1, got {relock_samples}')
         self._drift = drift_ppm * 1e-6
         self._max_fall = max_fall_fraction
+        self._tolerance_s = tolerance_s
+        self._relock_samples = relock_samples
+        self._estimate = _Estimate()
+        self._candidate: _Estimate | None = None
         self._offset_s: float | None = None
-        self._last_board_s = 0.0
+        self._last_host_s = -math.inf
+        self.outliers = 0  #: samples given no stamp: the estimate could not explain them
+        self.relocks = 0   #: times a candidate estimate replaced the estimate
 
     @property
     def offset_s(self) -> float | None:
@@ -110,35 +189,68 @@ class BoardClock:
         return self._offset_s
 
     def reset(self) -> None:
+        """Forget the estimate (a reconnection): the next chunk starts a new one."""
+        self._estimate = _Estimate()
+        self._candidate = None
         self._offset_s = None
 
-    def map_chunk(self, board_s: list[float], received_s: float) -> list[float]:
-        """Host stamps [s] of the board times of one chunk received at ``received_s``."""
-        out: list[float] = []
-        start = 0
-        for k in range(1, len(board_s) + 1):
-            if k == len(board_s) or board_s[k] <= board_s[k - 1]:
-                out += self._map_run(board_s[start:k], received_s)
-                start = k
+    def map_chunk(self, board_s: list[float], received_s: float) -> list[float | None]:
+        """Host stamps [s] of the board times of one chunk received at ``received_s``;
+        ``None`` for an outlier (class docstring)."""
+        drift, tolerance = self._drift, self._tolerance_s
+        out: list[float | None] = [None] * len(board_s)
+        estimate = self._estimate
+        run: list[int] = []          # the samples stamped through ``estimate``
+        before_s = estimate.last_s   # the board time before the run's first
+        for k, b in enumerate(board_s):
+            if estimate.fits(b, received_s, drift, tolerance):
+                if not run:
+                    before_s = estimate.last_s
+                estimate.add(b)
+                run.append(k)
+                self._candidate = None
+                continue
+            candidate = self._candidate
+            if candidate is None or not candidate.fits(b, received_s, drift, tolerance):
+                candidate = self._candidate = _Estimate()
+            candidate.add(b)
+            if candidate.count < self._relock_samples:
+                self.outliers += 1
+                continue
+            # enough samples in a row agree with the candidate: it is the estimate now
+            self._stamp_run(estimate, board_s, run, before_s, received_s, out)
+            self.relocks += 1
+            estimate = self._estimate = candidate
+            self._candidate = None
+            run, before_s = [k], candidate.previous_s
+        self._stamp_run(estimate, board_s, run, before_s, received_s, out)
+        if self._candidate is not None:
+            self._candidate.commit(received_s, drift)
         return out
 
-    def to_host(self, board_s: float, received_s: float) -> float:
-        """Host stamp of a single sample (a chunk of one)."""
-        return self._map_run([board_s], received_s)[0]
+    def to_host(self, board_s: float, received_s: float) -> float | None:
+        """Host stamp of a single sample (a chunk of one); ``None`` for an outlier."""
+        return self.map_chunk([board_s], received_s)[0]
 
-    def _map_run(self, run: list[float], received_s: float) -> list[float]:
-        first, last = run[0], run[-1]
-        candidate = received_s - last
-        offset = self._offset_s
-        gap = first - self._last_board_s
-        if offset is None or gap <= 0.0:
-            offset = candidate
-        else:
-            offset = max(min(offset + self._drift * (last - self._last_board_s), candidate),
-                         offset - self._max_fall * gap)
+    def _stamp_run(self, estimate: _Estimate, board_s: list[float], run: list[int],
+                   before_s: float, received_s: float, out: list[float | None]) -> None:
+        """Commit ``estimate`` at ``received_s``; stamp ``run`` (indices into ``board_s``,
+        the first after board time ``before_s``) with one offset."""
+        estimate.commit(received_s, self._drift)
+        if not run:
+            return
+        offset = estimate.floor_s
+        assert offset is not None
+        first = board_s[run[0]]
+        if self._offset_s is not None:
+            # the first stamp at least (1 - max_fall) of its board spacing after the last one
+            gap = first - before_s if before_s > -math.inf else 0.0
+            offset = max(offset, self._last_host_s + max((1.0 - self._max_fall) * gap, 1e-6)
+                         - first)
         self._offset_s = offset
-        self._last_board_s = last
-        return [b + offset for b in run]
+        for k in run:
+            out[k] = board_s[k] + offset
+        self._last_host_s = board_s[run[-1]] + offset
 
 
 class SerialLoadCell(LoadCellBackend):
@@ -151,7 +263,8 @@ class SerialLoadCell(LoadCellBackend):
         self._decoder = LoadCellStreamDecoder(
             require_checksum=s.require_checksum, adc_bits=s.adc_bits,
             max_gap_us=max(1, round(s.max_gap_s * 1e6)), resync_lines=s.resync_lines)
-        self._board_clock = BoardClock(s.clock_drift_ppm)
+        self._board_clock = BoardClock(s.clock_drift_ppm, tolerance_s=s.stamp_tolerance_s,
+                                       relock_samples=s.clock_relock_samples)
         self._volts_per_signal_count = s.volts_per_count / s.adc_gain
         self._lock = threading.Lock()
         self._queue: deque[Sample] = deque()
@@ -212,6 +325,8 @@ class SerialLoadCell(LoadCellBackend):
                 'samples': self.samples_received,
                 'rejected': sum(self._decoder.rejected.values()),
                 'resyncs': self._decoder.resyncs,
+                'stamp_outliers': self._board_clock.outliers,
+                'clock_relocks': self._board_clock.relocks,
                 'queue_overflow': self.queue_overflow,
                 'last_error': link.last_error,
                 'last_rejection': (f'{self._decoder.last_rejection.reason.value}: '
@@ -235,14 +350,18 @@ class SerialLoadCell(LoadCellBackend):
             stamps = self._board_clock.map_chunk([item.t_us * 1e-6 for item in raw], received_s)
             queue = self._queue
             room = self._settings.queue_size - len(queue)
+            taken = 0
             for item, stamp_s in zip(raw, stamps):
+                if stamp_s is None:   # an outlier of the board clock: dropped, counted there
+                    continue
                 if room <= 0:
                     queue.popleft()
                     self.queue_overflow += 1
                 else:
                     room -= 1
                 queue.append(Sample(stamp_s, item.counts * scale))
-            self.samples_received += len(raw)
+                taken += 1
+            self.samples_received += taken
 
     def _on_disconnect(self, reason: str) -> None:
         with self._lock:

@@ -3,7 +3,10 @@
 They stand where the acquisition board stands on the real bench: the load
 cell's bridge signal arrives on a wire (``deap_common.wires.LOAD_CELL_BRIDGE``),
 the amplifier's input, enable line and monitor outputs are wires too. The
-drivers above them are the same as with the ``serial`` backends.
+drivers above them are the same as with the ``serial`` backends. The plant's
+amplifier watchdog (no input write for 0.5 s while enabled: output 0 and
+disabled, as the board's firmware) trips a wire of its own, which
+:meth:`SimAmplifier.take_faults` reports as the board's ``WD`` fault.
 
 Times are the host's monotonic clock, as for the serial backends. A bridge
 sample's time is when the plant took it, as the serial backend's is the
@@ -25,7 +28,8 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from deap_driver.backends.base import AmplifierBackend, AmplifierMonitor, LoadCellBackend, Sample
+from deap_driver.backends.base import (AmplifierBackend, AmplifierMonitor, BoardFault,
+                                       LoadCellBackend, Sample)
 from deap_common import rosutil, wires
 from deap_common.cdr import WireValue
 from deap_common.clocks import monotonic_stamp_s, read_clock_pair
@@ -83,12 +87,16 @@ class SimAmplifier(AmplifierBackend):
         self._input_pub = node.create_publisher(Float64, wires.AMPLIFIER_INPUT, rosutil.RELIABLE_QOS)
         self._input = Float64()
         self._enable_pub = node.create_publisher(Float64, wires.AMPLIFIER_ENABLE,
-                                                 rosutil.RELIABLE_QOS)
+                                                 rosutil.LATCHED_QOS)   # a level
         self._subs = [
             node.create_subscription(Float64, wires.HV_MONITOR, self._on_hv, rosutil.SENSOR_PUB_QOS),
             node.create_subscription(Float64, wires.CURRENT_MONITOR, self._on_current,
                                      rosutil.SENSOR_PUB_QOS),
+            node.create_subscription(Float64, wires.AMPLIFIER_WATCHDOG, self._on_watchdog,
+                                     rosutil.RELIABLE_QOS),
         ]
+        self._faults: list[BoardFault] = []
+        self._watchdog_high = False
         self._hv_v = math.nan
         self._current_a = 0.0
         self._over_current = False
@@ -104,6 +112,17 @@ class SimAmplifier(AmplifierBackend):
         self._current_a = msg.data / wires.CURRENT_MONITOR_V_PER_A
         if self._current_a >= self.over_current_a:
             self._over_current = True
+
+    def _on_watchdog(self, msg: Float64) -> None:
+        high = msg.data > wires.ENABLE_THRESHOLD_V
+        if high and not self._watchdog_high:
+            self._faults.append(BoardFault(time.monotonic(), 'WD',
+                                           'amplifier watchdog: no V_sig for 0.5 s'))
+        self._watchdog_high = high
+
+    def take_faults(self) -> list[BoardFault]:
+        faults, self._faults = self._faults, []
+        return faults
 
     def write(self, v_sig_v: float) -> bool:
         if self._closed:

@@ -76,25 +76,28 @@ class Parameters:
     """All physical parameters of the plant (SI units; see each field's metadata).
 
     Construct with keyword arguments to override defaults; invalid values
-    raise ``ValueError`` naming the field.
+    raise ``ValueError`` naming the field. Each range is the physically
+    plausible one (docs/physics.md, "Parameter ranges", gives the reason of
+    each): a value of the right sign but an absurd magnitude (a 1e-320 m film,
+    a 1e-320 V/N load cell) would make a field, a force or a time step
+    infinite, and is refused like a negative one.
     """
 
     # ---------------------------------------------------------------- film and geometry
     layers: int = _p(2, '-', 'number of film layers in parallel (each sees the full voltage)',
                      'paper Sec. 5.2 (double-layer actuator)', minimum=1, maximum=20)
     film_thickness_m: float = _p(0.5e-3, 'm', 'thickness z0 of one unstretched layer',
-                                 '3M VHB 4905 datasheet (0.5 mm)', minimum=0.0, maximum=0.01,
-                                 exclusive_minimum=True)
+                                 '3M VHB 4905 datasheet (0.5 mm)', minimum=1e-6, maximum=0.01)
     prestretch_x: float = _p(5.0, '-', 'pre-stretch lambda_x along the clamps (1 = none)',
                              'paper Sec. 5.2 (400 % engineering pre-strain)', minimum=1.0, maximum=20.0)
     prestretch_y: float = _p(4.6, '-', 'pre-stretch lambda_y along the load cell axis (1 = none)',
                              'paper Sec. 5.2 (360 % engineering pre-strain)', minimum=1.0, maximum=20.0)
     film_width_m: float = _p(0.100, 'm', 'width of the pre-stretched film along x (carries the pre-tension)',
-                             'chosen (the paper gives none): 20 mm unstretched x 5', minimum=0.0,
-                             maximum=2.0, exclusive_minimum=True)
+                             'chosen (the paper gives none): 20 mm unstretched x 5', minimum=1e-3,
+                             maximum=2.0)
     electrode_width_m: float = _p(0.010, 'm', 'width x0 of the electrodes along x in the stretched film (Eq. 13)',
-                                  'chosen (the paper gives none) for ~2.7 N at 7 kV', minimum=0.0,
-                                  maximum=2.0, exclusive_minimum=True)
+                                  'chosen (the paper gives none) for ~2.7 N at 7 kV', minimum=1e-4,
+                                  maximum=2.0)
     relative_permittivity: float = _p(4.7, '-', 'relative permittivity epsilon_r of VHB (Eqs. 1, 13)',
                                       'Kofod et al. 2003, J. Intell. Mater. Syst. Struct. 14:787 (4.7)',
                                       minimum=1.0, maximum=100.0)
@@ -109,8 +112,7 @@ class Parameters:
     ogden_alpha2: float = _p(4.0, '-', 'Ogden alpha2 of Eq. 20', 'chosen (strain stiffening, Fig. 6)',
                              minimum=0.0, maximum=20.0, exclusive_minimum=True)
     bulk_to_shear_ratio: float = _p(1.0e5, '-', 'bulk modulus K over the small-strain shear modulus G0',
-                                    'DESIGN.md physics notes (VHB: K ~ 1e5 G)', minimum=0.0, maximum=1e9,
-                                    exclusive_minimum=True)
+                                    'DESIGN.md physics notes (VHB: K ~ 1e5 G)', minimum=1.0, maximum=1e9)
     electrode_spread_modulus_pa: float = _p(
         0.0, 'Pa', 'in-plane stiffness M_s against which the electroded strip spreads into the passive film: the '
         'Maxwell pressure thins it by a further P/M_s beyond Eq. 9 (0 = fully confined, Eq. 9 alone)',
@@ -123,13 +125,12 @@ class Parameters:
                          'chosen; VHB relaxes to ~40 % within minutes (Wissler & Mazza 2007, Hossain et al. 2012)',
                          minimum=0.0, maximum=1.0)
     prony_tau1_s: float = _p(1.5, 's', 'Prony time constant tau1', 'chosen (Fig. 5: fast part of the decay)',
-                             minimum=0.0, maximum=1e6, exclusive_minimum=True)
+                             minimum=1e-3, maximum=1e6)
     prony_g2: float = _p(0.20, '-', 'Prony weight g2', 'chosen', minimum=0.0, maximum=1.0)
-    prony_tau2_s: float = _p(15.0, 's', 'Prony time constant tau2', 'chosen', minimum=0.0, maximum=1e6,
-                             exclusive_minimum=True)
+    prony_tau2_s: float = _p(15.0, 's', 'Prony time constant tau2', 'chosen', minimum=1e-3, maximum=1e6)
     prony_g3: float = _p(0.10, '-', 'Prony weight g3', 'chosen', minimum=0.0, maximum=1.0)
     prony_tau3_s: float = _p(90.0, 's', 'Prony time constant tau3', 'chosen (Fig. 5: 3 min dwell nearly relaxed)',
-                             minimum=0.0, maximum=1e6, exclusive_minimum=True)
+                             minimum=1e-3, maximum=1e6)
     electrostatic_creep_fraction: float = _p(
         0.04, '-', 'long-term growth kappa of the force drop at constant voltage (F_es -> (1+kappa) F_es)',
         'chosen (Figs. 10-11: slow drift of the controller output)', minimum=0.0, maximum=1.0)
@@ -140,7 +141,7 @@ class Parameters:
     # ---------------------------------------------------------------- dielectric breakdown
     breakdown_field_unstretched_v_per_m: float = _p(
         18.0e6, 'V/m', 'breakdown field E_B0 of the unstretched film', 'Kofod 2001, as quoted in the paper Sec. 2',
-        minimum=0.0, maximum=1e10, exclusive_minimum=True)
+        minimum=1e6, maximum=1e9)
     breakdown_stretch_exponent: float = _p(
         0.942, '-', 'exponent k of E_B = E_B0 (lambda_x lambda_y)^k',
         'chosen: breakdown at ~7.5 kV (paper Sec. 5.2); power-law form after Huang et al. 2012',
@@ -150,23 +151,21 @@ class Parameters:
         'chosen', minimum=0.0, maximum=1.0)
     # ---------------------------------------------------------------- HV amplifier (Eq. 12)
     amplifier_gain_c10: float = _p(1071.0, 'V/V', 'C10 of Eq. 12', 'paper Sec. 4 (C10 ~ 1071)',
-                                   minimum=0.0, maximum=1e6, exclusive_minimum=True)
+                                   minimum=1.0, maximum=1e6)
     amplifier_offset_c11_v: float = _p(210.0, 'V', 'C11 of Eq. 12', 'paper Sec. 4 (C11 ~ 210 V)',
                                        minimum=-1e5, maximum=1e5)
     amplifier_max_output_v: float = _p(10_000.0, 'V', 'saturation of the amplifier output',
-                                       'paper (10 kV source)', minimum=0.0, maximum=1e6, exclusive_minimum=True)
+                                       'paper (10 kV source)', minimum=1.0, maximum=1e6)
     amplifier_tau_s: float = _p(0.01, 's', 'first-order time constant of the amplifier output',
                                 'chosen (typical compact 10 kV DC-DC module)', minimum=0.0, maximum=10.0)
     amplifier_slew_v_per_s: float = _p(20_000.0, 'V/s', 'slew-rate limit of the amplifier output',
-                                       'chosen (current-limited module charging the film)', minimum=0.0,
-                                       maximum=1e9, exclusive_minimum=True)
+                                       'chosen (current-limited module charging the film)', minimum=1.0,
+                                       maximum=1e9)
     # ---------------------------------------------------------------- load cell (Eq. 14) and ADC
     load_cell_sensitivity_v_per_n: float = _p(3.0e-3 / 22.24, 'V/N', 'C2 of Eq. 14 (bridge output per newton)',
-                                              'paper Sec. 4 (3 mV / 22.24 N)', minimum=0.0, maximum=1.0,
-                                              exclusive_minimum=True)
+                                              'paper Sec. 4 (3 mV / 22.24 N)', minimum=1e-9, maximum=1.0)
     load_cell_capacity_n: float = _p(22.24, 'N', 'rated capacity (full scale) of the load cell',
-                                     'paper Sec. 4 (22.24 N = 5 lbf)', minimum=0.0, maximum=1e5,
-                                     exclusive_minimum=True)
+                                     'paper Sec. 4 (22.24 N = 5 lbf)', minimum=1e-3, maximum=1e5)
     load_cell_noise_rms_v: float = _p(9.0e-7, 'V', 'rms noise of the bridge signal',
                                       'paper Sec. 4 (0.03 % of the 3 mV full scale)', minimum=0.0, maximum=1.0)
     load_cell_offset_v: float = _p(0.0, 'V', 'bridge output at zero force', 'chosen (ideal, tared cell)',
@@ -174,8 +173,7 @@ class Parameters:
     adc_bits: int = _p(24, 'bit', 'resolution of the bridge ADC', 'assumed: 24-bit bridge ADC (HX711 class)',
                        minimum=2, maximum=32)
     adc_range_v: float = _p(0.01953125, 'V', 'ADC input range +/- adc_range_v',
-                            'assumed: gain 128 with a 5 V reference (+/-19.53 mV)', minimum=0.0, maximum=10.0,
-                            exclusive_minimum=True)
+                            'assumed: gain 128 with a 5 V reference (+/-19.53 mV)', minimum=1e-6, maximum=10.0)
 
     # ---------------------------------------------------------------- clamp on the load cell (mechanical mode)
     clamp_mode_frequency_hz: float = _p(

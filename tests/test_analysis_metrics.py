@@ -227,3 +227,16 @@ def test_largest_gap_between_the_stamps_in_a_window():
     assert math.isnan(largest_gap_s(t, stamps, 2.0, 3.0))
     with pytest.raises(ValueError):
         largest_gap_s(t[::-1], stamps, 0.0, 1.0)
+
+
+def test_the_report_says_what_hv_limits_a_run_had():
+    from deap_bench.analysis.report import safety_limits_lines
+
+    config = {'nodes': {'/hv_amplifier': {'v_kv_max_v': 6000.0, 'slew_rate_v_per_s': 10.0,
+                                          'backend': 'sim'}}}
+    updates = [(12.5, {'nodes': {'/hv_amplifier': {'v_kv_max_v': 5000.0}}}),
+               (13.0, {'nodes': {'/force_controller': {'pid.kp': 2.0}}})]
+    lines = safety_limits_lines(config, updates)
+    assert lines[0].startswith('HV limits at the start: HV 6000 V (V_sig 5.4062 V), slew 10 V/s')
+    assert lines[1:] == ['HV limits changed at 12.50 s: v_kv_max_v = 5000']
+    assert 'not recorded' in safety_limits_lines(None)[0]

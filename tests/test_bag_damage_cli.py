@@ -1,13 +1,20 @@
-"""``analyze``, ``recover`` and ``identify`` on damaged bags and broken ``metadata.yaml``, run as a
-user runs them (``ros2run deap_bench analyze``, ``python -m deap_bench.bag.recover``): one clear
+"""``analyze``, ``recover`` and ``identify`` on damaged bags and broken ``metadata.yaml``: one clear
 line per problem, no traceback; exit 0 with a warning when data was skipped, 1 when the input
-is unusable."""
+is unusable.
+
+Two tests run the commands as a user runs them (``ros2run deap_bench analyze``,
+``python -m deap_bench.bag.recover``), in processes of their own; the others call the same
+entry points in the test's process (a process costs 2-3 s of start-up here), output captured.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import shutil
 import subprocess
 import sys
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -73,13 +80,32 @@ def damage_chunk(bag: Path, index: int) -> tuple[int, int]:
     return seg.offset, counts
 
 
-def run(*argv: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+def run_process(*argv: str) -> subprocess.CompletedProcess:
+    """The command in a process of its own, as a user types it."""
     cmd = list(argv)
     if cmd[0] in ('analyze', 'identify'):
         cmd = [shutil.which('ros2run') or 'ros2run', 'deap_bench', *cmd]
     elif cmd[0] == 'recover':
         cmd = [sys.executable, '-m', 'deap_bench.bag.recover', *cmd[1:]]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=180, cwd=cwd)
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+
+
+def run(*argv: str) -> subprocess.CompletedProcess:
+    """The command's entry point in this process, its output captured; an exception that
+    escapes it is printed as the traceback a user would see."""
+    from deap_bench.analysis import cli, identify_cli
+    from deap_bench.bag import recover
+    main = {'analyze': cli.main, 'identify': identify_cli.main, 'recover': recover.main}[argv[0]]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(argv[1:]))
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 1
+        except Exception:  # noqa: BLE001 - what a user would see, for no_traceback
+            traceback.print_exc()
+            code = 1
+    return subprocess.CompletedProcess(list(argv), code, out.getvalue(), err.getvalue())
 
 
 def lines_of(text: str, prefix: str) -> list[str]:
@@ -94,7 +120,7 @@ def test_analyze_a_finished_bag_with_a_bad_chunk_warns_once_and_exits_0(tmp_path
     bag = bench_bag(tmp_path / 'run')
     offset, lost = damage_chunk(bag, 30)
     assert lost > 100
-    p = run('analyze', str(bag), '--no-plots')
+    p = run_process('analyze', str(bag), '--no-plots')
     no_traceback(p)
     assert p.returncode == 0, p.stderr
     warnings = lines_of(p.stderr, 'analyze: warning:')
@@ -123,7 +149,7 @@ def test_a_bag_with_nothing_readable_is_one_error_line_and_exit_1(tmp_path):
                     T0 + i * MS, msgtype='std_msgs/msg/Float64')
     offset, lost = damage_chunk(bag, 0)
     for cmd in (('analyze', str(bag), '--no-plots'), ('recover', str(bag), '-o', str(tmp_path / 'out'))):
-        p = run(*cmd)
+        p = run_process(*cmd)
         no_traceback(p)
         assert p.returncode == 1, p.stderr
         (error,) = [line for line in p.stderr.splitlines() if line.strip()]

@@ -77,7 +77,8 @@ Rules
   the output reaches 0); :meth:`HvSafety.ramp_down_steps` lists the values a
   node writes at a fixed period to run that ramp before exiting.
 
-Each rule is checked in ``tests/test_driver_hv_safety.py``.
+Each rule is checked in ``tests/test_driver_hv_safety.py``, the invariants over random
+sequences in ``tests/test_driver_hv_safety_properties.py``.
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from ..bag.reader import BagError
-from .loader import RunData, load_run
+from .loader import RunData, load_for_cli, load_run
 from .open_loop import ForceModel, ramp_samples
 from .plots import figure_comparison, figure_force_vs_voltage, figure_run, save_png
 from .report import (
@@ -153,22 +153,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     paths = [args.bag] + ([args.compare] if args.compare else [])
     runs: list[RunData] = []
     for path in paths:
-        try:
-            runs.append(_load(path))
-        except FileNotFoundError:
-            print(f'analyze: error: {path} does not exist', file=err)
+        run = load_for_cli(path, 'analyze', err, load=_load)
+        if run is None:
             return 1
-        except BagError as exc:
-            print(f'analyze: error: {exc}', file=err)
-            return 1
-        except OSError as exc:
-            print(f'analyze: error: {exc.filename or path}: {exc.strerror or exc}', file=err)
-            return 1
-        except Exception as exc:  # noqa: BLE001 - e.g. a damaged message in a chunk without CRC
-            print(f'analyze: error: {path} cannot be read ({type(exc).__name__}: {exc})', file=err)
-            return 1
-        for line in runs[-1].warnings + runs[-1].damage:
-            print(f'analyze: warning: {line}', file=err)
+        runs.append(run)
     try:
         reports = [analyze_run(r, settling_band=args.band, band_basis=args.band_basis,
                                min_step_n=args.min_step, model=model,

@@ -27,9 +27,8 @@ from pathlib import Path
 
 from deap_sim.model import DEFAULT_PARAMETERS, load_parameters_yaml
 
-from ..bag.reader import BagError
 from .identification import IdentificationError, identify, write_plant_yaml
-from .loader import load_run
+from .loader import load_for_cli
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -55,22 +54,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         print(f'identify: error: --base {args.base}: {exc}', file=err)
         return 1
-    try:
-        run = load_run(args.bag)
-    except FileNotFoundError:
-        print(f'identify: error: {args.bag} does not exist', file=err)
+    run = load_for_cli(args.bag, 'identify', err)
+    if run is None:
         return 1
-    except BagError as exc:
-        print(f'identify: error: {exc}', file=err)
-        return 1
-    except OSError as exc:
-        print(f'identify: error: {exc.filename or args.bag}: {exc.strerror or exc}', file=err)
-        return 1
-    except Exception as exc:  # noqa: BLE001 - e.g. a damaged message in a chunk without CRC
-        print(f'identify: error: {args.bag} cannot be read ({type(exc).__name__}: {exc})', file=err)
-        return 1
-    for line in run.warnings + run.damage:
-        print(f'identify: warning: {line}', file=err)
     try:
         result = identify(run, base, fit_prony=args.fit_prony)
     except IdentificationError as exc:

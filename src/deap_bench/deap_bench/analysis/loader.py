@@ -8,14 +8,14 @@ kept as the ``stamp_s`` column on the same time base.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
-from ..bag.reader import BagReader, TopicColumns
+from ..bag.reader import BagError, BagReader, TopicColumns
 from ..bag.schemas import BENCH_TOPICS
 
 #: Roles loaded by :func:`load_run` and the column each one's main value goes to.
@@ -172,3 +172,27 @@ def sample_and_hold(t_query_s: np.ndarray, t_s: np.ndarray, values: np.ndarray) 
     idx = np.searchsorted(t_s, t_query_s, side='right') - 1
     out = values[np.clip(idx, 0, None)]
     return np.where(idx >= 0, out, np.nan)
+
+
+def load_for_cli(path: Path, prog: str, err: TextIO,
+                 load: Callable[[Path], RunData] = load_run) -> RunData | None:
+    """``load(path)`` for a command-line tool: None after one ``<prog>: error:`` line on
+    ``err`` when the bag cannot be read; else the run, after one ``<prog>: warning:`` line
+    on ``err`` per warning and damaged part (the part skipped and what it cost)."""
+    try:
+        run = load(path)
+    except FileNotFoundError:
+        print(f'{prog}: error: {path} does not exist', file=err)
+        return None
+    except BagError as exc:
+        print(f'{prog}: error: {exc}', file=err)
+        return None
+    except OSError as exc:
+        print(f'{prog}: error: {exc.filename or path}: {exc.strerror or exc}', file=err)
+        return None
+    except Exception as exc:  # noqa: BLE001 - e.g. a damaged message in a chunk without CRC
+        print(f'{prog}: error: {path} cannot be read ({type(exc).__name__}: {exc})', file=err)
+        return None
+    for line in run.warnings + run.damage:
+        print(f'{prog}: warning: {line}', file=err)
+    return run

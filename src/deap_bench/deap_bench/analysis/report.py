@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from deap_driver.hv_safety import HV_SAFETY_PARAMS, HvSafetySettings, limits_in_force
 
 from .loader import RunData, Signal
 from ..machine_probe import covered_s
@@ -96,6 +98,8 @@ class RunReport:
     config: dict[str, Any] | None = None
     #: Which force the step metrics used (:data:`FORCE_SOURCES`).
     force_source: str = FORCE_SOURCES['measured']
+    #: The HV driver's safety limits of the run (:func:`safety_limits_lines`).
+    safety_limits: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (NaN as null)."""
@@ -113,6 +117,7 @@ class RunReport:
             'skipped_steps': self.skipped_steps,
             'config': self.config,
             'force_source': self.force_source,
+            'safety_limits': self.safety_limits,
         }
 
 
@@ -137,6 +142,35 @@ def summarize(steps: Sequence[StepMetrics]) -> dict[str, Any]:
         'sustained_steps': sum(1 for s in steps if s.stability == 'sustained'),
         'stable_steps': sum(1 for s in steps if s.stability == 'stable'),
     }
+
+
+#: The node whose parameters hold the safety limits of a run.
+HV_NODE = '/hv_amplifier'
+_SAFETY_NAMES = frozenset(spec.name for spec in HV_SAFETY_PARAMS)
+
+
+def safety_limits_lines(config: Mapping[str, Any] | None,
+                        updates: Sequence[tuple[float, Mapping[str, Any]]] = ()) -> list[str]:
+    """The HV driver's safety limits a run had, from its recorded configuration: those in
+    force at the start, then each change of one, at its time from the start [s]."""
+    nodes = (config or {}).get('nodes')
+    values = nodes.get(HV_NODE) if isinstance(nodes, Mapping) else None
+    if not isinstance(values, Mapping):
+        return [f'HV limits: not recorded (no parameters of {HV_NODE} in the bag)']
+    try:
+        start = HvSafetySettings(**{k: v for k, v in values.items() if k in _SAFETY_NAMES})
+        lines = [f'HV limits at the start: {limits_in_force(start)}']
+    except (TypeError, ValueError) as exc:
+        lines = [f'HV limits at the start: not valid settings ({exc})']
+    for t_s, changes in updates:
+        changed_nodes = changes.get('nodes') if isinstance(changes, Mapping) else None
+        hv = changed_nodes.get(HV_NODE) if isinstance(changed_nodes, Mapping) else None
+        safety = {k: v for k, v in (hv or {}).items() if k in _SAFETY_NAMES}
+        if safety:
+            lines.append(f'HV limits changed at {t_s:.2f} s: '
+                         + ', '.join(f'{k} = {v:g}' if isinstance(v, (int, float)) else f'{k} = {v}'
+                                     for k, v in safety.items()))
+    return lines
 
 
 def analyze_run(
@@ -173,6 +207,7 @@ def analyze_run(
         path=str(run.path), label=run.label, controller_type=run.controller_type,
         complete=run.complete, duration_s=run.duration_s, settling_band=settling_band,
         band_basis=band_basis, config=run.config, force_source=source or FORCE_SOURCES[force],
+        safety_limits=safety_limits_lines(run.config, run.config_updates),
     )
     steps = []
     if len(run.setpoint) >= 2:
@@ -250,6 +285,8 @@ def steps_table_markdown(report: RunReport) -> str:
     header = ['step', 't [s]', 'set point [N]'] + [c for c, _, _ in _COLUMNS]
     band = BAND_RULE.format(pct=report.settling_band * 100, basis=report.band_basis)
     title = f'**{report.label}**: {len(report.steps)} steps on the {report.force_source}; {band}'
+    if report.safety_limits:
+        title += '\n\n' + '\n'.join(f'- {line}' for line in report.safety_limits)
     if not report.steps:
         return title + '\n\n(no set-point steps found)'
     return title + '\n\n' + _table(header, [_row(s) for s in report.steps])

@@ -33,6 +33,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.signal import butter, detrend, hilbert, sosfiltfilt, sosfreqz
 from scipy.signal.windows import hann
 
@@ -67,6 +68,14 @@ class SpectralPeak:
 NO_PEAK = SpectralPeak(math.nan, math.nan, math.inf, 0.0)
 
 
+def _finite(t_s: ArrayLike, x: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The samples whose time and value are both finite, as float arrays."""
+    t = np.asarray(t_s, dtype=float)
+    y = np.asarray(x, dtype=float)
+    keep = np.isfinite(t) & np.isfinite(y)
+    return t[keep], y[keep]
+
+
 def _uniform(t_s: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     dt = float(np.median(np.diff(t_s)))
     n = int(math.floor((t_s[-1] - t_s[0]) / dt)) + 1
@@ -88,10 +97,7 @@ def dominant_peak(t_s: np.ndarray, x: np.ndarray, *, min_cycles: float = 2.0, ma
     Returns:
         :data:`NO_PEAK` for a record too short to hold ``min_cycles`` periods at 16 samples.
     """
-    t_s = np.asarray(t_s, dtype=float)
-    x = np.asarray(x, dtype=float)
-    keep = np.isfinite(t_s) & np.isfinite(x)
-    t_s, x = t_s[keep], x[keep]
+    t_s, x = _finite(t_s, x)
     if len(t_s) < 16 or not t_s[-1] > t_s[0]:
         return NO_PEAK
     grid, y, dt = _uniform(t_s, x)
@@ -244,10 +250,7 @@ def ring_growth(t_s: np.ndarray, x: np.ndarray, *, frequency_hz: float | None = 
     Fewer than ``min_blocks`` blocks above the noise give verdict ``none``. A hold of T
     seconds resolves growth rates of about 2 / T and more (the amplitude changes by e²).
     """
-    t_s = np.asarray(t_s, dtype=float)
-    x = np.asarray(x, dtype=float)
-    keep = np.isfinite(t_s) & np.isfinite(x)
-    t_s, x = t_s[keep], x[keep]
+    t_s, x = _finite(t_s, x)
     if len(t_s) < 16 or not t_s[-1] > t_s[0]:
         return NO_RING
     if frequency_hz is None:

@@ -52,8 +52,7 @@ def test_the_watchdog_trips_after_500_ms_without_a_v_write_while_enabled():
     watchdog = AmplifierWatchdog()
     watchdog.tick(0.0)
     assert _run(watchdog, 0.0, 2.0) is None          # disabled: nothing to trip
-    watchdog.command()                                # the host sends V before E 1
-    watchdog.enable(True)
+    watchdog.enable(True)                             # the edge: a full period from here
     for k in range(20):                               # fed every 50 ms: holds
         assert _run(watchdog, 2.0 + 0.05 * k, 0.05) is None
         watchdog.command()
@@ -63,12 +62,10 @@ def test_the_watchdog_trips_after_500_ms_without_a_v_write_while_enabled():
     assert watchdog.trips == 1
     watchdog.command()                                # a V write alone does not re-enable
     assert _run(watchdog, 4.0, 0.1) is None and not watchdog.enabled
-    watchdog.enable(True)                             # an enable write does, but does not
-    assert watchdog.enabled                           # feed it: 0.5 s after the V at 4.0
-    assert _run(watchdog, 4.1, 0.5) == pytest.approx(4.5, abs=0.0015)
-    watchdog.command()
-    watchdog.enable(True)
-    assert _run(watchdog, 4.6, 0.49) is None and watchdog.enabled
+    watchdog.enable(True)                             # an enable edge does, for a full period
+    assert _run(watchdog, 4.1, 0.49) is None and watchdog.enabled
+    watchdog.enable(True)                             # a repeated enable is no edge: no feed
+    assert _run(watchdog, 4.59, 0.1) == pytest.approx(4.6, abs=0.0015)
     watchdog.enable(False)
     assert not watchdog.enabled
 

@@ -12,7 +12,11 @@ same rule on those wires with :class:`AmplifierWatchdog`:
   valid ``V`` line feeds the board's (the host writes V_sig at least every
   50 ms, before every enable and while disabled);
 * a write of the enable line above its threshold enables the amplifier, a
-  write below disables it;
+  write below disables it; the edge from off to on starts a full period: on
+  the serial link the host's ``V`` comes before its ``E 1`` in order, while two
+  wire topics are matched and delivered each on its own (a subscriber that
+  joins reads the latched enable at once, and the input wire's next write up
+  to 50 ms later), so the edge stands for the ``V`` sent just before it;
 * enabled and not fed for ``timeout_s``, it trips: the amplifier is disabled
   and its input taken as 0 V until the enable line is written on again, as
   the firmware needs a new ``E 1``.
@@ -53,7 +57,9 @@ class AmplifierWatchdog:
         self.silent_s = 0.0
 
     def enable(self, on: bool) -> None:
-        """An enable-line write arrived: on enables, off disables (neither feeds it)."""
+        """An enable-line write arrived: on enables, off disables; the edge to on feeds it."""
+        if on and not self.enabled:
+            self.silent_s = 0.0
         self.enabled = bool(on)
 
     def tick(self, now_s: float) -> bool:

@@ -48,6 +48,15 @@ class SimBench:
         self.probe.wait_for_subscribers(pub, 1, timeout=60.0)
         return pub
 
+    def ramp_to(self, pub, value_v: float, timeout: float = 20.0) -> None:
+        """Command ``value_v`` every 10 ms on ``pub`` until the driver writes it (a controller's
+        rate, not a synchronisation)."""
+        deadline = time.monotonic() + timeout
+        while self.output_v() < value_v - 1e-6:
+            pub.publish(Float64(data=value_v))
+            time.sleep(0.01)
+            assert time.monotonic() < deadline, 'output never reached the command'
+
     def output_v(self) -> float:
         """The amplifier input the driver wrote last (0 when the enable line is off)."""
         dac, enable = self.dac.last(), self.enable.last()

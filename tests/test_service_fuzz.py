@@ -111,11 +111,7 @@ def test_a_lifecycle_transition_the_state_does_not_have_is_refused(context):
 
 # ------------------------------------------------------------------ through the graph
 def _ramp_up(bench, pub, value_v=HOLD_V):
-    deadline = time.monotonic() + 20.0
-    while bench.output_v() < value_v - 1e-6:
-        pub.publish(Float64(data=value_v))
-        time.sleep(0.01)
-        assert time.monotonic() < deadline, 'output never reached the command'
+    bench.ramp_to(pub, value_v)
 
 
 class Commander:

@@ -88,11 +88,7 @@ def test_a_stalled_plant_does_not_blame_the_driver():
 
 # ------------------------------------------------------------------ a driver killed
 def _ramp_up(bench, pub, value_v=HOLD_V):
-    deadline = time.monotonic() + 20.0
-    while bench.output_v() < value_v - 1e-6:
-        pub.publish(Float64(data=value_v))
-        time.sleep(0.01)
-        assert time.monotonic() < deadline, 'output never reached the command'
+    bench.ramp_to(pub, value_v)
 
 
 def _discharge_s(v0_v: float, below_v: float) -> float:

@@ -4,7 +4,7 @@
 Generates a synthetic closed-loop run (set point, load cell, command, HV monitor and
 controller state at 1 kHz: five topics, three million messages over 600 s; a staircase of
 a step every 30 s, second-order response with noise), then times loading it into arrays
-(:func:`deap_bench.analysis.load_run`), the step metrics (:func:`analyze_run`) and the
+(:func:`deap_analysis.load_run`), the step metrics (:func:`analyze_run`) and the
 figures, in wall and CPU seconds. Generation is not timed. JSON to ``--out`` (default
 ``bench/results/analysis.json``).
 """
@@ -22,14 +22,15 @@ import time
 from pathlib import Path
 
 try:
-    import deap_bench.analysis  # noqa: F401
+    import deap_analysis  # noqa: F401
 except ImportError:  # running from a source checkout without PYTHONPATH
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'deap_bench'))
+    for _pkg in ('deap_bag', 'deap_analysis', 'deap_common', 'deap_model', 'deap_sim', 'deap_control'):
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / _pkg))
 
-from deap_bench.analysis import analyze_run, load_run  # noqa: E402
-from deap_bench.analysis.plots import figure_force_vs_voltage, figure_run, save_png  # noqa: E402
-from deap_bench.analysis.open_loop import ramp_samples  # noqa: E402
-from deap_bench.analysis.synthetic import write_staircase_run  # noqa: E402
+from deap_analysis import analyze_run, load_run  # noqa: E402
+from deap_analysis.plots import figure_force_vs_voltage, figure_run, save_png  # noqa: E402
+from deap_analysis.open_loop import ramp_samples  # noqa: E402
+from deap_analysis.synthetic import write_staircase_run  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

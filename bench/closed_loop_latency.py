@@ -4,8 +4,8 @@
 Not a test. Three parts, in this order (each can be skipped):
 
 1. **Batch staircase** (no ROS): the paper's staircase
-   (``deap_control.closed_loop.PAPER_STAIRCASE``) simulated offline by
-   ``deap_control.closed_loop.simulate`` with the gains of
+   (``deap_sim.closed_loop.PAPER_STAIRCASE``) simulated offline by
+   ``deap_sim.closed_loop.simulate`` with the gains of
    ``src/deap_control/config/force_controller.yaml``, both laws; the
    real-time factor is simulated seconds per wall-clock second.
 2. **Floor**: the bare rclpy ping-pong of ``bench/ping_pong_floor.py`` (same
@@ -187,7 +187,7 @@ def batch_staircase(repeats: int = 3,
                     yaml_path: Path = REPO / 'src' / 'deap_control' / 'config' / 'force_controller.yaml'
                     ) -> dict[str, Any]:
     """Real-time factor of ``simulate`` on the paper's staircase with the YAML gains, per law."""
-    from deap_control.closed_loop import PAPER_STAIRCASE, LoopElements, simulate
+    from deap_sim.closed_loop import PAPER_STAIRCASE, LoopElements, simulate
     from deap_control.settings import build_law
 
     values = controller_values(yaml_path)
@@ -342,9 +342,9 @@ def _recording_by(observer: Observer, topic: str, node_name: str) -> bool:
 
 def recorder_counts(bag: Path) -> dict[str, Any] | None:
     """The recorder's own counts from its closed bag (``deap_bench.recorder_stats``), or None."""
-    from deap_bench.bag.reader import BagReader
-    from deap_bench.bag.run_config import config_from_record
-    from deap_bench.run_info import STATS_RECORD
+    from deap_bag.reader import BagReader
+    from deap_bag.run_config import config_from_record
+    from deap_bag.run_info import STATS_RECORD
     try:
         with BagReader(bag) as reader:
             for name, data in reader.metadata_records:

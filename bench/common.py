@@ -48,7 +48,8 @@ RESULTS_DIR = REPO / 'bench' / 'results'
 try:
     import deap_bench.processes  # noqa: F401
 except ImportError:  # a source checkout without the workspace sourced
-    for _pkg in ('deap_bench', 'deap_common', 'deap_sim', 'deap_control', 'deap_driver'):
+    for _pkg in ('deap_bench', 'deap_bag', 'deap_analysis', 'deap_common', 'deap_model', 'deap_sim', 'deap_control',
+                 'deap_driver'):
         sys.path.insert(0, str(REPO / 'src' / _pkg))
 
 from deap_bench.processes import DomainLease, ProcessGroup, dds_env, ros_env  # noqa: E402

@@ -5,11 +5,11 @@ Not a test. Reproduces the rows of docs/controllers.md ("Four loop structures")
 that today's parameters can express: the spreading strip
 (``electrode_spread_modulus_pa`` 28 MPa, 7.72 mm electrodes) with lags only, and
 with a transport delay (``LoopElements.delay_samples``). For each route it runs
-the PID on :data:`~deap_control.closed_loop.PAPER_STAIRCASE` offline, prints the
+the PID on :data:`~deap_sim.closed_loop.PAPER_STAIRCASE` offline, prints the
 swings of the noise-free film force after each step (signed extremes between
 crossings of the ±3 mN band, mN), and then, with the load cell's noise (seeds
 0-3, three delays), how often the measured force and the true force reach the
-same oscillation verdict (``deap_bench.analysis.metrics``) at 3.1 and 2.8 N, and
+same oscillation verdict (``deap_analysis.metrics``) at 3.1 and 2.8 N, and
 the ring's frequency there. About 10 s of CPU per route.
 
 Usage:
@@ -20,11 +20,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from deap_bench.loop_report import staircase_metrics
+from deap_analysis.loop_report import staircase_metrics
 from deap_control import settings
-from deap_control.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, LoopElements, simulate
+from deap_sim.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, LoopElements, simulate
 from deap_control.laws.film_model import thickness_table
-from deap_sim.model import DEFAULT_PARAMETERS, Parameters
+from deap_model import DEFAULT_PARAMETERS, Parameters
 
 SEEDS = (0, 1, 2, 3)
 LEVELS = (3.4, 3.1, 2.8)

@@ -1,10 +1,10 @@
 #!/usr/bin/env python3
 """The four control laws on the same staircase 4.3 -> 2.5 N, offline, in one table (issue 12).
 
-Not a test. Prints ``deap_control.comparison.report_section()``: the laws on
+Not a test. Prints ``deap_analysis.law_comparison.report_section()``: the laws on
 the default plant with and without the load cell's noise (seed 0), and on a
 plant that differs from the film model the laws use
-(``deap_control.comparison.MISMATCHED_PLANT``); per case, in Markdown, the
+(``deap_analysis.law_comparison.MISMATCHED_PLANT``); per case, in Markdown, the
 per-level table, the per-law summary with the one-minute hold, and the
 verdict on each target. About 20 s of CPU per case.
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 
-from deap_control.comparison import CASES, HOLD_S, report_section
+from deap_analysis.law_comparison import CASES, HOLD_S, report_section
 
 
 def main() -> int:

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark of ``deap_sim.model.Plant.step``: steps per second and real-time factor at 1 kHz.
+"""Benchmark of ``deap_sim.plant.Plant.step``: steps per second and real-time factor at 1 kHz.
 
 Not a test. Runs the default plant through a varying command (a slow sine of
 the amplifier input between 0 and 6.5 V, amplifier enabled, noise on) for a
@@ -23,9 +23,10 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(REPO / 'src' / 'deap_sim'), str(REPO / 'src' / 'deap_common')]
+sys.path[:0] = [str(REPO / 'src' / p) for p in ('deap_sim', 'deap_model', 'deap_control', 'deap_common')]
 
-from deap_sim.model import DEFAULT_PARAMETERS, Plant  # noqa: E402
+from deap_model import DEFAULT_PARAMETERS  # noqa: E402
+from deap_sim.plant import Plant  # noqa: E402
 
 DT_S = 1e-3
 
@@ -56,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     per_step = [t / args.steps for t in times]
     best, median = min(per_step), statistics.median(per_step)
     result = {
-        'benchmark': 'deap_sim.model.Plant.step',
+        'benchmark': 'deap_sim.plant.Plant.step',
         'steps_per_repeat': args.steps,
         'repeats': args.repeats,
         'dt_s': DT_S,

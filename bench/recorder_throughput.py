@@ -34,12 +34,13 @@ import time
 from pathlib import Path
 
 try:
-    import deap_bench.bag  # noqa: F401
+    import deap_bag  # noqa: F401
 except ImportError:  # running from a source checkout without PYTHONPATH
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'deap_bench'))
+    for _pkg in ('deap_bag', 'deap_analysis', 'deap_common', 'deap_model', 'deap_sim', 'deap_control'):
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / _pkg))
 
-from deap_bench.bag import BagReader, BagWriter, bench_typestore  # noqa: E402
-from deap_bench.bag.schemas import BENCH_TOPICS  # noqa: E402
+from deap_bag import BagReader, BagWriter, bench_typestore  # noqa: E402
+from deap_bag.schemas import BENCH_TOPICS  # noqa: E402
 
 TICK_NS = 1_000_000  # 1 kHz
 START_NS = 1_700_000_000_000_000_000
@@ -109,7 +110,7 @@ CHILD = r'''
 import mmap, struct, sys, time
 from pathlib import Path
 sys.path[:0] = [p for p in sys.argv[4].split(':') if p]
-from deap_bench.bag import BagWriter
+from deap_bag import BagWriter
 sys.path.insert(0, str(Path(sys.argv[5]).parent))
 from recorder_throughput import sample_messages, START_NS, TICK_NS
 bag, shm_path, paced = sys.argv[1], sys.argv[2], sys.argv[3] == 'paced'

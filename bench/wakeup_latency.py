@@ -3,7 +3,7 @@
 
 Not a test. What ``cyclictest`` measures, for the question the demo's "max loop
 gap" column raises: was a long gap the graph's, or was the machine not running
-anything at all? The probes are ``deap_bench.machine_probe``'s, which the demo
+anything at all? The probes are ``deap_common.machine_probe``'s, which the demo
 also runs. One probe process per CPU, pinned to it, on ``SCHED_FIFO`` 99
 where that is permitted (else at the normal priority, and the result says so),
 with its garbage collector off and its memory locked, sleeps to an absolute
@@ -18,7 +18,7 @@ lower priority can delay such a thread by more than a context switch, so
 
 The probes run for ``--seconds``, or for as long as the ``--during`` command
 runs (for example the demo). ``--bags DIR`` then reads every bag under DIR
-with ``deap_bench.analysis.loader`` and lists each interval between the
+with ``deap_analysis.loader`` and lists each interval between the
 load-cell stamps the controller computed on that is longer than ``--gap-ms``
 (the demo's "max loop gap"), with how much of it lies in a machine pause and
 in a late wake-up of either CPU. The residual (gap minus the machine pause)
@@ -41,14 +41,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import REPO, machine_info, write_result  # noqa: E402
 
-from deap_bench.machine_probe import PROBE_PRIORITY, MachineProbe, covered_s, merge, permitted_priority  # noqa: E402
+from deap_common.machine_probe import PROBE_PRIORITY, MachineProbe, covered_s, merge, permitted_priority  # noqa: E402
 
 
 def loop_gaps(bags_dir: Path, gap_s: float) -> list[dict]:
     """Every interval between consecutive controller stamps longer than ``gap_s`` in the bags under ``bags_dir``."""
     import numpy as np
 
-    from deap_bench.analysis.loader import load_run
+    from deap_analysis.loader import load_run
     gaps = []
     for meta in sorted(bags_dir.rglob('metadata.yaml')):
         bag = meta.parent

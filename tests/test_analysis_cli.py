@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from deap_bench.analysis import analyze_run, comparison_table_markdown, load_run
-from deap_bench.analysis.cli import load_model, main
-from deap_bench.analysis.synthetic import write_ramp_run, write_staircase_run
-from deap_bench.bag import BagWriter, bench_typestore
+from deap_analysis import analyze_run, comparison_table_markdown, load_run
+from deap_analysis.cli import load_model, main
+from deap_analysis.synthetic import write_ramp_run, write_staircase_run
+from deap_bag import BagWriter, bench_typestore
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 STEPS = ((1.0, 3.5), (3.0, 3.0))  # from 4 N: down to 3.5 N at 1 s, to 3 N at 3 s
@@ -92,7 +92,7 @@ def test_cli_writes_table_figures_and_json(bags, tmp_path, capsys):
 def test_cli_open_loop_with_a_model(bags, tmp_path, capsys):
     _, _, _, ramp = bags
     rc = main([str(ramp), '--out', str(tmp_path), '--json', str(tmp_path / 'ol.json'),
-               '--model', 'deap_bench.analysis.synthetic:toy_force_model'])
+               '--model', 'deap_analysis.synthetic:toy_force_model'])
     assert rc == 0
     assert 'RMS error [mN] (paper: 10.5)' in capsys.readouterr().out
     ol = json.loads((tmp_path / 'ol.json').read_text())['runs'][0]['open_loop']

@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deap_bench.analysis import load_run
-from deap_bench.analysis.identification import IdentificationError, identify, quasi_static_error
-from deap_bench.analysis.identify_cli import main
-from deap_bench.analysis.synthetic import (simulated_voltage_ramp, write_staircase_run, write_voltage_ramp_run)
-from deap_control.closed_loop import PAPER_STAIRCASE, simulate, step_metrics
+from deap_analysis import load_run
+from deap_analysis.identification import IdentificationError, identify, quasi_static_error
+from deap_analysis.identify_cli import main
+from deap_analysis.synthetic import (simulated_voltage_ramp, write_staircase_run, write_voltage_ramp_run)
+from deap_sim.closed_loop import PAPER_STAIRCASE, simulate, step_metrics
 from deap_control.laws import NonlinearController, NonlinearSettings, PidGains
 from deap_control.laws.film_model import mechanical_force_n, thickness_table
-from deap_sim.model import DEFAULT_PARAMETERS, load_parameters_yaml, prestretched_film
+from deap_model import DEFAULT_PARAMETERS, load_parameters_yaml, prestretched_film
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_control_closed_loop import GAIN_NAMES, defaults, limits_from_config  # noqa: E402
@@ -106,7 +106,7 @@ def run_cli(args, tmp_path, capsys) -> tuple[int, str, Path]:
 
 def test_a_bag_without_the_topics_is_refused(tmp_path, capsys):
     bag = write_staircase_run(tmp_path / 'no_ramp', duration_s=2.0)  # wrench and voltage, but ...
-    from deap_bench.bag import BagWriter, bench_typestore
+    from deap_bag import BagWriter, bench_typestore
     store = bench_typestore()
     only_sp = tmp_path / 'setpoint_only'
     with BagWriter(only_sp, fsync=False) as w:

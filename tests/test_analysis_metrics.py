@@ -9,8 +9,8 @@ import pytest
 from scipy.integrate import quad
 from scipy.optimize import brentq
 
-from deap_bench.analysis.loader import sample_and_hold
-from deap_bench.analysis.metrics import (
+from deap_analysis.loader import sample_and_hold
+from deap_analysis.metrics import (
     largest_gap_s,
     oscillation,
     overshoot_pct,
@@ -19,7 +19,7 @@ from deap_bench.analysis.metrics import (
     step_metrics,
     zero_crossings,
 )
-from deap_bench.analysis.steps import Step, detect_steps
+from deap_analysis.steps import Step, detect_steps
 
 # --- first order: y = Δ (1 - exp(-t/τ)) ----------------------------------------------------
 TAU = 0.1
@@ -230,7 +230,7 @@ def test_largest_gap_between_the_stamps_in_a_window():
 
 
 def test_the_report_says_what_hv_limits_a_run_had():
-    from deap_bench.analysis.report import safety_limits_lines
+    from deap_analysis.report import safety_limits_lines
 
     config = {'nodes': {'/hv_amplifier': {'v_kv_max_v': 6000.0, 'slew_rate_v_per_s': 10.0,
                                           'backend': 'sim'}}}

@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deap_bench.analysis import analyze_run, load_run, steps_table_markdown
-from deap_bench.analysis.metrics import step_metrics
-from deap_bench.analysis.report import FORCE_SOURCES
-from deap_bench.analysis.noise import noise_aware_band_n, smoothed, steady_sigma_n, white_noise_sigma
-from deap_bench.analysis.spectrum import dominant_peak
-from deap_bench.analysis.steps import Step
-from deap_bench.analysis.synthetic import write_bench_run
-from deap_control.closed_loop import PAPER_STAIRCASE, Staircase, simulate
+from deap_analysis import analyze_run, load_run, steps_table_markdown
+from deap_analysis.metrics import step_metrics
+from deap_analysis.report import FORCE_SOURCES
+from deap_analysis.noise import noise_aware_band_n, smoothed, steady_sigma_n, white_noise_sigma
+from deap_analysis.spectrum import dominant_peak
+from deap_analysis.steps import Step
+from deap_analysis.synthetic import write_bench_run
+from deap_sim.closed_loop import PAPER_STAIRCASE, Staircase, simulate
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_control_closed_loop import nonlinear_from_config, pid_from_config  # noqa: E402
@@ -134,7 +134,7 @@ def test_nonlinear_law_settles_consistently_on_the_measured_force(bench_bags):
 
 
 def test_the_report_and_analyze_give_the_same_numbers_for_the_same_force(bench_bags, tmp_path):
-    from deap_bench.analysis.cli import main
+    from deap_analysis.cli import main
     from deap_bench.report_writer import ReportInputs, RunRecord, write_report
     import json
     report = write_report(tmp_path / 'report', ReportInputs(pid=RunRecord('pid', bench_bags['pid'])))

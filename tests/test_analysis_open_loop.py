@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from deap_bench.analysis import load_run, open_loop_error, ramp_samples
-from deap_bench.analysis.open_loop import evaluate_model
-from deap_bench.analysis.synthetic import K_N_PER_V2, toy_force_model, write_ramp_run
+from deap_analysis import load_run, open_loop_error, ramp_samples
+from deap_analysis.open_loop import evaluate_model
+from deap_analysis.synthetic import K_N_PER_V2, toy_force_model, write_ramp_run
 
 K = 3.0 / 7500.0 ** 2  # N/V²
 

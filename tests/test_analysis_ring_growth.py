@@ -1,4 +1,4 @@
-"""A ring's growth rate and damping ratio over a hold (``deap_bench.analysis.spectrum.ring_growth``),
+"""A ring's growth rate and damping ratio over a hold (``deap_analysis.spectrum.ring_growth``),
 the step verdict built on it (``StepMetrics.stability``), and the PID's held staircase."""
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from scipy.signal import cont2discrete, dlsim
 
-from deap_bench.analysis.metrics import MIN_STABILITY_HOLD_S, hold_ring, step_metrics
-from deap_bench.analysis.spectrum import ring_growth
-from deap_bench.analysis.steps import Step
-from deap_bench.paper_comparison import comparison_rows, held_without_oscillation, lowest_setpoint_n
+from deap_analysis.metrics import MIN_STABILITY_HOLD_S, hold_ring, step_metrics
+from deap_analysis.spectrum import ring_growth
+from deap_analysis.steps import Step
+from deap_analysis.paper_comparison import comparison_rows, held_without_oscillation, lowest_setpoint_n
 
 RATE_HZ = 1000.0
 RING_HZ = 39.7  # the clamp and load-cell mode under the default PID
@@ -188,8 +188,8 @@ def test_lowest_setpoint_on_holds_needs_every_level_stable():
 
 def test_the_default_pid_held_offline_rings_up_below_3_7_n():
     """The basis of the report's row: the default PID held 22 s per level, at the load cell."""
-    from deap_bench.loop_report import hold_stability_markdown, pid_hold_steps
-    from deap_sim.model import DEFAULT_PARAMETERS
+    from deap_analysis.loop_report import hold_stability_markdown, pid_hold_steps
+    from deap_model import DEFAULT_PARAMETERS
     steps = {round(s.to_n, 2): s for s in pid_hold_steps(DEFAULT_PARAMETERS, (4.3, 4.0, 3.7, 3.4), hold_s=22.0)}
     assert steps[4.0].stability == steps[3.7].stability == 'stable'
     assert steps[3.4].stability == 'growing'

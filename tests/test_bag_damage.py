@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from deap_bench.bag import BagReader, BagWriter, bench_typestore
-from deap_bench.bag.mcap_scan import McapFile
+from deap_bag import BagReader, BagWriter, bench_typestore
+from deap_bag.mcap_scan import McapFile
 
 STORE = bench_typestore()
 F64 = STORE.types['std_msgs/msg/Float64']

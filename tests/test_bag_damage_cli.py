@@ -3,7 +3,7 @@ line per problem, no traceback; exit 0 with a warning when data was skipped, 1 w
 is unusable.
 
 Two tests run the commands as a user runs them (``ros2run deap_bench analyze``,
-``python -m deap_bench.bag.recover``), in processes of their own; the others call the same
+``python -m deap_bag.recover``), in processes of their own; the others call the same
 entry points in the test's process (a process costs 2-3 s of start-up here), output captured.
 """
 
@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import yaml
 
-from deap_bench.bag import BagReader, BagWriter, bench_typestore
+from deap_bag import BagReader, BagWriter, bench_typestore
 
 STORE = bench_typestore()
 F64 = STORE.types['std_msgs/msg/Float64']
@@ -86,15 +86,15 @@ def run_process(*argv: str) -> subprocess.CompletedProcess:
     if cmd[0] in ('analyze', 'identify'):
         cmd = [shutil.which('ros2run') or 'ros2run', 'deap_bench', *cmd]
     elif cmd[0] == 'recover':
-        cmd = [sys.executable, '-m', 'deap_bench.bag.recover', *cmd[1:]]
+        cmd = [sys.executable, '-m', 'deap_bag.recover', *cmd[1:]]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=180)
 
 
 def run(*argv: str) -> subprocess.CompletedProcess:
     """The command's entry point in this process, its output captured; an exception that
     escapes it is printed as the traceback a user would see."""
-    from deap_bench.analysis import cli, identify_cli
-    from deap_bench.bag import recover
+    from deap_analysis import cli, identify_cli
+    from deap_bag import recover
     main = {'analyze': cli.main, 'identify': identify_cli.main, 'recover': recover.main}[argv[0]]
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -266,7 +266,7 @@ def test_a_broken_metadata_yaml_is_a_warning_when_the_mcap_is_readable(tmp_path,
 
 
 def test_identify_reads_a_damaged_ramp_and_says_what_it_skipped(tmp_path):
-    from deap_bench.analysis.synthetic import simulated_voltage_ramp, write_voltage_ramp_run
+    from deap_analysis.synthetic import simulated_voltage_ramp, write_voltage_ramp_run
     ramp = simulated_voltage_ramp(duration_s=20.0)
     bag = write_voltage_ramp_run(tmp_path / 'ramp', ramp, include_actuator=False)
     offset, lost = damage_chunk(bag, 10)

@@ -1,4 +1,4 @@
-"""QoS serialisation, bag metadata, run-config records and schemas of deap_bench.bag."""
+"""QoS serialisation, bag metadata, run-config records and schemas of deap_bag."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from deap_bench.bag.bag_metadata import TopicRecordInfo, bag_metadata_dict, read_metadata_file
-from deap_bench.bag.qos import (
+from deap_bag.bag_metadata import TopicRecordInfo, bag_metadata_dict, read_metadata_file
+from deap_bag.qos import (
     INFINITE_DURATION_NS,
     RELIABLE_QOS,
     SENSOR_DATA_QOS,
@@ -15,13 +15,13 @@ from deap_bench.bag.qos import (
     parse_qos_profiles,
     qos_profiles_to_yaml,
 )
-from deap_bench.bag.run_config import (
+from deap_bag.run_config import (
     config_from_record,
     config_record,
     config_update_record,
     flatten_config,
 )
-from deap_bench.bag.schemas import (
+from deap_bag.schemas import (
     MSGDEF_SEPARATOR,
     bench_typestore,
     find_deap_msgs_dir,

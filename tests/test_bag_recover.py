@@ -14,9 +14,9 @@ from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader as RosbagsReader
 
 import deap_bench
-from deap_bench.bag import BagError, BagReader, BagWriter, bench_typestore
-from deap_bench.bag.recover import main as recover_main
-from deap_bench.bag.recover import recover_bag
+from deap_bag import BagError, BagReader, BagWriter, bench_typestore
+from deap_bag.recover import main as recover_main
+from deap_bag.recover import recover_bag
 
 STORE = bench_typestore()
 F64 = STORE.types['std_msgs/msg/Float64']
@@ -28,7 +28,7 @@ SRC = str(Path(deap_bench.__file__).resolve().parents[1])
 # stamp of the last message written, then waits to be killed.
 CHILD = r'''
 import sys
-from deap_bench.bag import BagWriter, bench_typestore
+from deap_bag import BagWriter, bench_typestore
 store = bench_typestore()
 F64 = store.types['std_msgs/msg/Float64']
 bag, n = sys.argv[1], int(sys.argv[2])
@@ -223,7 +223,7 @@ def test_recover_cli_reports_and_refuses_to_overwrite(tmp_path, capsys):
 def test_recover_runs_as_a_module(tmp_path):
     _finished_bag(tmp_path / 'b', n=10)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([SRC, os.environ.get('PYTHONPATH', '')]))
-    out = subprocess.run([sys.executable, '-m', 'deap_bench.bag.recover', str(tmp_path / 'b')],
+    out = subprocess.run([sys.executable, '-m', 'deap_bag.recover', str(tmp_path / 'b')],
                          capture_output=True, text=True, env=env, timeout=60)
     assert out.returncode == 0, out.stderr
     assert 'recovered:  10 messages' in out.stdout

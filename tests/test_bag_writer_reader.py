@@ -14,8 +14,8 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from rosbags.rosbag2 import Reader as RosbagsReader
 
-from deap_bench.bag import SENSOR_DATA_QOS, BagError, BagReader, BagWriter, QosProfile, bench_typestore
-from deap_bench.bag.columnar import UnsupportedLayout, decode_columns, supports_columns
+from deap_bag import SENSOR_DATA_QOS, BagError, BagReader, BagWriter, QosProfile, bench_typestore
+from deap_bag.columnar import UnsupportedLayout, decode_columns, supports_columns
 
 STORE = bench_typestore()
 T = STORE.types

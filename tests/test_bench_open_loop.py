@@ -1,7 +1,7 @@
 """Open loop through the real graph (plant, load_cell, hv_amplifier as processes).
 
 A V_sig ramp on /hv_amplifier/command gives a force on /load_cell/wrench that
-follows deap_sim.model's static curve at the monitored voltage, within the
+follows deap_model's static curve at the monitored voltage, within the
 noise and the viscoelastic creep the model adds, until the film breaks down
 near 7.5 kV (the paper's Sec. 5.2 and Fig. 7).
 """
@@ -13,7 +13,7 @@ import numpy as np
 from std_msgs.msg import Float64
 
 from benchgraph import start_sim_bench
-from deap_sim.model import DEFAULT_PARAMETERS, breakdown_voltage_v, static_force_n
+from deap_model import DEFAULT_PARAMETERS, breakdown_voltage_v, static_force_n
 
 C10, C11 = DEFAULT_PARAMETERS.amplifier_gain_c10, DEFAULT_PARAMETERS.amplifier_offset_c11_v
 

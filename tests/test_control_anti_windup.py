@@ -11,7 +11,7 @@ from __future__ import annotations
 import pytest
 
 from deap_control import settings
-from deap_control.closed_loop import LoopElements, driver_limits
+from deap_sim.closed_loop import LoopElements, driver_limits
 from deap_control.laws import (NonlinearController, NonlinearSettings, OutputLimits, PidController,
                                PidGains)
 

@@ -1,4 +1,4 @@
-"""The offline closed loop (deap_control.closed_loop) and the paper's central result.
+"""The offline closed loop (deap_sim.closed_loop) and the paper's central result.
 
 The paper (Sec. 5.3, Figs. 8-9): a standard PID tuned for a good step near
 4000 mN oscillates with significant overshoot for lower set points (higher
@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 import yaml
 
-from deap_sim.model import DEFAULT_PARAMETERS
-from deap_control.closed_loop import (PAPER_STAIRCASE, ClosedLoopRun, LoopElements, Staircase, StepMetrics,
+from deap_model import DEFAULT_PARAMETERS
+from deap_sim.closed_loop import (PAPER_STAIRCASE, ClosedLoopRun, LoopElements, Staircase, StepMetrics,
                                       simulate, step_metrics, tune_gains)
 from deap_control.laws import (NonlinearController, NonlinearSettings, OutputLimits, PidController,
                                PidGains)

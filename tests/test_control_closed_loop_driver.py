@@ -1,6 +1,6 @@
 """The offline closed loop with the HV driver's clamp and slew, and the node's hold.
 
-deap_control.closed_loop.simulate with LoopElements.with_driver_defaults() (the driver
+deap_sim.closed_loop.simulate with LoopElements.with_driver_defaults() (the driver
 clamps V_sig to 6.76 V, v_kv_max_v 7450 V, and slews at 20 V/s) and the law's limits as
 the controller node sets them from /hv_amplifier/status (closed_loop.driver_limits). A
 first step from rest (pre-tension 4.598 N, 0 V) for each law at the set point it is made
@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from deap_control import settings
-from deap_control.closed_loop import LoopElements, Staircase, driver_limits, simulate
-from deap_sim.model import DEFAULT_PARAMETERS
+from deap_sim.closed_loop import LoopElements, Staircase, driver_limits, simulate
+from deap_model import DEFAULT_PARAMETERS
 
 NOISE_FREE = DEFAULT_PARAMETERS.replace(load_cell_noise_rms_v=0.0)
 CLAMP_KV_V = 7450.0

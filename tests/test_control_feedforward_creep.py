@@ -1,7 +1,7 @@
 """The feedforward and creep_compensated laws, offline (no ROS).
 
 Their models are checked against the plant's own physics (the static film of
-Eqs. 1, 9, 12, 13 and the viscoelastic creep of deap_sim.model.Plant), then
+Eqs. 1, 9, 12, 13 and the viscoelastic creep of deap_sim.plant.Plant), then
 issue 12's targets are checked on the paper's staircase and a hold of the
 last level, against the nonlinear law, on the noise-free bench.
 """
@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 
 from deap_control import settings
-from deap_control.closed_loop import PAPER_STAIRCASE, Staircase, simulate
-from deap_control.comparison import compare_laws, format_table, target_verdicts
+from deap_sim.closed_loop import PAPER_STAIRCASE, Staircase, simulate
+from deap_analysis.law_comparison import compare_laws, format_table, target_verdicts
 from deap_control.laws import CreepPredictor
 from deap_control.laws.creep import creep_kernel
 from deap_control.laws.film_model import FilmInverse, thickness_table
-from deap_sim.model import (DEFAULT_PARAMETERS, Plant, pretension_force_n, static_force_n,
-                            v_sig_for_voltage)
+from deap_model import DEFAULT_PARAMETERS, pretension_force_n, static_force_n, v_sig_for_voltage
+from deap_sim.plant import Plant
 
 NOISE_FREE = DEFAULT_PARAMETERS.replace(load_cell_noise_rms_v=0.0)
 DEFAULTS = {spec.name: spec.default for spec in settings.CONTROLLER_PARAMS}

@@ -3,7 +3,7 @@
 Sec. 5.3 and the conclusion: the standard PID, satisfactory near 4000 mN, "presents an
 oscillatory behavior with significant overshoot for smaller force set points", "the
 smaller the desired forces, the larger the oscillations, both in amplitude and in
-frequency"; the nonlinear law does not. The mechanism (``deap_sim.model.plant``, the
+frequency"; the nonlinear law does not. The mechanism (``deap_sim.plant``, the
 film's drive lag ``film_drive_tau_s``; ``deap_control.loop_model``): the loop gain
 dF/dV (Eq. 13) rises 1.87x from 4.0 to 2.5 N, so the PID's slow closed-loop pole pair
 loses damping and gains frequency as the set point falls.
@@ -11,7 +11,7 @@ loses damping and gains frequency as the set point falls.
 Both laws run with their defaults on :data:`PAPER_STAIRCASE` with the load cell's noise,
 for 0, 1 and 2 samples of loop delay (the composed ROS graph has about 0, the
 processes 0-1, the offline default is 1), and the verdicts come from the analysis
-module's metrics (``deap_bench.analysis.metrics``: overshoot, oscillation = a clear
+module's metrics (``deap_analysis.metrics``: overshoot, oscillation = a clear
 spectral peak and at least three crossings of the settling band) of the force the
 load-cell driver publishes, as on a real bench.
 """
@@ -25,13 +25,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deap_bench.analysis.metrics import StepMetrics
-from deap_bench.loop_report import staircase_metrics
+from deap_analysis.metrics import StepMetrics
+from deap_analysis.loop_report import staircase_metrics
 from deap_control import settings
-from deap_control.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, LoopElements, simulate
+from deap_sim.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, LoopElements, simulate
 from deap_control.laws.film_model import thickness_table
 from deap_control.loop_model import pole_sweep
-from deap_sim.model import DEFAULT_PARAMETERS
+from deap_model import DEFAULT_PARAMETERS
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_control_closed_loop import pid_from_config  # noqa: E402

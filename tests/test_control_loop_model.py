@@ -9,11 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deap_bench.analysis.spectrum import dominant_peak
-from deap_control.closed_loop import PAPER_STAIRCASE, LoopElements, simulate
+from deap_analysis.spectrum import dominant_peak
+from deap_sim.closed_loop import PAPER_STAIRCASE, LoopElements, simulate
 from deap_control.laws import PidGains
 from deap_control.loop_model import loop_point, plant_gain_n_per_v, pole_sweep
-from deap_sim.model import DEFAULT_PARAMETERS, Plant, prestretched_film, thickness_m, voltage_for_force_v
+from deap_model import DEFAULT_PARAMETERS, prestretched_film, thickness_m, voltage_for_force_v
+from deap_sim.plant import Plant
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_control_closed_loop import pid_from_config  # noqa: E402

@@ -175,7 +175,7 @@ def test_set_thickness_is_bumpless():
 
 
 def test_thickness_table_from_the_film_model():
-    from deap_sim.model import DEFAULT_PARAMETERS as P, breakdown_voltage_v
+    from deap_model import DEFAULT_PARAMETERS as P, breakdown_voltage_v
     from deap_control.laws.film_model import mechanical_force_n, thickness_table
 
     table = thickness_table(P, points=16)

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deap_bench.analysis import StepMetrics, open_loop_error
-from deap_bench.paper_comparison import (comparison_rows, consistency, lowest_setpoint_n,
+from deap_analysis import StepMetrics, open_loop_error
+from deap_analysis.paper_comparison import (comparison_rows, consistency, lowest_setpoint_n,
                                          reached_without_oscillation, rows_markdown)
 
 
@@ -95,8 +95,8 @@ def test_no_clean_pid_step_is_said_so():
 
 
 def test_stretch_fit_recovers_the_material():
-    from deap_bench.stretch_fit import figure_stretch_fit, run_stretch_fit
-    from deap_sim.model import DEFAULT_PARAMETERS, ogden_model
+    from deap_analysis.stretch_fit import figure_stretch_fit, run_stretch_fit
+    from deap_model import DEFAULT_PARAMETERS, ogden_model
     result = run_stretch_fit()
     # the fit reproduces the simulated material's relaxed curve within the noise
     truth = ogden_model(DEFAULT_PARAMETERS).nominal_stress_pa(result.stretch)
@@ -110,9 +110,9 @@ def test_stretch_fit_recovers_the_material():
 
 # ---------------------------------------------------------------- the report, from synthetic bags
 def test_report_from_synthetic_runs(tmp_path):
-    from deap_bench.analysis.synthetic import write_ramp_run, write_staircase_run
+    from deap_analysis.synthetic import write_ramp_run, write_staircase_run
     from deap_bench.report_writer import ReportInputs, RunRecord, write_report
-    from deap_sim.model import static_force_n
+    from deap_model import static_force_n
     steps = ((1.0, 4.0), (2.0, 3.7), (3.0, 3.4))
     # "pid": second order, zeta 0.3: overshoot exp(-0.3 pi / sqrt(1 - 0.09)) = 37.2 % on every step
     pid = write_staircase_run(tmp_path / 'pid', duration_s=4.0, rate_hz=500.0, initial_n=4.3, steps=steps,
@@ -157,9 +157,9 @@ def test_report_from_synthetic_runs(tmp_path):
 
 
 def test_report_puts_the_laws_side_by_side_offline_and_on_the_graph(tmp_path):
-    from deap_bench.analysis.synthetic import write_staircase_run
+    from deap_analysis.synthetic import write_staircase_run
     from deap_bench.report_writer import ReportInputs, RunRecord, write_report
-    from deap_control.closed_loop import Staircase
+    from deap_sim.closed_loop import Staircase
     steps = ((1.0, 4.0), (2.0, 3.7))
     runs = {name: RunRecord(name, write_staircase_run(tmp_path / name, duration_s=3.0, rate_hz=500.0,
                                                       initial_n=4.3, steps=steps, kind='first_order',
@@ -188,7 +188,7 @@ def test_report_puts_the_laws_side_by_side_offline_and_on_the_graph(tmp_path):
 def test_report_judges_the_pid_row_on_its_levels_held_offline(tmp_path, monkeypatch):
     import dataclasses
     from deap_bench import report_writer
-    from deap_bench.analysis.synthetic import write_staircase_run
+    from deap_analysis.synthetic import write_staircase_run
     from deap_bench.report_writer import ReportInputs, RunRecord, write_report
     calls = []
 
@@ -233,7 +233,7 @@ def test_report_says_what_is_missing(tmp_path):
 
 
 def test_breakdown_cuts_the_run():
-    from deap_bench.analysis import RunData, Signal
+    from deap_analysis import RunData, Signal
     from deap_bench.report_writer import breakdown_time_s, truncated
     t = np.arange(10) * 0.1
     empty = Signal.empty()
@@ -338,7 +338,7 @@ def test_demo_quick_writes_the_report_and_leaves_no_process(ros_graph, tmp_path)
         assert (run_dir / name / 'metadata.yaml').is_file(), name
     # the machine probe ran where SCHED_FIFO 99 is permitted, and every step says how much of its
     # largest loop gap the machine was paused (a number then, null otherwise)
-    from deap_bench.machine_probe import PROBE_PRIORITY
+    from deap_common.machine_probe import PROBE_PRIORITY
     from deap_common.scheduling import fifo_permitted
     probed = fifo_permitted(PROBE_PRIORITY)
     assert metrics['meta']['machine probe'].startswith('one probe per CPU' if probed else 'off'), metrics['meta']

@@ -59,7 +59,7 @@ def test_the_safety_page_gives_every_safety_parameter_its_live_rule():
 
 
 def test_the_topic_table_names_every_topic_with_its_type():
-    from deap_bench.bag.schemas import BENCH_TOPICS
+    from deap_bag.schemas import BENCH_TOPICS
     from deap_common import wires
 
     text = (DOCS / 'topics-and-parameters.md').read_text(encoding='utf-8')

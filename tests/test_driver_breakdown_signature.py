@@ -1,6 +1,6 @@
 """Every simulated breakdown latches BREAKDOWN within 10 ms, on the force's signature alone.
 
-The safety core (deap_driver.hv_safety) drives the simulated plant (deap_sim.model.Plant,
+The safety core (deap_driver.hv_safety) drives the simulated plant (deap_sim.plant.Plant,
 the clamp and load-cell mode and the load cell's noise included) at 1 kHz: its output is
 the plant's V_sig, the plant's sensed force (with the sensor's noise) its force sample.
 A voltage ramp goes through the film's breakdown near 7.5 kV at several rates; the core
@@ -15,7 +15,8 @@ import random
 import pytest
 
 from deap_driver.hv_safety import FaultCode, HvSafety, HvSafetySettings
-from deap_sim.model import DEFAULT_PARAMETERS, Plant
+from deap_model import DEFAULT_PARAMETERS
+from deap_sim.plant import Plant
 
 P = DEFAULT_PARAMETERS
 NOISE_N = P.load_cell_noise_rms_v / P.load_cell_sensitivity_v_per_n

@@ -200,7 +200,7 @@ def test_refuses_to_start_on_a_latched_fault(ros_graph, tmp_path):
 
 
 def test_profile_topic_is_the_recorders():
-    from deap_bench import run_info
+    from deap_bag import run_info
     from deap_bench.experiment_node import PROFILE_TOPIC
     assert PROFILE_TOPIC == run_info.PROFILE_TOPIC == '/experiment/profile'
 

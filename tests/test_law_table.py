@@ -1,4 +1,4 @@
-"""The laws side by side (deap_bench.law_table): the rows from a graph run and from offline figures."""
+"""The laws side by side (deap_analysis.law_table): the rows from a graph run and from offline figures."""
 
 import math
 from pathlib import Path
@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deap_bench.analysis import RunData, RunReport, Signal, StepMetrics
-from deap_bench.law_table import LawRow, graph_row, offline_row, table_markdown
-from deap_control.comparison import HoldFigures, LawFigures, LevelFigures
+from deap_analysis import RunData, RunReport, Signal, StepMetrics
+from deap_analysis.law_table import LawRow, graph_row, offline_row, table_markdown
+from deap_analysis.law_comparison import HoldFigures, LawFigures, LevelFigures
 
 
 def _step(index: int, t_start_s: float, to_n: float, overshoot_pct: float, settling_s: float,

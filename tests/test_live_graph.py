@@ -19,7 +19,7 @@ from std_msgs.msg import Float64
 
 from benchgraph import CONTROLLER_TEST_DEFAULTS, start_sim_bench
 from rosgraph import Inbox
-from deap_bench.bag.schemas import bench_typestore
+from deap_bag.schemas import bench_typestore
 from deap_bench.live import LIVE_TOPICS, channel_schema
 from deap_bench.live_client import FoxgloveClient, MessageData
 from deap_common import rosutil

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from rosbags.typesys import get_types_from_msg
 
-from deap_bench.bag.schemas import BENCH_TOPICS, bench_typestore
+from deap_bag.schemas import BENCH_TOPICS, bench_typestore
 from deap_bench.live import (DEFAULT_PORT, LIVE_TOPICS, Decimator, LiveTopic, channel_schema,
                              channel_schemas, layout_message_paths, message_path_error,
                              port_in_use_message)

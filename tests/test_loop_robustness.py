@@ -25,7 +25,7 @@ The stamps are the plant's simulated time, which keeps the wall clock: a
 pause of the whole machine (every CPU stopped at once; in this VM up to
 57 ms while Python processes start, docs/performance.md) is a stamp gap
 that no software can ride through. Where SCHED_FIFO 99 is permitted the
-machine probe (``deap_bench.machine_probe``, as the demo uses it) runs
+machine probe (``deap_common.machine_probe``, as the demo uses it) runs
 during the churn, and each gap is judged on what is left of it outside the
 machine's pauses; the no-fault assertions take nothing off.
 """
@@ -43,7 +43,7 @@ from std_msgs.msg import Float64
 
 from benchgraph import start_sim_bench
 from deap_control.settings import CONTROLLER_PARAMS
-from deap_bench.machine_probe import MachineProbe, ProbeResult, permitted_priority
+from deap_common.machine_probe import MachineProbe, ProbeResult, permitted_priority
 from deap_driver.hv_safety import HvSafetySettings
 from deap_common import rosutil, scheduling
 

@@ -1,4 +1,4 @@
-"""The machine probe (``deap_bench.machine_probe``): its interval logic, its processes, and the report's use of it.
+"""The machine probe (``deap_common.machine_probe``): its interval logic, its processes, and the report's use of it.
 
 A pause of the whole machine is simulated by stopping every probe process at
 once (SIGSTOP, then SIGCONT): to the probes that is what a host that does not
@@ -14,9 +14,9 @@ import time
 
 import pytest
 
-from deap_bench.analysis import analyze_run, load_run
-from deap_bench.analysis.metrics import largest_gap_window
-from deap_bench.machine_probe import RESULT_FILE, MachineProbe, ProbeResult, covered_s, intersect, machine_pauses, merge
+from deap_analysis import analyze_run, load_run
+from deap_analysis.metrics import largest_gap_window
+from deap_common.machine_probe import RESULT_FILE, MachineProbe, ProbeResult, covered_s, intersect, machine_pauses, merge
 
 
 def test_merge_and_intersect():
@@ -92,7 +92,7 @@ def test_stopping_every_probe_at_once_is_seen_as_a_machine_pause():
 
 
 def test_a_step_says_how_much_of_its_largest_gap_the_machine_was_paused(tmp_path):
-    from deap_bench.analysis.synthetic import write_staircase_run
+    from deap_analysis.synthetic import write_staircase_run
     bag = write_staircase_run(tmp_path / 'pid', duration_s=3.0, rate_hz=500.0, initial_n=4.3,
                               steps=((1.0, 4.0), (2.0, 3.7)), kind='first_order', tau_s=0.05)
     run = load_run(bag)
@@ -117,8 +117,8 @@ def test_the_largest_gap_window_names_where_the_gap_opens():
 
 def test_analyze_reads_the_probe_of_the_run_folder(tmp_path, capsys):
     """``analyze BAG`` takes the demo's machine_probe.json from the run folder the bag lies in."""
-    from deap_bench.analysis.cli import main as analyze
-    from deap_bench.analysis.synthetic import write_staircase_run
+    from deap_analysis.cli import main as analyze
+    from deap_analysis.synthetic import write_staircase_run
     bag = write_staircase_run(tmp_path / 'run' / 'pid', duration_s=3.0, rate_hz=500.0, initial_n=4.3,
                               steps=((1.0, 4.0), (2.0, 3.7)), kind='first_order', tau_s=0.05)
 

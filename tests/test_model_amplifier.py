@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from deap_sim.model import DEFAULT_PARAMETERS, HighVoltageAmplifier, amplifier_input_for_output_v, amplifier_output_v
-from deap_sim.model import v_sig_for_voltage
+from deap_model import DEFAULT_PARAMETERS, HighVoltageAmplifier, amplifier_input_for_output_v, amplifier_output_v
+from deap_model import v_sig_for_voltage
 
 
 def test_eq12_by_hand():

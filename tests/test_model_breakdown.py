@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from deap_sim.model import (DEFAULT_PARAMETERS, breakdown_field_v_per_m, breakdown_voltage_v, is_breakdown,
+from deap_model import (DEFAULT_PARAMETERS, breakdown_field_v_per_m, breakdown_voltage_v, is_breakdown,
                             prestretched_film, thickness_m)
 
 

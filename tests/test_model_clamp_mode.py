@@ -1,12 +1,13 @@
-"""The clamp mode between the film's force and the force the load cell senses (deap_sim.model.clamp_mode)."""
+"""The clamp mode between the film's force and the force the load cell senses (deap_model.clamp_mode)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from deap_sim.model import DEFAULT_PARAMETERS, Parameters, Plant, pretension_force_n, v_sig_for_voltage
-from deap_sim.model.clamp_mode import ClampMode, clamp_mode_transition
+from deap_model import DEFAULT_PARAMETERS, Parameters, pretension_force_n, v_sig_for_voltage
+from deap_sim.plant import Plant
+from deap_model.clamp_mode import ClampMode, clamp_mode_transition
 
 P = DEFAULT_PARAMETERS
 

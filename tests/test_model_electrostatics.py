@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from deap_sim.model import (VACUUM_PERMITTIVITY_F_PER_M, capacitive_force_n, electric_field_v_per_m,
+from deap_model import (VACUUM_PERMITTIVITY_F_PER_M, capacitive_force_n, electric_field_v_per_m,
                             maxwell_pressure_pa)
 
 EPS0 = 8.8541878188e-12  # F/m, CODATA 2022

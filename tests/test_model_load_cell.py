@@ -6,7 +6,7 @@ import statistics
 
 import pytest
 
-from deap_sim.model import LoadCell, load_cell_signal_v, quantise_v
+from deap_model import LoadCell, load_cell_signal_v, quantise_v
 
 C2 = 3e-3 / 22.24
 

@@ -4,11 +4,11 @@ import math
 
 import pytest
 
-from deap_sim.model import (PullInError, force_control_strain_z, force_control_stresses_pa,
+from deap_model import (PullInError, force_control_strain_z, force_control_stresses_pa,
                             force_control_thickness_m, maxwell_pressure_pa, pull_in_voltage_v,
                             rectangular_actuator, rectangular_force_y_n, rectangular_strain_y,
                             rectangular_strain_z)
-from deap_sim.model.thickness_solver import stable_thickness_ratio
+from deap_model.thickness_solver import stable_thickness_ratio
 
 EPS0 = 8.8541878188e-12  # F/m, CODATA 2022
 Z_P = 0.5e-3 / 23.0

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from deap_sim.model import (DEFAULT_PARAMETERS, OgdenModel, fit_ogden, ogden_stress_pa, prestretched_film,
+from deap_model import (DEFAULT_PARAMETERS, OgdenModel, fit_ogden, ogden_stress_pa, prestretched_film,
                             simulate_stretch_test)
 
 M = OgdenModel(1.0e4, 2.0, 100.0, 4.0)

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from deap_sim.model import DEFAULT_PARAMETERS, Parameters, load_parameters_yaml, parameter_specs, prestretched_film
+from deap_model import DEFAULT_PARAMETERS, Parameters, load_parameters_yaml, parameter_specs, prestretched_film
 
 YAML = Path(__file__).resolve().parents[1] / 'src' / 'deap_sim' / 'config' / 'plant.yaml'
 

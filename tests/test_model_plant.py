@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from deap_sim.model import (DEFAULT_PARAMETERS, Plant, PlantState, breakdown_voltage_v, pretension_force_n,
-                            static_force_n, thickness_m, v_sig_for_voltage, voltage_for_force_v)
+from deap_model import (DEFAULT_PARAMETERS, breakdown_voltage_v, pretension_force_n, static_force_n, thickness_m, v_sig_for_voltage, voltage_for_force_v)
+from deap_sim.plant import Plant, PlantState
 
 P = DEFAULT_PARAMETERS
 C2 = 3e-3 / 22.24

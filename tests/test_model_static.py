@@ -4,12 +4,12 @@ import math
 
 import pytest
 
-from deap_sim.model import (DEFAULT_PARAMETERS, PullInError, breakdown_voltage_v, electrostatic_force_n,
+from deap_model import (DEFAULT_PARAMETERS, PullInError, breakdown_voltage_v, electrostatic_force_n,
                             lowest_reachable_force_n, prestretched_film, pretension_force_n,
                             reachable_force_range_n, static_force_n,
                             thickness_for_electrostatic_force_m, thickness_m, v_sig_for_voltage,
                             voltage_for_electrostatic_force_v, voltage_for_force_v)
-from deap_sim.model.film import spread_pressure_coefficient_per_v2
+from deap_model.film import spread_pressure_coefficient_per_v2
 
 EPS0 = 8.8541878188e-12
 P = DEFAULT_PARAMETERS

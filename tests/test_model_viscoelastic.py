@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from deap_sim.model import HereditaryFilter, PronyKernel, PronySeries, hereditary_response
+from deap_model import HereditaryFilter, PronyKernel, PronySeries, hereditary_response
 
 G = PronySeries((0.3, 0.2, 0.1), (1.5, 15.0, 90.0))
 

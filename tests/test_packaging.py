@@ -1,9 +1,11 @@
-"""The drivers install without the simulator (issue 15, item 3).
+"""A real bench builds its drivers and controller without the simulator or the bench tools.
 
-``deap_driver`` depends on ``deap_common`` (the node plumbing), not on
-``deap_sim``: a real bench builds ``--packages-up-to deap_driver`` and gets
-deap_msgs, deap_common and deap_driver only, and the nodes import with no
-trace of the simulator on the path.
+``deap_driver`` depends on ``deap_common`` (the node plumbing) and
+``deap_control`` on ``deap_model`` (the film physics), neither on
+``deap_sim`` nor on ``deap_bench``: a lab that builds ``--packages-up-to
+deap_control deap_driver`` gets deap_msgs, deap_common, deap_model,
+deap_control and deap_driver, and the nodes import with no trace of the
+simulator on the path.
 """
 
 from __future__ import annotations
@@ -42,17 +44,16 @@ def _colcon(args: list[str], cwd: Path, timeout_s: float = 300.0) -> str:
     return done.stdout
 
 
-def test_the_drivers_need_neither_the_simulator_nor_the_controller(tmp_path):
+def test_the_drivers_and_the_controller_need_neither_the_simulator_nor_the_bench(tmp_path):
     names = _colcon(['list', '--base-paths', str(SRC), '--packages-up-to', 'deap_driver', '--names-only'],
                     tmp_path).split()
     assert sorted(names) == ['deap_common', 'deap_driver', 'deap_msgs']
-    # the controller keeps the film model of deap_sim (physics, not plumbing)
-    names = _colcon(['list', '--base-paths', str(SRC), '--packages-up-to', 'deap_control', '--names-only'],
-                    tmp_path).split()
-    assert sorted(names) == ['deap_common', 'deap_control', 'deap_msgs', 'deap_sim']
+    names = _colcon(['list', '--base-paths', str(SRC), '--packages-up-to', 'deap_control', 'deap_driver',
+                     '--names-only'], tmp_path).split()
+    assert sorted(names) == ['deap_common', 'deap_control', 'deap_driver', 'deap_model', 'deap_msgs']
 
 
-def test_the_drivers_build_and_import_in_a_scratch_workspace_without_deap_sim(tmp_path):
+def test_the_drivers_and_the_controller_build_and_import_in_a_scratch_workspace_without_deap_sim(tmp_path):
     # deap_msgs, the interface package (it depends on no package of ours), is the one the
     # workspace built, linked in as built: its rosidl build would take most of a minute
     msgs_prefix = WORKSPACE_INSTALL / 'deap_msgs'
@@ -61,27 +62,34 @@ def test_the_drivers_build_and_import_in_a_scratch_workspace_without_deap_sim(tm
     install.mkdir()
     (install / 'deap_msgs').symlink_to(msgs_prefix, target_is_directory=True)
     out = _colcon(['build', '--base-paths', str(SRC), '--build-base', 'build', '--install-base', 'install',
-                   '--packages-up-to', 'deap_driver', '--packages-skip', 'deap_msgs',
+                   '--packages-up-to', 'deap_control', 'deap_driver', '--packages-skip', 'deap_msgs',
                    '--event-handlers', 'console_cohesion-', 'summary-', 'status-'], tmp_path)
     built = sorted(p.name for p in install.iterdir() if p.is_dir() and not p.is_symlink())
-    assert built == ['deap_common', 'deap_driver'], out
-    for exe in ('load_cell', 'hv_amplifier'):  # where `ros2 run deap_driver EXE` looks
-        assert os.access(install / 'deap_driver' / 'lib' / 'deap_driver' / exe, os.X_OK), exe
+    assert built == ['deap_common', 'deap_control', 'deap_driver', 'deap_model'], out
+    for pkg, exe in (('deap_driver', 'load_cell'), ('deap_driver', 'hv_amplifier'),
+                     ('deap_control', 'force_controller')):  # where `ros2 run PKG EXE` looks
+        assert os.access(install / pkg / 'lib' / pkg / exe, os.X_OK), exe
 
     env = _clean_env()
-    prefixes = [install / 'deap_driver', install / 'deap_common', msgs_prefix]
+    prefixes = [install / name for name in built] + [msgs_prefix]
     env['PYTHONPATH'] = os.pathsep.join([*(str(p / SITE) for p in prefixes), env['PYTHONPATH']]).strip(os.pathsep)
     env['AMENT_PREFIX_PATH'] = os.pathsep.join([*(str(p) for p in prefixes), sysconfig.get_paths()['data']])
     probe = (
         'import importlib.util, sys\n'
-        'assert importlib.util.find_spec("deap_sim") is None, "deap_sim is importable"\n'
+        'for name in ("deap_sim", "deap_bench", "deap_bag", "deap_analysis"):\n'
+        '    assert importlib.util.find_spec(name) is None, f"{name} is importable"\n'
+        'import deap_control, deap_control.controller_node, deap_control.laws.registry\n'
         'import deap_driver.load_cell_node, deap_driver.hv_amplifier_node\n'
         'import deap_driver.backends.sim, deap_driver.backends.serial_load_cell, '
         'deap_driver.backends.serial_amplifier\n'
+        'from deap_control.laws.registry import LawRegistry\n'
+        'print(sorted(LawRegistry.discover().names()))\n'
         'from ament_index_python.packages import get_package_prefix\n'
         'assert "deap_sim" not in sys.modules\n'
         'print(get_package_prefix("deap_driver"))\n'
     )
     done = subprocess.run([sys.executable, '-c', probe], env=env, capture_output=True, text=True, timeout=60.0)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == str(install / 'deap_driver')
+    laws, prefix = done.stdout.strip().splitlines()[-2:]
+    assert prefix == str(install / 'deap_driver')
+    assert laws == "['creep_compensated', 'feedforward', 'nonlinear', 'pid']"

@@ -8,7 +8,7 @@ import struct
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
-from deap_bench.bag import BagReader, BagWriter
+from deap_bag import BagReader, BagWriter
 from rosgraph import Inbox
 
 MS = 1_000_000

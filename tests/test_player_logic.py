@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from deap_bench.bag import BagReader, BagWriter, QosProfile
+from deap_bag import BagReader, BagWriter, QosProfile
 from deap_bench.playback import Playback, PlaybackClock
 from deap_bench.topic_qos import (PLAYER_LATCHED_DEPTH, PLAYER_VOLATILE_DEPTH, Policies,
                                   message_class, publisher_policies)

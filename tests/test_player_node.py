@@ -12,7 +12,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import Float64, String
 
-from deap_bench.bag import BagWriter
+from deap_bag import BagWriter
 from rosgraph import Inbox
 
 MS = 1_000_000

@@ -36,7 +36,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from benchgraph import start_sim_bench
 from deap_driver.hv_safety import HvSafetySettings
-from deap_bench.bag import BagReader
+from deap_bag import BagReader
 from deap_bench.topic_qos import message_class
 from deap_common import rosutil
 from rosgraph import Inbox, RosGraph
@@ -426,7 +426,7 @@ def test_killed_recording_is_recovered_up_to_the_flush_bound(run):
     bag = run['bag_killed']
     with BagReader(bag) as reader:
         assert not reader.complete  # no footer: the process died
-    out = subprocess.run([sys.executable, '-m', 'deap_bench.bag.recover', str(bag)],
+    out = subprocess.run([sys.executable, '-m', 'deap_bag.recover', str(bag)],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     recovered = bag.with_name(bag.name + '_recovered')

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from deap_bench.bag import QosProfile
-from deap_bench.bag.run_config import config_from_record
-from deap_bench.run_info import (DEFAULT_TOPICS, RunConfig, TopicStats, parameter_changes,
+from deap_bag import QosProfile
+from deap_bag.run_config import config_from_record
+from deap_bag.run_info import (DEFAULT_TOPICS, RunConfig, TopicStats, parameter_changes,
                                  parse_profile, software_versions, stats_lines, stats_record)
 from deap_bench.topic_qos import Policies, incompatible, subscription_policies
 
@@ -123,7 +123,7 @@ def test_config_file_holds_the_node_defaults():
     import yaml
 
     from deap_bench.recorder_node import NODE_PARAMS
-    from deap_bench.run_info import BENCH_NODES
+    from deap_bag.run_info import BENCH_NODES
     path = Path(__file__).parents[1] / 'src' / 'deap_bench' / 'config' / 'recorder.yaml'
     values = yaml.safe_load(path.read_text())['recorder']['ros__parameters']
     assert values == {**{spec.name: spec.default for spec in NODE_PARAMS},

@@ -11,8 +11,8 @@ from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import Float64, String
 
-from deap_bench.bag import BagReader
-from deap_bench.bag.run_config import config_from_record
+from deap_bag import BagReader
+from deap_bag.run_config import config_from_record
 from deap_common import rosutil
 from rosgraph import process_state
 

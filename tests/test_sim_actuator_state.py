@@ -9,7 +9,7 @@ import pytest
 from std_msgs.msg import Float64
 
 from benchgraph import start_sim_bench
-from deap_sim.model import DEFAULT_PARAMETERS
+from deap_model import DEFAULT_PARAMETERS
 
 
 def test_actuator_state_publishes_the_load_cell_force_beside_the_films(ros_graph):

@@ -29,7 +29,7 @@ from std_msgs.msg import Float64
 from benchgraph import HV_TEST_DEFAULTS, start_sim_bench
 from test_service_fuzz import Commander
 from deap_common import rosutil, wires
-from deap_sim.model import DEFAULT_PARAMETERS
+from deap_model import DEFAULT_PARAMETERS
 from deap_sim.watchdog import MAX_TICK_GAP_S, WATCHDOG_TIMEOUT_S, AmplifierWatchdog
 
 HOLD_V = 3.45  # ~3.9 kV

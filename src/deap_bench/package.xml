@@ -3,7 +3,7 @@
 <package format="3">
   <name>deap_bench</name>
   <version>0.1.0</version>
-  <description>Experiments, MCAP recorder and player, analysis and the one-command demo of the DEAP bench.</description>
+  <description>Nodes of the DEAP bench: the MCAP recorder and player, the experiment runner, the live view, the composed bench and the one-command demo.</description>
   <maintainer email="deap-bench@example.org">deap-bench maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,6 +12,9 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>deap_msgs</exec_depend>
   <exec_depend>deap_common</exec_depend>
+  <exec_depend>deap_model</exec_depend>
+  <exec_depend>deap_bag</exec_depend>
+  <exec_depend>deap_analysis</exec_depend>
   <exec_depend>deap_sim</exec_depend>
   <exec_depend>deap_control</exec_depend>
   <exec_depend>deap_driver</exec_depend>

@@ -1,4 +1,4 @@
-"""ament_python package deap_bench: Experiments, MCAP recorder and player, analysis and the one-command demo of the DEAP bench."""
+"""ament_python package deap_bench: Nodes of the DEAP bench: the MCAP recorder and player, the experiment runner, the live view, the composed bench and the one-command demo."""
 
 from glob import glob
 
@@ -21,15 +21,15 @@ setup(
     zip_safe=True,
     maintainer='deap-bench maintainers',
     maintainer_email='deap-bench@example.org',
-    description="Experiments, MCAP recorder and player, analysis and the one-command demo of the DEAP bench.",
+    description="Nodes of the DEAP bench: the MCAP recorder and player, the experiment runner, the live view, the composed bench and the one-command demo.",
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'recorder = deap_bench.recorder_node:main',
             'player = deap_bench.player_node:main',
             'experiment = deap_bench.experiment_node:main',
-            'analyze = deap_bench.analysis.cli:main',
-            'identify = deap_bench.analysis.identify_cli:main',
+            'analyze = deap_bench.moved:analyze',
+            'identify = deap_bench.moved:identify',
             'demo = deap_bench.demo:main',
             'bench = deap_bench.composed:main',
             'live = deap_bench.live_node:main',

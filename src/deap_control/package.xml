@@ -12,7 +12,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>deap_msgs</exec_depend>
   <exec_depend>deap_common</exec_depend>
-  <exec_depend>deap_sim</exec_depend>
+  <exec_depend>deap_model</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
 

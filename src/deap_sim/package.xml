@@ -3,7 +3,7 @@
 <package format="3">
   <name>deap_sim</name>
   <version>0.1.0</version>
-  <description>Simulated DEAP actuator: the paper's physics (deap_sim.model) and the plant node.</description>
+  <description>Simulated DEAP bench: the plant (the film model of deap_model stepped between DAC and ADC), its node, and the offline closed loop of a law on the plant.</description>
   <maintainer email="deap-bench@example.org">deap-bench maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,6 +12,8 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>deap_msgs</exec_depend>
   <exec_depend>deap_common</exec_depend>
+  <exec_depend>deap_model</exec_depend>
+  <exec_depend>deap_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -1,4 +1,4 @@
-"""ament_python package deap_sim: Simulated DEAP actuator: the paper's physics (deap_sim.model) and the plant node."""
+"""ament_python package deap_sim: Simulated DEAP bench: the plant (the film model of deap_model stepped between DAC and ADC), its node, and the offline closed loop of a law on the plant."""
 
 from glob import glob
 
@@ -19,7 +19,7 @@ setup(
     zip_safe=True,
     maintainer='deap-bench maintainers',
     maintainer_email='deap-bench@example.org',
-    description="Simulated DEAP actuator: the paper's physics (deap_sim.model) and the plant node.",
+    description="Simulated DEAP bench: the plant (the film model of deap_model stepped between DAC and ADC), its node, and the offline closed loop of a law on the plant.",
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

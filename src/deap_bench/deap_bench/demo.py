@@ -20,7 +20,7 @@ e. the **same staircase with each further law** of ``--laws`` (by default
 each run recorded to its own bag ``RUNS/<date-time>/<run>``; then it writes the
 report (:mod:`deap_bench.report_writer`): ``OUT/README.md`` with the figures, the
 paper's numbers beside ours, per-step tables, and every law side by side on
-the graph and offline (:mod:`deap_bench.law_table`; the offline runs use the
+the graph and offline (:mod:`deap_analysis.law_table`; the offline runs use the
 same staircase, then hold its last level for a minute, scaled like the
 profiles).
 
@@ -69,15 +69,15 @@ from typing import Any
 from deap_bench.bench_client import BenchClient, BenchError
 from deap_bench.experiment_node import (EXIT_ABORTED, EXIT_BENCH_NOT_UP, EXIT_DONE, OUTCOME_FAULTS,
                                         resolve_profile)
-from deap_bench.machine_probe import (PROBE_PRIORITY, RESULT_FILE as PROBE_RESULT_FILE, MachineProbe, ProbeResult,
+from deap_common.machine_probe import (PROBE_PRIORITY, RESULT_FILE as PROBE_RESULT_FILE, MachineProbe, ProbeResult,
                                       permitted_priority)
 from deap_bench.processes import DomainLease, NodeProcess, ProcessGroup, dds_env, ros_env
 from deap_bench.profiles import Profile, builtin_profile_names
-from deap_bench.loop_report import PID_HOLD_S
+from deap_analysis.loop_report import PID_HOLD_S
 from deap_bench.report_writer import ReportInputs, RunRecord, write_report
-from deap_control.closed_loop import Staircase
+from deap_sim.closed_loop import Staircase
 from deap_common.scheduling import resolve_priority
-from deap_control.comparison import HOLD_S as OFFLINE_HOLD_S
+from deap_analysis.law_comparison import HOLD_S as OFFLINE_HOLD_S
 
 #: The laws the demo runs on the staircase by default, in order.
 DEFAULT_LAWS = ('pid', 'nonlinear', 'feedforward', 'creep_compensated')
@@ -177,7 +177,7 @@ def _parser() -> argparse.ArgumentParser:
                         'where this user may (root, or an rtprio limit), else 0; 0: the normal scheduler')
     p.add_argument('--machine-probe', choices=('auto', 'on', 'off'), default='auto',
                    help='watch the machine itself during the runs: one 1 kHz wake-up probe per CPU on '
-                        f'SCHED_FIFO {PROBE_PRIORITY} (deap_bench.machine_probe), so that each step\'s loop gap '
+                        f'SCHED_FIFO {PROBE_PRIORITY} (deap_common.machine_probe), so that each step\'s loop gap '
                         'says how much of it every CPU was stopped at once. auto (default): where SCHED_FIFO '
                         f'{PROBE_PRIORITY} is permitted (at the normal priority the probe proves nothing); on: '
                         'also at the normal priority; off: no probe')
@@ -587,7 +587,7 @@ def _domain() -> tuple[int, DomainLease | None]:
 
 def _report_only(args: argparse.Namespace) -> int:
     """``--report-from``: the report of the bags of an earlier run, nothing started."""
-    from deap_bench.stretch_fit import run_stretch_fit
+    from deap_analysis.stretch_fit import run_stretch_fit
     run_dir = args.report_from
     if not run_dir.is_dir():
         print(f'demo: error: --report-from: {run_dir} is not a folder', file=sys.stderr)
@@ -744,7 +744,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     stretch = None
     if not args.skip_ogden:
-        from deap_bench.stretch_fit import run_stretch_fit
+        from deap_analysis.stretch_fit import run_stretch_fit
         phases.begin()
         stretch = run_stretch_fit()
         phases.end('(d) Ogden fit', f'(d) Ogden fit of the simulated stretch test: max error '
@@ -787,7 +787,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         phases.say('interrupted while writing the report')
         return 130
     phases.end('report', f'report written: {report.path} ({len(report.figures)} figures)')
-    from deap_bench.paper_comparison import rows_markdown
+    from deap_analysis.paper_comparison import rows_markdown
     if report.rows:
         print('\n' + rows_markdown(report.rows) + '\n', flush=True)
     phases.say(f'done in {time.monotonic() - phases.start_s:.1f} s')

@@ -9,7 +9,7 @@ the parts that need no ROS:
   Foxglove layout (``config/foxglove_layout.json``) opens both;
 * :func:`channel_schema`: the ``ros2msg`` schema Foxglove decodes a channel
   with, the concatenated definition a rosbag2 MCAP bag stores
-  (:func:`deap_bench.bag.schemas.message_definition`);
+  (:func:`deap_bag.schemas.message_definition`);
 * :class:`Decimator`: at most ``rate_hz`` messages per second of one topic, so
   that a browser can draw 1 kHz streams; sparse topics (set point,
   diagnostics) pass untouched.
@@ -22,7 +22,7 @@ import re
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
-from deap_bench.bag.schemas import BENCH_TOPICS, message_definition
+from deap_bag.schemas import BENCH_TOPICS, message_definition
 
 #: Foxglove's usual WebSocket port (foxglove_bridge, the SDK, the app's default).
 DEFAULT_PORT = 8765
@@ -134,9 +134,9 @@ def message_path_error(path: str, topics: tuple[LiveTopic, ...] = LIVE_TOPICS,
 
     The topic must be one of ``topics``; every field, and every field a filter
     (``{key=="state"}``) tests, must exist in the type's definition
-    (:func:`deap_bench.bag.schemas.bench_typestore`).
+    (:func:`deap_bag.schemas.bench_typestore`).
     """
-    from deap_bench.bag.schemas import bench_typestore
+    from deap_bag.schemas import bench_typestore
     store = bench_typestore() if typestore is None else typestore
     types = {t.topic: t.msgtype for t in topics}
     topic = next((t for t in sorted(types, key=len, reverse=True)

@@ -7,7 +7,7 @@ ns)::
 
 :class:`PlaybackClock` holds that map and re-anchors it when the rate changes mid-replay
 (the bag position at that instant is kept, so nothing jumps). :class:`Playback` walks
-a :class:`deap_bench.bag.BagReader` through the window ``[start + start_offset_s,
+a :class:`deap_bag.BagReader` through the window ``[start + start_offset_s,
 start + start_offset_s + duration_s)`` of the selected topics and hands out the messages
 whose due time has come (:meth:`Playback.due`); the player node calls it from a timer.
 With ``loop`` the window starts again: pass *k* + 1 is anchored where pass *k* would
@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Iterator
 
-from .bag.reader import BagReader, RawMessage
+from deap_bag.reader import BagReader, RawMessage
 
 
 def _check_rate(rate: float) -> float:

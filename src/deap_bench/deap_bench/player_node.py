@@ -6,10 +6,10 @@ recorded publishers (:func:`deap_bench.topic_qos.publisher_policies`), at ``rate
 the recorded speed (changeable while playing), from ``start_offset_s`` for
 ``duration_s`` of bag time (0 = to the end), the ``topics`` chosen (empty = all),
 ``loop``-ing if asked. Bags of ``ros2 bag record -s mcap`` play as well as the
-recorder's (:class:`deap_bench.bag.BagReader` reads both); a topic whose type is not
+recorder's (:class:`deap_bag.BagReader` reads both); a topic whose type is not
 installed is skipped with a warning.
 
-Damaged bags: every chunk is read once at start (:meth:`deap_bench.bag.BagReader.verify`);
+Damaged bags: every chunk is read once at start (:meth:`deap_bag.BagReader.verify`);
 each damaged part is logged as one warning (file, byte offset, what is wrong, the
 messages and time span skipped) and the rest is played. A bag that cannot be read at all
 (not a bag, not MCAP, an unusable ``metadata.yaml`` and no ``.mcap`` file) ends the
@@ -45,7 +45,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from deap_bench.bag import BagReader
+from deap_bag import BagReader
 from deap_bench.playback import Playback
 from deap_bench.topic_qos import Policies, message_class, publisher_policies
 from deap_common import rosutil

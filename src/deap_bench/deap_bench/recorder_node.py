@@ -3,7 +3,7 @@
 Records the bench's topics (DESIGN.md, "Topics", plus ``/parameter_events``,
 ``/diagnostics`` and the latched ``/experiment/profile``; parameter ``topics``) as
 serialized CDR, without deserialising, into a rosbag2 MCAP bag written by
-:class:`deap_bench.bag.BagWriter` -- from the executor thread only, with a
+:class:`deap_bag.BagWriter` -- from the executor thread only, with a
 ``poll_period_s`` timer that flushes a chunk when messages stop. A SIGKILL loses at
 most the last ``flush_interval_s`` of messages (the writer's bound); SIGINT/SIGTERM
 close the bag properly.
@@ -32,11 +32,11 @@ What counts as a drop. Per topic the recorder counts
   subscribed reliably); their messages are not recorded.
 
 The counts are logged at close and stored in the bag as the
-``deap_bench.recorder_stats`` metadata record (:func:`deap_bench.run_info.stats_record`).
+``deap_bench.recorder_stats`` metadata record (:func:`deap_bag.run_info.stats_record`).
 
 Configuration. The parameters of every bench node found (parameter ``nodes``) are
 fetched with asynchronous ``list_parameters``/``get_parameters`` calls (the executor
-never blocks); the ``deap_bench.config`` record (:class:`deap_bench.run_info.RunConfig`)
+never blocks); the ``deap_bench.config`` record (:class:`deap_bag.run_info.RunConfig`)
 is written once all of them and the profile (if ``profile_topic`` has a publisher) are
 known, or ``config_timeout_s`` after start with what is known then. What arrives later
 -- a bench node started later, the profile, every parameter event on
@@ -61,9 +61,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 
-from deap_bench.bag import BagWriter, QosProfile
-from deap_bench.bag.run_config import CONFIG_RECORD, config_record
-from deap_bench.run_info import (BENCH_NODES, CONTROLLER_NODE, DEFAULT_TOPICS, PROFILE_TOPIC,
+from deap_bag import BagWriter, QosProfile
+from deap_bag.run_config import CONFIG_RECORD, config_record
+from deap_bag.run_info import (BENCH_NODES, CONTROLLER_NODE, DEFAULT_TOPICS, PROFILE_TOPIC,
                                  STATS_RECORD, RunConfig, TopicStats, parameter_changes,
                                  software_versions, stats_lines, stats_record)
 from deap_bench.topic_qos import Policies, incompatible, message_class, subscription_policies

@@ -1,10 +1,10 @@
 """The demo's report: figures, the paper-versus-ours table and per-step tables, as Markdown.
 
-:func:`write_report` reads the demo's bags (``deap_bench.analysis``), computes
+:func:`write_report` reads the demo's bags (``deap_analysis``), computes
 
 * the open-loop error of the force model against the measured force over the
   voltage ramp (Sec. 5.2, Fig. 7; the model is the static force of
-  ``deap_sim.model``, Eqs. 1-9 with the Ogden pre-stress, tabulated on a fine
+  ``deap_model``, Eqs. 1-9 with the Ogden pre-stress, tabulated on a fine
   voltage grid), and the breakdown voltage;
 * the step metrics of the PID and the nonlinear staircase (Sec. 5.3,
   Figs. 8-11), and of any other law the demo ran on the same staircase
@@ -12,18 +12,18 @@
   force at the load cell (``/sim/actuator_state`` ``load_cell_force_n``, 100 Hz) when the bag has it, as
   ``analyze BAG --force true`` does, else on the measured force; the band is
   max(1 % of the step, 3 σ of the steady force before the step)
-  (``deap_bench.analysis.metrics``);
+  (``deap_analysis.metrics``);
 * with ``pid_hold_s``, the PID's staircase levels each held that long (≥ 20 s) offline, and
-  whether the load cell's ring grows at each (:func:`deap_bench.loop_report.pid_hold_steps`):
+  whether the load cell's ring grows at each (:func:`deap_analysis.loop_report.pid_hold_steps`):
   the basis of the row "lowest set point without oscillation";
 * the Ogden fit of the simulated stretch test (Sec. 5.1, Figs. 5-6);
 * the laws side by side, offline and on the graph, in one table
-  (:mod:`deap_bench.law_table`, issue 12).
+  (:mod:`deap_analysis.law_table`, issue 12).
 
 Each run is shown and analysed from ``LEAD_S`` before its profile started to
 ``LEAD_S`` after its end (the film's preparation is left out) when the run's
 record says when that was. The report is ``README.md`` (the table of
-:mod:`deap_bench.paper_comparison`, the figures, the per-step tables, how each
+:mod:`deap_analysis.paper_comparison`, the figures, the per-step tables, how each
 number was obtained), ``metrics.json`` and ``figures/*.png`` in the report
 folder. No ROS is needed: it runs on bags.
 """
@@ -40,18 +40,18 @@ from typing import Any
 
 import numpy as np
 
-from deap_bench.analysis import OpenLoopError, RunData, RunReport, Signal, analyze_run, load_run, open_loop_error
-from deap_bench.analysis.open_loop import ramp_samples
-from deap_bench.analysis.plots import figure_comparison, figure_force_vs_voltage, figure_run, save_png
-from deap_bench.analysis.report import comparison_table_markdown, open_loop_markdown, steps_table_markdown, true_force
-from deap_bench.paper_comparison import Row, comparison_rows, consistency, rows_markdown
+from deap_analysis import OpenLoopError, RunData, RunReport, Signal, analyze_run, load_run, open_loop_error
+from deap_analysis.open_loop import ramp_samples
+from deap_analysis.plots import figure_comparison, figure_force_vs_voltage, figure_run, save_png
+from deap_analysis.report import comparison_table_markdown, open_loop_markdown, steps_table_markdown, true_force
+from deap_analysis.paper_comparison import Row, comparison_rows, consistency, rows_markdown
 from deap_bench.profiles import Profile
-from deap_bench.stretch_fit import StretchFit, figure_stretch_fit
-from deap_sim.model import DEFAULT_PARAMETERS, Parameters, prestretched_film, static_force_n
+from deap_analysis.stretch_fit import StretchFit, figure_stretch_fit
+from deap_model import DEFAULT_PARAMETERS, Parameters, prestretched_film, static_force_n
 
-from deap_bench import law_table
-from deap_control.closed_loop import Staircase
-from deap_bench.loop_report import (GRAPH_DELAY_SAMPLES, closed_loop_model_section, hold_stability_markdown,
+from deap_analysis import law_table
+from deap_sim.closed_loop import Staircase
+from deap_analysis.loop_report import (GRAPH_DELAY_SAMPLES, closed_loop_model_section, hold_stability_markdown,
                                     identified_open_loop, pid_hold_steps)
 
 #: Report titles of the laws' runs (other laws go by their name).
@@ -98,10 +98,10 @@ class ReportInputs:
     phases: Sequence[tuple[str, float]] = ()  #: (phase, wall time [s])
     params: Parameters = DEFAULT_PARAMETERS  #: model parameters of the simulated plant
     #: the pauses of the whole machine during the runs (system time [s]), from
-    #: :mod:`deap_bench.machine_probe`; None = not probed
+    #: :mod:`deap_common.machine_probe`; None = not probed
     machine_pauses: Sequence[tuple[float, float]] | None = None
     #: hold each level of the PID's staircase this long offline (≥ 20 s) to judge its
-    #: stability (:func:`deap_bench.loop_report.pid_hold_steps`) [s]; None = not done
+    #: stability (:func:`deap_analysis.loop_report.pid_hold_steps`) [s]; None = not done
     pid_hold_s: float | None = None
 
 
@@ -117,7 +117,7 @@ class Report:
 
 def static_force_model(params: Parameters = DEFAULT_PARAMETERS,
                        points: int = MODEL_GRID_POINTS) -> Callable[[Any], Any]:
-    """F(V): the static force of ``deap_sim.model`` (Eqs. 1-9) tabulated from 0 V to just below pull-in.
+    """F(V): the static force of ``deap_model`` (Eqs. 1-9) tabulated from 0 V to just below pull-in.
 
     Linear interpolation between the grid points is far finer than the load
     cell's resolution; voltages outside the grid get its end values.
@@ -194,7 +194,7 @@ def with_true_force(run: RunData) -> tuple[RunData, str]:
 
 def analyze_closed_loop(run: RunData, label: str, machine_pauses: Sequence[tuple[float, float]] | None = None
                         ) -> tuple[RunReport, str, float | None]:
-    """Per-step metrics (the noise-aware band of ``deap_bench.analysis.metrics``) of a staircase run.
+    """Per-step metrics (the noise-aware band of ``deap_analysis.metrics``) of a staircase run.
 
     On the true force where the run has one, as ``analyze BAG --force true`` computes
     them (same function, same numbers), else on the measured force. Returns the report,
@@ -272,9 +272,9 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
         sections.append('\n'.join([
             '## Sec. 5.1: Ogden fit of a simulated stretch test (Figs. 5-6)', '',
             'An unstretched sample (20 mm × 10 mm × 0.5 mm) is stretched 1 mm every 3 minutes until it '
-            'ruptures (`deap_sim.model.simulate_stretch_test`: viscoelastic accommodation after each '
+            'ruptures (`deap_model.simulate_stretch_test`: viscoelastic accommodation after each '
             'increment, load-cell noise and quantisation). Eq. 20 is fitted by least squares '
-            f'(`deap_sim.model.fit_ogden`) to the {len(s.stretch)} nearly relaxed points at the end of the '
+            f'(`deap_model.fit_ogden`) to the {len(s.stretch)} nearly relaxed points at the end of the '
             'dwells. Max error = max |σ_fit − σ| / σ over the points above 5 % of the largest stress.', '',
             f'Fitted: μ₁ = {m.mu1_pa:.4g} Pa, α₁ = {m.alpha1:.4g}, μ₂ = {m.mu2_pa:.4g} Pa, '
             f'α₂ = {m.alpha2:.4g}; max error {s.max_relative_error:.2%}, RMS {s.fit.rms_error_pa:.3g} Pa.', '',
@@ -364,7 +364,7 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                   'set (`controller_type:=nonlinear`), each on a new film'
                   + (f'; then, the same way, {", ".join(f"`{k}`" for k in inputs.laws)}'
                      if inputs.laws else '') + '. Step metrics on the '
-                  f'{force_used}, definitions in `deap_bench.analysis.metrics`: rise 10-90 %, overshoot '
+                  f'{force_used}, definitions in `deap_analysis.metrics`: rise 10-90 %, overshoot '
                   'past the new set point, settling into the band max(1 % of the step size, 3 σ of the steady force '
                   'before the step) for the rest of the step, steady-state error over the last 10 % of the step, '
                   'oscillation only where the force crosses that band three times and its spectrum has a peak '
@@ -374,14 +374,14 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
                   'computed on during the step (1 ms when the 1 kHz loop kept up): a step with a gap of '
                   'tens of ms was disturbed by the machine running the graph, not by the law; '
                   '"of it, machine paused" is how much of that gap every CPU of the machine was stopped '
-                  'at once (`deap_bench.machine_probe`, "machine probe" above; — where not probed), '
+                  'at once (`deap_common.machine_probe`, "machine probe" above; — where not probed), '
                   'when nothing could run, the loop included.']
         at = next(i for i, s in enumerate(sections) if s.startswith('### '))
         sections.insert(at, '\n'.join(header))
     law_rows: list[law_table.LawRow] = []
     offline_names = [k for k in runs if k in closed]
     if inputs.offline_staircase is not None and offline_names:
-        from deap_control.comparison import compare_laws
+        from deap_analysis.law_comparison import compare_laws
         law_rows += [law_table.offline_row(f) for f in
                      compare_laws(offline_names, params=inputs.params, seed=0, profile=inputs.offline_staircase,
                                   hold_s=inputs.offline_hold_s)]
@@ -393,12 +393,12 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
         sections.append('\n'.join([
             '### The control laws side by side, offline and on the graph', '',
             'Each law with its default parameters (`config/force_controller.yaml`) on the same staircase. '
-            '*offline*: `deap_control.comparison` (the film\'s force, 1 % band of the step, the last level '
+            '*offline*: `deap_analysis.law_comparison` (the film\'s force, 1 % band of the step, the last level '
             + (f'then held {inputs.offline_hold_s:g} s' if inputs.offline_hold_s is not None else 'not held')
             + ', plant parameters of this report, load-cell noise seed 0); *graph*: the run above on the '
             'ROS graph, read back from its bag (the metrics of the step tables). Command and integral '
             'drift: RMS about the mean over the last 60 % of each level, averaged over the levels '
-            '(`deap_bench.law_table`).', '',
+            '(`deap_analysis.law_table`).', '',
             law_table.table_markdown(law_rows)]))
     if 'pid' in closed and 'nonlinear' in closed:
         path = save_png(figure_comparison(closed['pid'][0], closed['nonlinear'][0],
@@ -429,18 +429,18 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
         hold_steps = pid_hold_steps(inputs.params, levels, hold_s=inputs.pid_hold_s)
         check = pid_hold_steps(inputs.params, levels, hold_s=inputs.pid_hold_s, delay_samples=GRAPH_DELAY_SAMPLES + 1)
         hold_basis = (f'each level of this staircase held {inputs.pid_hold_s:g} s in the offline closed loop '
-                      f'(deap_control.closed_loop, {GRAPH_DELAY_SAMPLES} samples of delay as on the graph)')
+                      f'(deap_sim.closed_loop, {GRAPH_DELAY_SAMPLES} samples of delay as on the graph)')
         metrics['pid_hold'] = {'hold_s': inputs.pid_hold_s, 'delay_samples': GRAPH_DELAY_SAMPLES,
                                'steps': [s.to_dict() for s in hold_steps],
                                'one_sample_more': [s.to_dict() for s in check]}
         sections.append('\n'.join([
             '### The standard PID held at each level: does its ring grow?', '',
             f'The steps of the runs above are too short to tell a ring that grows ×e in 10 s from a steady one. '
-            f'So the PID\'s staircase is run again offline (`deap_control.closed_loop.simulate`, the plant of this '
+            f'So the PID\'s staircase is run again offline (`deap_sim.closed_loop.simulate`, the plant of this '
             f'report, the default PID, load-cell noise seed 0) with each level held {inputs.pid_hold_s:g} s, and its '
             'ring judged on the force the load cell senses (the film\'s force through the 40 Hz clamp mode): '
             'band-passed about its dominant spectral peak, its amplitude per 0.5 s fitted log-linearly against '
-            'time (`deap_bench.analysis.spectrum.ring_growth`) from 0.5 s after the rise, giving the growth rate σ '
+            'time (`deap_analysis.spectrum.ring_growth`) from 0.5 s after the rise, giving the growth rate σ '
             'and ζ = −σ/√(σ² + ω²). *growing*: σ more than 3 standard errors above 0; *sustained*: a ring larger '
             'than the band that does not decay, with the steady envelope of a limit cycle; *stable*: neither, '
             'on a hold of at least 20 s. The loop has no transport delay beyond the hold (the composed graph '
@@ -467,7 +467,7 @@ def write_report(out_dir: str | Path, inputs: ReportInputs) -> Report:
             'paper does); "without oscillation" on a hold means settled with a stable ring on a hold of at least '
             '20 s (the row judged on the offline holds, where given); the lowest such set point is the lowest of '
             'the descending staircase down to which every step qualifies; "settling time range" is the '
-            'smallest and largest settling time over the steps. See `deap_bench.paper_comparison`.']
+            'smallest and largest settling time over the steps. See `deap_analysis.paper_comparison`.']
     if problems:
         doc += ['', '**Problems:**', ''] + [f'- {p}' for p in problems]
     doc += [''] + ['\n\n'.join(sections)] + ['']

@@ -30,7 +30,7 @@ import importlib
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
-from .bag.qos import QosProfile
+from deap_bag.qos import QosProfile
 
 #: Depth of a volatile publisher of the player (1 s of a 1 kHz topic).
 PLAYER_VOLATILE_DEPTH = 1000

@@ -1,7 +1,7 @@
 """Argument checks shared by every package: each returns the value as a float
 or raises ``ValueError`` naming the bad argument.
 
-Used by the plant model (:mod:`deap_sim.model`), the force-control laws
+Used by the plant model (:mod:`deap_model`), the force-control laws
 (:mod:`deap_control.laws`, once per load-cell sample, so plain Python and
 :mod:`math`, no numpy) and the experiment profiles (:mod:`deap_bench.profiles`).
 

@@ -1,6 +1,6 @@
 """ROS plumbing shared by every deap-bench node: parameters, QoS and spinning.
 
-Kept out of the pure modules (``deap_sim.model``, the control laws, the
+Kept out of the pure modules (``deap_model``, the control laws, the
 driver logic): only node modules import this.
 
 * :class:`ParameterBinding` declares a node's parameters from

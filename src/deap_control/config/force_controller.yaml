@@ -6,14 +6,14 @@
 # this bench more voltage means less force), so every gain is positive.
 #
 # How the gains were found (the paper's Sec. 5.3; reproduce with
-# deap_control.closed_loop). Offline closed loop at 1 kHz: deap_sim.model.Plant
+# deap_sim.closed_loop). Offline closed loop at 1 kHz: deap_sim.plant.Plant
 # with its default parameters (including the 40 Hz, zeta 0.02 mode of the clamp
 # on the load cell; noise-free load cell while tuning), this node's measurement
 # low-pass at 3 Hz (measurement_lowpass_hz: 3.0; the gains assume it), one
 # sample of transport delay, the HV driver's 20 V/s slew on V_sig
 # (hv_amplifier slew_rate_v_per_s: 20.0), command limits 0-10 V and no rate
 # limit in the law. Each law was tuned on its own at the high-force set point
-# 4.0 N with deap_control.closed_loop.tune_gains (defaults): Nelder-Mead from
+# 4.0 N with deap_sim.closed_loop.tune_gains (defaults): Nelder-Mead from
 # the 4 best points of a 4x4x4 grid of (kp, ti_s, td_s), minimising the mean
 # 1 % settling time (film force, band 1 % of the step) of the steps
 # 4.3 -> 4.0 -> 4.3 N with the overshoot held under 0.5 %; derivative filter
@@ -31,7 +31,7 @@
 # with the 3 Hz measurement low-pass the 40 Hz mode does not disturb the gain
 # factor (and filtering the F_es estimate costs margin: 0.02 s gives 15 %).
 #
-# Result on deap_control.closed_loop.PAPER_STAIRCASE (4.3 -> 4.0 -> 3.7 -> 3.4
+# Result on deap_sim.closed_loop.PAPER_STAIRCASE (4.3 -> 4.0 -> 3.7 -> 3.4
 # -> 3.1 -> 2.8 -> 2.5 N, 2.5 s per level), film force, band 1 % of the step
 # (3 mN); oscillation = half peak-to-peak over the second half of the dwell,
 # growth = that over the last quarter / over the second quarter:
@@ -88,11 +88,11 @@ force_controller:
     # Model-inverse feedforward (Eqs. 1, 9, 12, 13 and the film's creep) plus the nonlinear
     # law's PID on the error against the shaped set point (deap_control.laws.feedforward).
     # How the values were found: transition_time_s and reference_lag_s by a sweep on
-    # deap_control.closed_loop.PAPER_STAIRCASE (noise-free, the loop above) with the
+    # deap_sim.closed_loop.PAPER_STAIRCASE (noise-free, the loop above) with the
     # nonlinear law's gains: transition 0.06/0.08/0.1 s x lag 0.010-0.025 s; with 0.08 s and
     # 0.013 s every level settles in 0.129-0.142 s at <= 0.49 % overshoot (lag 0.010 s:
     # 1.8 %, the PID chases the lagging measurement; 0.025 s: 1.0 % and 0.4 s). Then
-    # deap_control.closed_loop.tune_gains('feedforward', restarts=2, max_iterations=120)
+    # deap_sim.closed_loop.tune_gains('feedforward', restarts=2, max_iterations=120)
     # (the procedure above): kp 0.0975 V/N, ti_s 0.0191 s, td_s 0.00130 s (score 0.0995 s;
     # on the staircase 0.101 s mean settling, 0.42 % overshoot). Not taken: on a plant the
     # model gets wrong (eps_r +5 %, creep fraction 0.06, C11 230 V; bench/four_laws.py) those

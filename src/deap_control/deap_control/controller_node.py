@@ -56,7 +56,7 @@ from deap_control.laws.film_model import thickness_table
 from deap_control.laws.filters import FirstOrderLowPass
 from deap_common import rosutil
 from deap_common.cdr import Wrench
-from deap_sim.model import DEFAULT_PARAMETERS, load_parameters_yaml
+from deap_model import DEFAULT_PARAMETERS, load_parameters_yaml
 from deap_common.params import ParamSpec
 from deap_common.scheduling import THREAD_PRIORITY_PARAM
 

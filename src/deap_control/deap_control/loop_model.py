@@ -8,12 +8,12 @@ first). Around the loop, from the command V_sig to the force the law receives:
   not linear and is not in the model: it bounds a sinusoid of the high voltage at
   frequency f to an amplitude slew / (2πf) (:attr:`LoopPoint.slew_amplitude_v`);
 * the film: the static gain dF/dV at V₀ from the model (Eqs. 1, 9, 13; by a central
-  difference of :func:`deap_sim.model.static_force_n`, so the thinning of Eq. 9 is in
+  difference of :func:`deap_model.static_force_n`, so the thinning of Eq. 9 is in
   it), -2 c V₀ / z for the constant-thickness film; the creep is far slower than the
   loop and is left out;
-* the clamp mode (:mod:`deap_sim.model.clamp_mode`), ω_n² / (s² + 2ζω_n s + ω_n²),
+* the clamp mode (:mod:`deap_model.clamp_mode`), ω_n² / (s² + 2ζω_n s + ω_n²),
   if the parameters keep one;
-* the electrostatic drive lag of the film (:attr:`~deap_sim.model.Parameters.film_drive_tau_s`)
+* the electrostatic drive lag of the film (:attr:`~deap_model.Parameters.film_drive_tau_s`)
   if the parameters have one, 1 / (τ_d s + 1);
 * the controller's measurement low-pass 1 / (τ_f s + 1), τ_f = 1 / (2π f_c);
 * the transport delay, ``delay_samples + 1`` sample periods plus half a period for the
@@ -38,9 +38,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.polynomial import polynomial as P
 
-from deap_sim.model import DEFAULT_PARAMETERS, Parameters, static_force_n, voltage_for_force_v
+from deap_model import DEFAULT_PARAMETERS, Parameters, static_force_n, voltage_for_force_v
 
-from .closed_loop import LoopElements
+from .loop_elements import LoopElements
 from .laws.pid import PidGains
 
 

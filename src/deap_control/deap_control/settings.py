@@ -19,7 +19,7 @@ from typing import Any
 
 from deap_control.laws import ControlLaw, LawContext, LawRegistry, OutputLimits
 from deap_control.laws.film_model import thickness_table
-from deap_sim.model import DEFAULT_PARAMETERS, Parameters, reachable_force_range_n
+from deap_model import DEFAULT_PARAMETERS, Parameters, reachable_force_range_n
 from deap_common.params import ParamSpec
 
 NODE_LAW_PARAMS: tuple[ParamSpec, ...] = (

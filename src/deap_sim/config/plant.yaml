@@ -1,9 +1,9 @@
-# Default parameters of the simulated DEAP bench (deap_sim.model.Parameters).
+# Default parameters of the simulated DEAP bench (deap_model.Parameters).
 #
 # The paper's double-layer VHB 4905 actuator, pre-stretched 400 % x 360 %, its
 # HV amplifier (Eq. 12) and load cell (Eq. 14). SI units; each value's source is
 # in the comment ("chosen" where the paper is silent; see
-# deap_sim/model/parameters.py). tests/test_model_parameters.py checks that these
+# deap_model/parameters.py). tests/test_model_parameters.py checks that these
 # values equal the Parameters defaults.
 #
 # Load with: ros2 run deap_sim plant --ros-args --params-file <this file>
@@ -27,7 +27,7 @@ plant:
     # them the node warns and runs at the normal priority. Off here (0); 50 on a lab PC
     # that runs one bench (docs/bench-by-hand.md, Real-time scheduling). Start-up only.
     thread_priority: 0
-    # --- physics (deap_sim.model.Parameters); all start-up only
+    # --- physics (deap_model.Parameters); all start-up only
     # number of film layers in parallel (each sees the full voltage) [-]; paper Sec. 5.2 (double-layer actuator)
     layers: 2
     # thickness z0 of one unstretched layer [m]; 3M VHB 4905 datasheet (0.5 mm)

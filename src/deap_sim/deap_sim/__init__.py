@@ -1,1 +1,1 @@
-"""Simulated DEAP actuator: the paper's physics (deap_sim.model) and the plant node."""
+"""Simulated DEAP actuator: the paper's physics (deap_model) and the plant node."""

@@ -1,6 +1,6 @@
 """The simulated world between the DAC output and the ADC input, as a ROS node.
 
-``ros2 run deap_sim plant`` steps :class:`deap_sim.model.Plant` (HV amplifier
+``ros2 run deap_sim plant`` steps :class:`deap_sim.plant.Plant` (HV amplifier
 Eq. 12 with its dynamics, film Eqs. 1-9 with Ogden pre-stress Eq. 20 and
 viscoelastic relaxation, breakdown, load cell Eq. 14 with noise and
 quantisation) at a fixed rate from the amplifier input it receives on its
@@ -46,7 +46,8 @@ from deap_common import rosutil, wires
 from deap_common.clocks import clock_stamp_ns, read_clock_pair
 from deap_sim.stepping import WallClockStepper
 from deap_sim.watchdog import AmplifierWatchdog
-from deap_sim.model import Parameters, Plant, parameter_specs
+from deap_model import Parameters, parameter_specs
+from deap_sim.plant import Plant
 from deap_common.params import ParamSpec
 from deap_common.scheduling import THREAD_PRIORITY_PARAM
 

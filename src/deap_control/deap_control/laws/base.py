@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from deap_common.checks import require_finite, require_positive
-from deap_sim.model import DEFAULT_PARAMETERS, Parameters
+from deap_model import DEFAULT_PARAMETERS, Parameters
 from deap_common.params import ParamSpec
 
 from .limits import OutputLimits

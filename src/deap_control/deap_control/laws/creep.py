@@ -5,7 +5,7 @@ force drop of the clamped film keeps growing for minutes: "after having
 reached a low desired force (corresponding to high voltages), the controller
 output has to slowly drift to guarantee a constant generated force". The
 film model holds it as a quasi-linear viscoelastic creep of the Eq. 13 force
-(:mod:`deap_sim.model.viscoelastic`): the drop the load cell sees is
+(:mod:`deap_model.viscoelastic`): the drop the load cell sees is
 
     y(t) = ∫ K(t − s) dx(s),   K(t) = 1 + κ (1 − Σ (g_i/Σg) e^(−t/τ_i)),
 
@@ -38,7 +38,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from deap_common.checks import require_finite, require_non_negative
-from deap_sim.model import HereditaryFilter, Parameters, PronyKernel, prony_series
+from deap_model import HereditaryFilter, Parameters, PronyKernel, prony_series
 from deap_common.params import ParamSpec
 
 from .base import LawContext

@@ -1,4 +1,4 @@
-"""What the nonlinear law needs from the film model (``deap_sim.model``).
+"""What the nonlinear law needs from the film model (``deap_model``).
 
 The nonlinear controller (Eqs. 16–19) schedules on the state (F, z): the
 thickness z comes from the model, not from a sensor. This module turns the
@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from deap_sim.model import (DEFAULT_PARAMETERS, Parameters, breakdown_voltage_v, electrostatic_force_n,
+from deap_model import (DEFAULT_PARAMETERS, Parameters, breakdown_voltage_v, electrostatic_force_n,
                             prestretched_film, pretension_force_n, thickness_m)
 
 from .nonlinear import ThicknessTable

@@ -5,7 +5,7 @@ force. The load-cell driver publishes the raw calibrated force (the HV
 driver's breakdown detector and the recorder need the unfiltered signal);
 the controller smooths it before the law sees it, because the simulated
 cell's 6.7 mN rms noise would otherwise swamp the ±3 mN settling band of a
-0.3 N step (see :class:`deap_control.closed_loop.LoopElements`).
+0.3 N step (see :class:`deap_sim.closed_loop.LoopElements`).
 """
 
 from __future__ import annotations

@@ -60,7 +60,7 @@ the nonlinear law's gains the ones it applies at that force.
 ``force_filter_s`` > 0 slows the inner loop down; on the simulated bench it
 makes the response less consistent, so the default is 0.
 
-The thickness z comes from the film model (``deap_sim.model``); the law takes
+The thickness z comes from the film model (``deap_model``); the law takes
 it as a function of the estimated electrostatic force (the state (F, z) the
 paper schedules on), e.g. a :class:`ThicknessTable` from
 :func:`deap_control.laws.film_model.thickness_table`, or as a constant.
@@ -76,7 +76,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from deap_common.checks import require_finite, require_non_negative, require_positive
-from deap_sim.model import pretension_force_n
+from deap_model import pretension_force_n
 from deap_common.params import ParamSpec
 
 from .base import LawContext

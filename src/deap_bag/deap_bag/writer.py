@@ -1,0 +1,433 @@
+"""Write rosbag2 bags with MCAP storage, crash-safe, from serialized CDR messages.
+
+A bag is a folder ``NAME/`` holding ``metadata.yaml`` and ``NAME_0.mcap``, the layout
+``ros2 bag record -s mcap`` (Jazzy) produces, so ``ros2 bag info``, ``ros2 bag play``,
+Foxglove and PlotJuggler open it. What is matched, record by record:
+
+* MCAP Header profile ``ros2``; one Schema per type (name ``pkg/msg/Type``, encoding
+  ``ros2msg``, the concatenated definition of :mod:`.schemas`); one Channel per topic
+  (message encoding ``cdr``, metadata ``offered_qos_profiles`` as a YAML string and
+  ``topic_type_hash`` RIHS01); Messages with ``log_time`` = receive time, ``publish_time`` =
+  send time (the receive time if unknown) and ``sequence`` 0, as rosbag2 writes them;
+* a Metadata record ``rosbag2`` whose ``serialized_metadata`` is the bag metadata
+  (written at open and again at close, as rosbag2 does), plus the run's configuration
+  (:mod:`.run_config`);
+* ``metadata.yaml`` version 9 (:mod:`.bag_metadata`), written at open so that an
+  unfinished bag is still a bag, rewritten when topics are added and at close.
+
+Crash safety. The open chunk lives in memory only; everything else is in the file. The
+chunk is closed and handed to the operating system (``write`` + ``flush``; then ``fsync``
+in a background thread) as soon as it spans ``flush_interval_s`` of bench time (receive
+time) or of wall time, or holds ``flush_bytes``. A SIGKILL therefore loses at most the
+messages of the last ``flush_interval_s`` (the page cache survives the process); the
+``fsync`` extends that to a power cut, lagging by the time one ``fsync`` takes. When no
+message arrives the wall-time bound needs a call to :meth:`BagWriter.poll` (a timer in the
+recorder node). The killed file has no summary or footer; :mod:`.reader` reads it as it is
+and :mod:`.recover` rewrites it as a finished bag.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mcap.writer import CompressionType, IndexType
+from mcap.writer import Writer as McapWriter
+from rosbags.typesys.store import Typestore
+
+from .bag_metadata import TopicRecordInfo, bag_metadata_dict, serialized_metadata, write_metadata_file
+from .qos import RELIABLE_QOS, QosProfile, qos_profiles_to_yaml
+from .run_config import (
+    CONFIG_RECORD,
+    CONFIG_UPDATE_RECORD,
+    RECORDING_RECORD,
+    config_record,
+    config_update_record,
+    flatten_config,
+    software_provenance,
+)
+from .schemas import bench_typestore, message_definition
+
+#: Default flush bound in bench time (and wall time) [s].
+DEFAULT_FLUSH_INTERVAL_S = 0.050
+#: Default flush bound in bytes of the open chunk (128 KiB).
+DEFAULT_FLUSH_BYTES = 128 * 1024
+
+_COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
+_LIBRARY = 'deap_bag.writer'
+
+
+@dataclass
+class _Topic:
+    info: TopicRecordInfo
+    channel_id: int
+
+
+class _Fsyncer(threading.Thread):
+    """Runs ``os.fsync`` off the writing thread each time it is asked to."""
+
+    def __init__(self, fd: int) -> None:
+        super().__init__(name='bag-fsync', daemon=True)
+        self._fd = fd
+        self._wake = threading.Event()
+        self._stopping = False
+        self.count = 0
+        self.max_s = 0.0
+
+    def request(self) -> None:
+        self._wake.set()
+
+    def run(self) -> None:
+        while True:
+            self._wake.wait()
+            self._wake.clear()
+            if self._stopping:
+                return
+            t0 = time.perf_counter()
+            try:
+                os.fsync(self._fd)
+            except OSError:
+                return
+            self.count += 1
+            self.max_s = max(self.max_s, time.perf_counter() - t0)
+
+    def stop(self) -> None:
+        self._stopping = True
+        self._wake.set()
+        self.join()
+
+
+class BagWriter:
+    """Write a rosbag2 MCAP bag. Opens (creates the folder) on construction.
+
+    Args:
+        path: Bag folder to create; must not exist yet.
+        config: The run's configuration, stored as the ``deap_bench.config`` MCAP
+            metadata record and, flattened, as ``custom_data`` of ``metadata.yaml``.
+        flush_interval_s: Close and flush the open chunk once it spans this much bench
+            (receive) time or wall time [s]. Bounds the loss on SIGKILL.
+        flush_bytes: ... or once it holds this many bytes.
+        fsync: Also ``fsync`` after each flush (in a background thread).
+        compression: Chunk compression: ``none`` (rosbag2's default), ``zstd`` or ``lz4``.
+        typestore: Typestore for schemas and :meth:`write_message`; default Jazzy plus
+            ``deap_msgs``.
+        ros_distro: ``ros_distro`` of the metadata; default ``$ROS_DISTRO`` or ``jazzy``.
+        custom_data: ``custom_data`` of ``metadata.yaml``; default the flattened ``config``.
+        clock: Wall clock [s] for the wall-time flush bound (injectable for tests).
+
+    Raises:
+        FileExistsError: ``path`` exists.
+        ValueError: A bad flush bound or compression name.
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        *,
+        config: Mapping[str, Any] | None = None,
+        flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S,
+        flush_bytes: int = DEFAULT_FLUSH_BYTES,
+        fsync: bool = True,
+        compression: str = 'none',
+        typestore: Typestore | None = None,
+        ros_distro: str | None = None,
+        custom_data: Mapping[str, str] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if not (isinstance(flush_interval_s, (int, float)) and 0 < flush_interval_s < float('inf')):
+            raise ValueError(f'flush_interval_s must be a positive finite number, got {flush_interval_s!r}')
+        if isinstance(flush_bytes, bool) or not isinstance(flush_bytes, int) or flush_bytes <= 0:
+            raise ValueError(f'flush_bytes must be a positive integer, got {flush_bytes!r}')
+        if compression not in _COMPRESSION:
+            raise ValueError(f'compression must be one of {sorted(_COMPRESSION)}, got {compression!r}')
+        if config is not None and not isinstance(config, Mapping):
+            raise ValueError(f'config must be a mapping, got {type(config).__name__}')
+        self.path = Path(path)
+        if self.path.exists():
+            raise FileExistsError(f'bag path {self.path} exists already; not overwriting')
+        self.flush_interval_ns = int(round(flush_interval_s * 1e9))
+        self.flush_bytes = flush_bytes
+        self.compression = compression
+        self.ros_distro = ros_distro or os.environ.get('ROS_DISTRO') or 'jazzy'
+        self._store = typestore if typestore is not None else bench_typestore()
+        if custom_data is not None:
+            self._custom_data = {str(k): str(v) for k, v in custom_data.items()}
+        else:
+            self._custom_data = flatten_config(config) if config else {}
+
+        self._topics: dict[str, _Topic] = {}
+        self._schemas: dict[str, int] = {}
+        self._counts: dict[str, int] = {}
+        self.message_count = 0
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
+        self.flush_count = 0
+        #: Receive time of the last message handed to the OS (None before the first flush).
+        self.flushed_until_ns: int | None = None
+        self._pending_bytes = 0
+        self._pending_msgs = 0
+        self._last_flush_stamp: int | None = None
+        self._chunk_opened_wall = 0.0
+        self._clock = clock
+        self._closed = False
+
+        self.path.mkdir(parents=True)
+        self.mcap_path = self.path / f'{self.path.name}_0.mcap'
+        self._file = open(self.mcap_path, 'xb', buffering=256 * 1024)  # noqa: SIM115 - closed in close()
+        self._mcap = McapWriter(
+            self._file,
+            chunk_size=1 << 62,  # chunks are closed by the flush policy, not by the library
+            compression=_COMPRESSION[compression],
+            index_types=IndexType.ALL,
+            enable_crcs=True,
+            enable_data_crcs=True,  # DataEnd's CRC also covers the records outside chunks
+        )
+        self._mcap.start(profile='ros2', library=_LIBRARY)
+        self._mcap.add_metadata('rosbag2', {'serialized_metadata': serialized_metadata(self._bag_metadata())})
+        recording = {
+            **software_provenance(),
+            'writer': _LIBRARY,
+            'flush_interval_s': repr(flush_interval_s),
+            'flush_bytes': str(flush_bytes),
+            'fsync': str(bool(fsync)).lower(),
+            'compression': compression,
+            'created_unix_ns': str(time.time_ns()),
+        }
+        self._mcap.add_metadata(RECORDING_RECORD, recording)
+        if config:
+            self._mcap.add_metadata(CONFIG_RECORD, config_record(config))
+        self._fsyncer: _Fsyncer | None = None
+        if fsync:
+            self._fsyncer = _Fsyncer(self._file.fileno())
+            self._fsyncer.start()
+        self._flush_file()
+        write_metadata_file(self.path, self._bag_metadata())
+
+    # -- topics ----------------------------------------------------------------------------
+    def add_topic(
+        self,
+        topic: str,
+        msgtype: str,
+        *,
+        qos: QosProfile | Sequence[QosProfile] | None = None,
+        msgdef: tuple[str, str] | None = None,
+        type_hash: str | None = None,
+        serialization_format: str = 'cdr',
+    ) -> None:
+        """Declare a topic (one MCAP channel). Adding a known topic again is a no-op.
+
+        Args:
+            topic: Topic name, e.g. ``/load_cell/wrench``.
+            msgtype: Full type name, e.g. ``geometry_msgs/msg/WrenchStamped``.
+            qos: The profile(s) the publishers offered; default :data:`RELIABLE_QOS`.
+            msgdef: ``(encoding, text)`` of the schema, to copy a definition from another
+                bag; default: generated from the typestore.
+            type_hash: RIHS01 hash to go with ``msgdef``.
+            serialization_format: ``cdr``.
+
+        Raises:
+            ValueError: Bad names, a topic already added with another type, or a type
+                unknown to the typestore while ``msgdef`` is not given.
+        """
+        self._check_open()
+        if not isinstance(topic, str) or not topic.startswith('/'):
+            raise ValueError(f'topic must be an absolute name starting with "/", got {topic!r}')
+        if not isinstance(msgtype, str) or msgtype.count('/') != 2:
+            raise ValueError(f'msgtype must look like "pkg/msg/Type", got {msgtype!r}')
+        known = self._topics.get(topic)
+        if known is not None:
+            if known.info.msgtype != msgtype:
+                raise ValueError(
+                    f'topic {topic} was added with type {known.info.msgtype}, not {msgtype}'
+                )
+            return
+        profiles = [RELIABLE_QOS] if qos is None else ([qos] if isinstance(qos, QosProfile) else list(qos))
+        if msgdef is None:
+            definition = message_definition(msgtype, self._store)
+            encoding, text, rihs = definition.encoding, definition.text, definition.type_hash
+        else:
+            encoding, text = msgdef
+            rihs = type_hash or ''
+        if type_hash is not None:
+            rihs = type_hash
+        schema_id = self._schemas.get(msgtype)
+        if schema_id is None:
+            schema_id = self._mcap.register_schema(msgtype, encoding, text.encode('utf-8'))
+            self._schemas[msgtype] = schema_id
+        channel_id = self._mcap.register_channel(
+            topic,
+            serialization_format,
+            schema_id,
+            {'offered_qos_profiles': qos_profiles_to_yaml(profiles), 'topic_type_hash': rihs},
+        )
+        self._topics[topic] = _Topic(
+            TopicRecordInfo(topic, msgtype, profiles, rihs, serialization_format), channel_id
+        )
+        self._counts[topic] = 0
+        write_metadata_file(self.path, self._bag_metadata())
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """Topic -> type of every added topic."""
+        return {name: t.info.msgtype for name, t in self._topics.items()}
+
+    # -- messages --------------------------------------------------------------------------
+    def write(
+        self,
+        topic: str,
+        data: bytes | bytearray | memoryview,
+        log_time_ns: int,
+        *,
+        msgtype: str | None = None,
+        publish_time_ns: int | None = None,
+    ) -> None:
+        """Write one serialized (CDR) message.
+
+        Args:
+            topic: Topic name; added on first use if ``msgtype`` is given.
+            data: The CDR bytes as received (``raw=True`` subscription).
+            log_time_ns: Receive time [ns] (the bench clock; sim time in simulation).
+            msgtype: Type name, needed only for a topic not added yet.
+            publish_time_ns: Send time [ns] if known, else the receive time is stored.
+
+        Raises:
+            ValueError: Unknown topic without ``msgtype``, or a negative time.
+        """
+        entry = self._topics.get(topic)
+        if entry is None:
+            if msgtype is None:
+                raise ValueError(f'topic {topic!r} was not added; pass msgtype= or call add_topic')
+            self.add_topic(topic, msgtype)
+            entry = self._topics[topic]
+        elif self._closed:
+            self._check_open()
+        if log_time_ns < 0:
+            raise ValueError(f'log_time_ns must be >= 0, got {log_time_ns}')
+        self._mcap.add_message(
+            entry.channel_id,
+            log_time_ns,
+            data if isinstance(data, bytes) else bytes(data),
+            log_time_ns if publish_time_ns is None else publish_time_ns,
+        )
+        self._counts[topic] += 1
+        self.message_count += 1
+        if self.start_ns is None or log_time_ns < self.start_ns:
+            self.start_ns = log_time_ns
+        if self.end_ns is None or log_time_ns > self.end_ns:
+            self.end_ns = log_time_ns
+        if self._pending_msgs == 0:
+            self._chunk_opened_wall = self._clock()
+            if self._last_flush_stamp is None:
+                self._last_flush_stamp = log_time_ns
+        self._pending_msgs += 1
+        self._pending_bytes += len(data) + 31  # message record: 9 opcode/length + 22 header
+        if (
+            log_time_ns - self._last_flush_stamp >= self.flush_interval_ns
+            or self._pending_bytes >= self.flush_bytes
+            or (self._clock() - self._chunk_opened_wall) * 1e9 >= self.flush_interval_ns
+        ):
+            self.flush()
+
+    def write_message(self, topic: str, msg: Any, log_time_ns: int, *, msgtype: str | None = None) -> None:
+        """Serialize ``msg`` (a rosbags message object) with the typestore and write it."""
+        msgtype = msgtype or getattr(msg, '__msgtype__', None)
+        if msgtype is None:
+            raise ValueError('msg has no __msgtype__; pass msgtype=')
+        self.write(topic, self._store.serialize_cdr(msg, msgtype), log_time_ns, msgtype=msgtype)
+
+    # -- metadata --------------------------------------------------------------------------
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Write an MCAP Metadata record (name and string map) now."""
+        self._check_open()
+        if not isinstance(name, str) or not name:
+            raise ValueError(f'name must be a non-empty string, got {name!r}')
+        bad = [k for k, v in data.items() if not isinstance(k, str) or not isinstance(v, str)]
+        if bad:
+            raise ValueError(f'metadata keys and values must be strings; bad keys: {bad!r}')
+        self.flush()  # keep the record after the messages that preceded it
+        self._mcap.add_metadata(name, dict(data))
+        self._flush_file()
+
+    def record_config_change(self, changes: Mapping[str, Any], log_time_ns: int) -> None:
+        """Record a change of the configuration (e.g. a gain set live) at bench time."""
+        self.add_metadata(CONFIG_UPDATE_RECORD, config_update_record(changes, log_time_ns))
+
+    # -- flushing and closing ----------------------------------------------------------------
+    def _flush_file(self) -> None:
+        self._mcap.flush()  # closes the open chunk (if it holds messages), writes, flushes
+        if self._fsyncer is not None:
+            self._fsyncer.request()
+
+    def flush(self) -> None:
+        """Close the open chunk and hand it to the OS now (then fsync, if enabled)."""
+        self._check_open()
+        if self._pending_msgs:
+            self._flush_file()
+            self.flush_count += 1
+            self._last_flush_stamp = self.end_ns
+            self.flushed_until_ns = self.end_ns
+            self._pending_msgs = 0
+            self._pending_bytes = 0
+
+    def poll(self) -> None:
+        """Flush if the open chunk is older than the flush interval in wall time.
+
+        Call from a timer (e.g. every 10 ms) so the bound holds when messages stop.
+        """
+        if self._pending_msgs and (self._clock() - self._chunk_opened_wall) * 1e9 >= self.flush_interval_ns:
+            self.flush()
+
+    def _bag_metadata(self) -> dict[str, Any]:
+        topics = []
+        for name, entry in self._topics.items():
+            entry.info.message_count = self._counts[name]
+            topics.append(entry.info)
+        return bag_metadata_dict(
+            relative_file=self.mcap_path.name,
+            topics=topics,
+            start_ns=self.start_ns,
+            end_ns=self.end_ns,
+            message_count=self.message_count,
+            custom_data=self._custom_data,
+            ros_distro=self.ros_distro,
+        )
+
+    def close(self) -> None:
+        """Write the last chunk, the summary and footer, and the final ``metadata.yaml``."""
+        if self._closed:
+            return
+        self.flush()
+        self._mcap.add_metadata('rosbag2', {'serialized_metadata': serialized_metadata(self._bag_metadata())})
+        self._mcap.finish()
+        self._closed = True
+        if self._fsyncer is not None:
+            self._fsyncer.stop()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        write_metadata_file(self.path, self._bag_metadata())
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise ValueError(f'bag {self.path} is closed')
+
+    @property
+    def fsync_count(self) -> int:
+        """fsyncs the background thread has completed (0 with ``fsync=False``)."""
+        return self._fsyncer.count if self._fsyncer is not None else 0
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        # Close properly even after an error: the data written so far stays a valid bag.
+        self.close()

@@ -27,10 +27,10 @@ except ImportError:  # running from a source checkout without PYTHONPATH
     for _pkg in ('deap_bag', 'deap_analysis', 'deap_common', 'deap_model', 'deap_sim', 'deap_control'):
         sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / _pkg))
 
-from deap_analysis import analyze_run, load_run  # noqa: E402
-from deap_analysis.plots import figure_force_vs_voltage, figure_run, save_png  # noqa: E402
-from deap_analysis.open_loop import ramp_samples  # noqa: E402
-from deap_analysis.synthetic import write_staircase_run  # noqa: E402
+from deap_analysis import analyze_run, load_run
+from deap_analysis.open_loop import ramp_samples
+from deap_analysis.plots import figure_force_vs_voltage, figure_run, save_png
+from deap_analysis.synthetic import write_staircase_run
 
 
 def main(argv: list[str] | None = None) -> int:

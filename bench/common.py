@@ -10,16 +10,17 @@ their own folder. It holds
 * :class:`CpuMeter`: CPU use of processes from ``/proc/<pid>/stat`` (user +
   system time of every thread), over a window and as the busiest interval
   between two :meth:`CpuMeter.sample` calls;
-* :class:`Observer`: an rclpy node of the benchmark's own, in a context of its
-  own on the run's ``ROS_DOMAIN_ID``, spun with the **EventsExecutor with
+* :func:`bench_observer`: the benchmark's own node, the product's
+  :class:`deap_bench.observer.Observer` spun with the **EventsExecutor with
   timeouts** from the calling thread (its ``spin()`` without a timeout ignores
-  SIGINT and spins at 100 % CPU); :meth:`Observer.record` subscribes a topic
-  *raw* and keeps only ``(arrival time, CDR bytes)`` per message, so that the
-  observer's own callbacks stay short and the messages are deserialised after
-  the run;
-* :func:`bench_graph`: a :class:`deap_bench.processes.ProcessGroup` and a
-  :class:`~deap_bench.processes.DomainLease`, the nodes started exactly as
-  ``ros2 run`` starts them, discovery limited to localhost.
+  SIGINT and spins at 100 % CPU); :meth:`~deap_bench.observer.Observer.record`
+  subscribes a topic *raw* and keeps only ``(arrival time, CDR bytes)`` per
+  message, so that the observer's own callbacks stay short and the messages
+  are deserialised after the run.
+
+The graph itself is started with :class:`deap_bench.starter.BenchStarter`: a
+leased ``ROS_DOMAIN_ID``, the nodes started exactly as ``ros2 run`` starts
+them with the project's DDS settings, every one stopped at the end.
 
 Times: message stamps are the nodes' ROS clock (system time, CLOCK_REALTIME);
 arrival times here are ``time.time_ns()`` on the same host, so their difference
@@ -35,9 +36,8 @@ import os
 import platform
 import subprocess
 import sys
-import tempfile
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,7 +52,8 @@ except ImportError:  # a source checkout without the workspace sourced
                  'deap_driver'):
         sys.path.insert(0, str(REPO / 'src' / _pkg))
 
-from deap_bench.processes import DomainLease, ProcessGroup, dds_env, ros_env  # noqa: E402
+from deap_bench.observer import Observer
+from deap_bench.processes import dds_env
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 
@@ -203,122 +204,15 @@ class CpuMeter:
 
 
 # ---------------------------------------------------------------------- ROS side
-class Recording:
-    """What :meth:`Observer.record` keeps of one topic: arrival ns and CDR bytes per message."""
+def bench_observer(name: str, domain_id: int) -> Observer:
+    """The benchmark's own node on ``domain_id`` (:class:`deap_bench.observer.Observer`).
 
-    def __init__(self, topic: str, msg_type: Any) -> None:
-        self.topic = topic
-        self.msg_type = msg_type
-        self.arrival_ns: list[int] = []
-        self.raw: list[bytes] = []
-
-    def __len__(self) -> int:
-        return len(self.raw)
-
-    def callback(self, data: bytes) -> None:
-        self.arrival_ns.append(time.time_ns())  # first: the arrival time of the message
-        self.raw.append(data)
-
-    def clear(self) -> None:
-        self.arrival_ns.clear()
-        self.raw.clear()
-
-    def messages(self) -> list[Any]:
-        """Deserialise everything received (after the run; costs ~10 us per message)."""
-        from rclpy.serialization import deserialize_message
-        return [deserialize_message(data, self.msg_type) for data in self.raw]
-
-
-class Observer:
-    """The benchmark's own rclpy node (context, node, EventsExecutor), spun from this thread."""
-
-    def __init__(self, name: str, domain_id: int) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.experimental import EventsExecutor
-        from rclpy.signals import SignalHandlerOptions
-        os.environ.update(dds_env(os.environ))
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.recordings: dict[str, Recording] = {}
-
-    def record(self, msg_type: Any, topic: str, qos: Any) -> Recording:
-        """Subscribe ``topic`` raw; every message's arrival time and bytes go to a :class:`Recording`."""
-        rec = Recording(topic, msg_type)
-        self.node.create_subscription(msg_type, topic, rec.callback, qos, raw=True)
-        self.recordings[topic] = rec
-        return rec
-
-    def spin_for(self, seconds: float, every: Callable[[], None] | None = None,
-                 every_s: float = 1.0) -> None:
-        """Process callbacks for ``seconds``; call ``every()`` about every ``every_s``."""
-        end = time.monotonic() + seconds
-        next_every = time.monotonic() + every_s
-        while (left := end - time.monotonic()) > 0:
-            self.executor.spin_once(timeout_sec=min(0.05, left))
-            if every is not None and time.monotonic() >= next_every:
-                every()
-                next_every += every_s
-
-    def spin_until(self, predicate: Callable[[], bool], timeout_s: float, what: str,
-                   alive: Callable[[], None] | None = None) -> float:
-        """Spin until ``predicate()``; return the seconds it took, raise TimeoutError naming ``what``.
-
-        ``alive()`` is called between spins and may raise (a node that exited).
-        """
-        start = time.monotonic()
-        while not predicate():
-            if time.monotonic() - start > timeout_s:
-                raise TimeoutError(f'timed out after {timeout_s:g} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.05)
-            if alive is not None:
-                alive()
-        return time.monotonic() - start
-
-    def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self.executor.shutdown(timeout_sec=1.0)
-        with contextlib.suppress(Exception):
-            self.node.destroy_node()
-        self.context.try_shutdown()
-
-    def __enter__(self) -> Observer:
-        return self
-
-    def __exit__(self, *_exc: object) -> None:
-        self.close()
-
-
-@contextlib.contextmanager
-def bench_graph(log_dir: Path | None = None, *, domain_id: int | None = None
-                ) -> Iterator[tuple[ProcessGroup, int]]:
-    """A :class:`ProcessGroup` on a private ``ROS_DOMAIN_ID`` (leased unless given).
-
-    Every process started through it gets the project's DDS settings (``dds_env``);
-    all are stopped (SIGINT first) when the block ends. Logs go to ``log_dir``
-    (default a fresh folder under /tmp, printed when a node fails).
+    With the project's DDS settings, spun from the calling thread with the
+    EventsExecutor (``spin_for``, ``wait_until``), so that every callback runs
+    in the benchmark's one thread between its measurements.
     """
-    lease = DomainLease() if domain_id is None else None
-    domain = lease.domain_id if lease is not None else int(domain_id)
-    folder = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix='deap_bench_logs_'))
-    try:
-        with ProcessGroup(folder, ros_env(domain)) as group:
-            yield group, domain
-    finally:
-        if lease is not None:
-            lease.release()
-
-
-def check_alive(group: ProcessGroup) -> None:
-    """Raise RuntimeError with the log tail of the first process of ``group`` that exited."""
-    for process in group.processes:
-        if not process.alive():
-            raise RuntimeError(f'{process.name} exited with code {process.returncode}; '
-                               f'its log {process.log_path} ends with:\n{process.tail(15)}')
+    os.environ.update(dds_env(os.environ))
+    return Observer(domain_id, name, executor='events', spin_in_thread=False)
 
 
 def wait_for_quiet_machine(max_load: float, check_every_s: float = 60.0, max_wait_s: float = 2400.0,
@@ -390,7 +284,8 @@ def target_rows(results_dir: Path = RESULTS_DIR, since: float | None = None
     source = 'recorder.json'
     rec = load(source)
     v = nested_get(rec, 'throughput', 'default_50ms_128KiB_fsync', 'bench_rate_multiple')
-    row('recorder throughput (default flush policy)', v, '{:.1f}x the bench rate', '>= 10x', None if v is None else v >= 10)
+    row('recorder throughput (default flush policy)', v, '{:.1f}x the bench rate', '>= 10x',
+        None if v is None else v >= 10)
     v = nested_get(rec, 'sigkill_loss', 'paced_1kHz', 'max_loss_ms')
     row('recorder bench time lost on SIGKILL (max)', v, '{:.0f} ms', '<= 100 ms', None if v is None else v <= 100)
     source = 'analysis.json'
@@ -429,9 +324,8 @@ def print_targets(results_dir: Path = RESULTS_DIR, since: float | None = None) -
     return all(r[3] != 'MISSED' for r in rows)
 
 
-__all__ = ['CLK_TCK', 'CpuMeter', 'Observer', 'REPO', 'RESULTS_DIR', 'Recording', 'bench_graph',
-           'check_alive', 'cpu_seconds', 'fmt_ms', 'machine_info', 'print_targets', 'summary',
-           'target_rows', 'wait_for_quiet_machine', 'write_result']
+__all__ = ['CLK_TCK', 'CpuMeter', 'REPO', 'RESULTS_DIR', 'bench_observer', 'cpu_seconds', 'fmt_ms', 'machine_info',
+           'print_targets', 'summary', 'target_rows', 'wait_for_quiet_machine', 'write_result']
 
 
 if __name__ == '__main__':

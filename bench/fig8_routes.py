@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Fig. 8 routes not taken: the PID's ring below 3.1 N on plants with a steeper loop (issue 11, item 2).
+"""Fig. 8 routes not taken: the PID's ring below 3.1 N on plants with a steeper loop.
 
 Not a test. Reproduces the rows of docs/controllers.md ("Four loop structures")
 that today's parameters can express: the spreading strip
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 from deap_analysis.loop_report import staircase_metrics
 from deap_control import settings
-from deap_sim.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, LoopElements, simulate
 from deap_control.laws.film_model import thickness_table
 from deap_model import DEFAULT_PARAMETERS, Parameters
+from deap_sim.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, LoopElements, simulate
 
 SEEDS = (0, 1, 2, 3)
 LEVELS = (3.4, 3.1, 2.8)

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The four control laws on the same staircase 4.3 -> 2.5 N, offline, in one table (issue 12).
+"""The four control laws on the same staircase 4.3 -> 2.5 N, offline, in one table.
 
 Not a test. Prints ``deap_analysis.law_comparison.report_section()``: the laws on
 the default plant with and without the load cell's noise (seed 0), and on a

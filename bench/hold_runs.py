@@ -5,7 +5,7 @@ repeat. One run starts the four nodes, each its own process exactly as
 ``ros2 run`` starts them (``deap_sim plant``, ``deap_driver load_cell``,
 ``deap_driver hv_amplifier`` with its default safety parameters,
 ``deap_control force_controller`` with its defaults) on a leased
-``ROS_DOMAIN_ID`` with the project's DDS settings (``common.bench_graph``);
+``ROS_DOMAIN_ID`` with the project's DDS settings (``deap_bench.starter.BenchStarter``);
 brings the HV driver up with configure + activate through
 ``/hv_amplifier/change_state`` (what ``ros2 lifecycle set`` sends); sets
 ``controller_type`` (SetParameters, as ``ros2 param set``); publishes the set
@@ -22,7 +22,7 @@ from the start of the hold, whether the plant's film broke down
 force (``/load_cell/wrench`` force.y, by header stamp) per whole 0.5 s window
 of the hold from ``SETTLE_S`` (1 s, past the step to the set point) on: first,
 last before any fault, and max. Every process is stopped at the
-end of a run (SIGINT, then SIGTERM, then SIGKILL; ``deap_bench.processes``).
+end of a run (SIGINT, then SIGTERM, then SIGKILL; ``deap_bench.starter``).
 
 The figure: BREAKDOWN latches on a healthy film (BREAKDOWN while the plant's
 breakdown flag stayed false): target 0. JSON to ``bench/results/hold_runs.json``.
@@ -44,7 +44,11 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import REPO, Observer, bench_graph, check_alive, write_result  # noqa: E402
+from common import REPO, bench_observer, write_result
+
+from deap_bench.observer import Observer, Recording
+from deap_bench.processes import NodeProcess
+from deap_bench.starter import BenchStarter
 
 #: Seconds between two CLI-like processes.
 CLI_PERIOD_S = 2.0
@@ -96,17 +100,10 @@ class HoldRun:
 
 def _call(observer: Observer, srv_type: Any, name: str, request: Any, timeout_s: float = 5.0) -> Any:
     """Call service ``name``; its response, or None if none came within ``timeout_s``."""
-    client = observer.node.create_client(srv_type, name)
     try:
-        if not client.wait_for_service(timeout_sec=timeout_s):
-            return None
-        future = client.call_async(request)
-        end = time.monotonic() + timeout_s
-        while not future.done() and time.monotonic() < end:
-            observer.executor.spin_once(timeout_sec=0.05)
-        return future.result() if future.done() else None
-    finally:
-        observer.node.destroy_client(client)
+        return observer.call(srv_type, name, request, timeout_s)
+    except TimeoutError:
+        return None
 
 
 def activate_hv(observer: Observer, timeout_s: float) -> None:
@@ -154,76 +151,123 @@ def ring_pp_n(samples: list[tuple[float, float]], t0_s: float, t1_s: float) -> l
     return [max(v) - min(v) for _, v in sorted(bins.items()) if len(v) >= 2]
 
 
+@dataclass
+class _Watch:
+    """What the observer of one run keeps: the wrenches, the first fault, the first breakdown."""
+
+    wrench: Recording
+    setpoint_pub: Any
+    status: list[tuple[float, Any]] = field(default_factory=list)  # (wall time, first faulted status)
+    breakdown: list[float] = field(default_factory=list)            # wall time of the first breakdown flag
+
+    @classmethod
+    def on(cls, observer: Observer) -> _Watch:
+        from geometry_msgs.msg import WrenchStamped
+        from std_msgs.msg import Float64
+
+        from deap_common import rosutil
+        from deap_msgs.msg import ActuatorState, AmplifierStatus
+        watch = cls(observer.record(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_SUB_QOS),
+                    observer.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS))
+
+        def on_status(msg: AmplifierStatus) -> None:
+            if msg.fault_code and not watch.status:
+                watch.status.append((time.time(), msg))
+
+        def on_state(msg: ActuatorState) -> None:
+            if msg.breakdown and not watch.breakdown:
+                watch.breakdown.append(time.time())
+        observer.node.create_subscription(AmplifierStatus, '/hv_amplifier/status', on_status, rosutil.LATCHED_QOS)
+        observer.node.create_subscription(ActuatorState, '/sim/actuator_state', on_state, rosutil.SENSOR_SUB_QOS)
+        return watch
+
+    def setpoint(self, setpoint_n: float) -> None:
+        from std_msgs.msg import Float64
+        self.setpoint_pub.publish(Float64(data=setpoint_n))
+
+
+def _bring_up(starter: BenchStarter, observer: Observer, watch: _Watch, law: str) -> float:
+    """Start the four nodes, activate the HV driver, set the law; the seconds it took."""
+    for node in ('plant', 'load_cell', 'hv_amplifier', 'force_controller'):
+        starter.start_node(node)
+    t_start = time.monotonic()
+    observer.wait_until(lambda: len(watch.wrench) > 100, STARTUP_TIMEOUT_S, 'the load cell streaming',
+                        alive=starter.check_alive)
+    activate_hv(observer, STARTUP_TIMEOUT_S)
+    set_law(observer, law)
+    observer.wait_until(lambda: watch.setpoint_pub.get_subscription_count() >= 1, STARTUP_TIMEOUT_S,
+                        'the controller subscribed to /force_setpoint', alive=starter.check_alive)
+    return time.monotonic() - t_start
+
+
+def _hold(starter: BenchStarter, observer: Observer, watch: _Watch, setpoint_n: float, hold_s: float,
+          cli: list[NodeProcess]) -> None:
+    """Publish the set point once a second for ``hold_s``, a CLI process every CLI_PERIOD_S.
+
+    Raises:
+        RuntimeError: a node exited during the hold.
+    """
+    nodes = list(starter.processes)
+    watch.setpoint(setpoint_n)
+    end = time.monotonic() + hold_s
+    next_pub = next_cli = time.monotonic() + 1.0
+    while (now := time.monotonic()) < end:
+        observer.spin_once(0.05)
+        if now >= next_pub:
+            watch.setpoint(setpoint_n)
+            next_pub += 1.0
+        if now >= next_cli:
+            argv = ([sys.executable, str(REPO / 'bin' / 'ros2param'), 'get', '/hv_amplifier',
+                     'v_kv_max_v'] if len(cli) % 2 == 0 else [sys.executable, '-c', LIST_TOPICS])
+            cli.append(starter.start(argv, name=f'cli{len(cli):02d}'))
+            next_cli += CLI_PERIOD_S
+        for p in cli:
+            if p.alive() and now - p.started_s > CLI_TIMEOUT_S:
+                starter.stop(p)
+        for p in nodes:
+            if not p.alive():
+                raise RuntimeError(f'{p.name} exited with code {p.returncode} during the hold; '
+                                   f'its log {p.log_path} ends with:\n{p.tail(15)}')
+
+
+def _measure(run: HoldRun, watch: _Watch, hold_t0: float, hold_t1: float) -> None:
+    """Fill ``run`` with the fault, the breakdown and the ring of the hold ``[hold_t0, hold_t1]``."""
+    from deap_common import cdr
+    if watch.status:
+        t, msg = watch.status[0]
+        run.outcome, run.fault_code, run.fault_reason = msg.fault_name, msg.fault_code, msg.fault_reason
+        run.fault_time_s = t - hold_t0
+    elif run.error:
+        run.outcome = 'error'
+    if watch.breakdown:
+        run.film_broken, run.breakdown_time_s = True, watch.breakdown[0] - hold_t0
+    samples = []
+    for data in watch.wrench.raw:
+        w = cdr.decode_wrench_stamped(data)
+        samples.append((w.stamp_s, w.force_y_n))
+    run.wrench_samples = len(samples)
+    ring_t0 = hold_t0 + SETTLE_S
+    run.ring_pp_n = ring_pp_n(samples, ring_t0, hold_t1)
+    if run.ring_pp_n:
+        before = ring_pp_n(samples, ring_t0, hold_t0 + run.fault_time_s) if watch.status else run.ring_pp_n
+        run.ring_pp_first_n, run.ring_pp_max_n = run.ring_pp_n[0], max(run.ring_pp_n)
+        run.ring_pp_last_n = (before or run.ring_pp_n)[-1]
+
+
 def one_run(law: str, setpoint_n: float, repeat: int, hold_s: float, log_dir: Path | None) -> HoldRun:
     """Start the graph, hold ``setpoint_n`` with ``law`` for ``hold_s``, stop everything."""
-    from deap_msgs.msg import ActuatorState, AmplifierStatus
-    from geometry_msgs.msg import WrenchStamped
-    from std_msgs.msg import Float64
-
-    from deap_common import cdr, rosutil
-
     run = HoldRun(law, setpoint_n, repeat)
-    status: list[tuple[float, Any]] = []    # (wall time, first faulted status)
-    breakdown: list[float] = []             # wall time of the first breakdown flag
     folder = log_dir / f'{law}_{setpoint_n:g}N_{repeat}' if log_dir is not None else None
-    with bench_graph(folder) as (group, domain):
-        run.log_dir = str(group.log_dir)
-        observer = Observer('hold_runs_observer', domain)
-        cli: list[Any] = []
+    with BenchStarter(folder) as starter:
+        run.log_dir = str(starter.log_dir)
+        observer = bench_observer('hold_runs_observer', starter.domain_id)
+        cli: list[NodeProcess] = []
         hold_t0: float | None = None
-        hold_t1 = 0.0
         try:
-            def on_status(msg: AmplifierStatus) -> None:
-                if msg.fault_code and not status:
-                    status.append((time.time(), msg))
-
-            def on_state(msg: ActuatorState) -> None:
-                if msg.breakdown and not breakdown:
-                    breakdown.append(time.time())
-            wrench = observer.record(WrenchStamped, '/load_cell/wrench', rosutil.SENSOR_SUB_QOS)
-            observer.node.create_subscription(AmplifierStatus, '/hv_amplifier/status', on_status,
-                                              rosutil.LATCHED_QOS)
-            observer.node.create_subscription(ActuatorState, '/sim/actuator_state', on_state,
-                                              rosutil.SENSOR_SUB_QOS)
-            setpoint_pub = observer.node.create_publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
-            for package, executable in (('deap_sim', 'plant'), ('deap_driver', 'load_cell'),
-                                        ('deap_driver', 'hv_amplifier'),
-                                        ('deap_control', 'force_controller')):
-                group.run(package, executable)
-            nodes = list(group.processes)
-
-            def alive() -> None:
-                check_alive(group)
-            t_start = time.monotonic()
-            observer.spin_until(lambda: len(wrench) > 100, STARTUP_TIMEOUT_S, 'the load cell streaming',
-                                alive=alive)
-            activate_hv(observer, STARTUP_TIMEOUT_S)
-            set_law(observer, law)
-            observer.spin_until(lambda: setpoint_pub.get_subscription_count() >= 1, STARTUP_TIMEOUT_S,
-                                'the controller subscribed to /force_setpoint', alive=alive)
-            run.startup_s = time.monotonic() - t_start
-
+            watch = _Watch.on(observer)
+            run.startup_s = _bring_up(starter, observer, watch, law)
             hold_t0 = time.time()
-            setpoint_pub.publish(Float64(data=setpoint_n))
-            end = time.monotonic() + hold_s
-            next_pub = next_cli = time.monotonic() + 1.0
-            while (now := time.monotonic()) < end:
-                observer.executor.spin_once(timeout_sec=0.05)
-                if now >= next_pub:
-                    setpoint_pub.publish(Float64(data=setpoint_n))
-                    next_pub += 1.0
-                if now >= next_cli:
-                    argv = ([sys.executable, str(REPO / 'bin' / 'ros2param'), 'get', '/hv_amplifier',
-                             'v_kv_max_v'] if len(cli) % 2 == 0 else [sys.executable, '-c', LIST_TOPICS])
-                    cli.append(group.start(argv, name=f'cli{len(cli):02d}'))
-                    next_cli += CLI_PERIOD_S
-                for p in cli:
-                    if p.alive() and now - p.started_s > CLI_TIMEOUT_S:
-                        group.stop(p)
-                for p in nodes:
-                    if not p.alive():
-                        raise RuntimeError(f'{p.name} exited with code {p.returncode} during the hold; '
-                                           f'its log {p.log_path} ends with:\n{p.tail(15)}')
+            _hold(starter, observer, watch, setpoint_n, hold_s, cli)
             hold_t1 = time.time()
             observer.spin_for(0.3)
             run.cli_failed = sum(1 for p in cli if p.returncode not in (0, None))
@@ -233,28 +277,8 @@ def one_run(law: str, setpoint_n: float, repeat: int, hold_s: float, log_dir: Pa
             hold_t0 = hold_t1 if hold_t0 is None else hold_t0
         finally:
             observer.close()
-        group.stop_all()
-    assert hold_t0 is not None
     run.cli_processes = len(cli)
-    if status:
-        t, msg = status[0]
-        run.outcome, run.fault_code, run.fault_reason = msg.fault_name, msg.fault_code, msg.fault_reason
-        run.fault_time_s = t - hold_t0
-    elif run.error:
-        run.outcome = 'error'
-    if breakdown:
-        run.film_broken, run.breakdown_time_s = True, breakdown[0] - hold_t0
-    samples = []
-    for data in wrench.raw:
-        w = cdr.decode_wrench_stamped(data)
-        samples.append((w.stamp_s, w.force_y_n))
-    run.wrench_samples = len(samples)
-    ring_t0 = hold_t0 + SETTLE_S
-    run.ring_pp_n = ring_pp_n(samples, ring_t0, hold_t1)
-    if run.ring_pp_n:
-        before = ring_pp_n(samples, ring_t0, hold_t0 + run.fault_time_s) if status else run.ring_pp_n
-        run.ring_pp_first_n, run.ring_pp_max_n = run.ring_pp_n[0], max(run.ring_pp_n)
-        run.ring_pp_last_n = (before or run.ring_pp_n)[-1]
+    _measure(run, watch, hold_t0, hold_t1)
     return run
 
 

@@ -40,8 +40,11 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from closed_loop_latency import start_bench  # noqa: E402
-from common import CpuMeter, Observer, bench_graph, check_alive, machine_info, write_result  # noqa: E402
+from common import CpuMeter, bench_observer, machine_info, write_result
+from loop_graph import start_bench
+
+from deap_bench.observer import Observer
+from deap_bench.starter import BenchStarter
 
 SETPOINT_N = 4.0
 #: Most the bench's CPU may rise with a client [% of one core].
@@ -82,7 +85,7 @@ class _ClientThread:
                     continue
                 if isinstance(item, MessageData):
                     self.counts[self.client.subscriptions[item.subscription_id]] += 1
-        except BaseException as exc:  # noqa: BLE001 - reported by the main thread
+        except BaseException as exc:
             self.error = exc
 
     def stop(self) -> None:
@@ -99,7 +102,7 @@ def _gaps_ms(stamps_ns: list[int]) -> dict[str, float]:
             'intervals': len(intervals)}
 
 
-def _window(observer: Observer, rec: Any, group: Any, pids: dict[str, int], seconds: float,
+def _window(observer: Observer, rec: Any, starter: BenchStarter, pids: dict[str, int], seconds: float,
             setpoint: Any, client: _ClientThread | None) -> dict[str, Any]:
     from std_msgs.msg import Float64
     rec.clear()
@@ -110,7 +113,7 @@ def _window(observer: Observer, rec: Any, group: Any, pids: dict[str, int], seco
     def every() -> None:
         cpu.sample()
         setpoint.publish(Float64(data=SETPOINT_N))
-        check_alive(group)
+        starter.check_alive()
     observer.spin_for(seconds, every=every)
     cpu_result = cpu.stop()
     wrenches = rec.messages()
@@ -133,16 +136,16 @@ def _window(observer: Observer, rec: Any, group: Any, pids: dict[str, int], seco
 
 
 def measure(seconds: float, rate_hz: float) -> dict[str, Any]:
-    from deap_msgs.msg import ControllerState
     from geometry_msgs.msg import WrenchStamped
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64
 
     from deap_common import rosutil
+    from deap_msgs.msg import ControllerState
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000, reliability=ReliabilityPolicy.RELIABLE)
     port = _free_port()
-    with bench_graph() as (group, domain):
-        observer = Observer('live_view_observer', domain)
+    with BenchStarter() as starter:
+        observer = bench_observer('live_view_observer', starter.domain_id)
         client: _ClientThread | None = None
         try:
             rec = observer.record(WrenchStamped, '/load_cell/wrench', qos)
@@ -151,20 +154,20 @@ def measure(seconds: float, rate_hz: float) -> dict[str, Any]:
                 ControllerState, '/controller/state', lambda _data: states.append(1),
                 rosutil.RELIABLE_QOS, raw=True)
             setpoint = observer.node.create_publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
-            bench = start_bench(group, controller=True, bag=None)
-            live = group.run('deap_bench', 'live', params={'port': port, 'rate_hz': float(rate_hz)},
-                             name='live')
-            observer.spin_until(lambda: len(states) > 100 and setpoint.get_subscription_count() >= 1
+            bench = start_bench(starter, controller=True, bag=None)
+            live = starter.run('deap_bench', 'live', params={'port': port, 'rate_hz': float(rate_hz)},
+                               name='live')
+            observer.wait_until(lambda: len(states) > 100 and setpoint.get_subscription_count() >= 1
                                 and f'ws://127.0.0.1:{port}' in live.output(), 120.0,
-                                'the controller running and live serving', alive=lambda: check_alive(group))
+                                'the controller running and live serving', alive=starter.check_alive)
             # settle: the set point held, start-up bursts over
             observer.spin_for(3.0, every=lambda: setpoint.publish(Float64(data=SETPOINT_N)))
             observer.node.destroy_subscription(state_sub)  # only the start-up needed it
             pids = {'bench': bench.pid, 'live': live.pid}
-            windows = {'no_client': _window(observer, rec, group, pids, seconds, setpoint, None)}
+            windows = {'no_client': _window(observer, rec, starter, pids, seconds, setpoint, None)}
             client = _ClientThread(port)
             observer.spin_for(2.0)  # live subscribes what the client watches
-            windows['client'] = _window(observer, rec, group, pids, seconds, setpoint, client)
+            windows['client'] = _window(observer, rec, starter, pids, seconds, setpoint, client)
         finally:
             if client is not None:
                 client.stop()

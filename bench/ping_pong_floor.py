@@ -38,12 +38,15 @@ import math
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import CpuMeter, Observer, bench_graph, check_alive, fmt_ms, summary, write_result  # noqa: E402
+from common import CpuMeter, bench_observer, fmt_ms, summary, write_result
+
+from deap_bench.starter import BenchStarter
 
 PING_TOPIC = '/bench/ping'
 PONG_TOPIC = '/bench/pong'
@@ -84,74 +87,94 @@ def ponger_main(out_path: Path) -> int:
 
 
 # ---------------------------------------------------------------------- pinger (this process)
+@dataclass
+class PingWindow:
+    """What the pinger saw: its pings' send times, the window's pings, the pongs, the ponger's one-way times."""
+
+    sent_ns: list[int]
+    first_seq: int
+    last_seq: int  # pings [first_seq, last_seq) are the window
+    pongs: list[Any]
+    pong_arrival_ns: list[int]
+    one_way_ns: dict[int, int]
+    cpu: dict[str, dict[str, float]]
+
+
+def _ping(starter: BenchStarter, duration_s: float, rate_hz: float, warmup_s: float, say: Any) -> PingWindow:
+    """Start the ponger, ping it at ``rate_hz`` for ``warmup_s`` + ``duration_s``, collect both sides."""
+    from geometry_msgs.msg import WrenchStamped
+    from std_msgs.msg import Float64
+
+    from deap_common import rosutil
+    out_path = starter.log_dir / 'ponger_samples.json'
+    observer = bench_observer('bench_pinger', starter.domain_id)
+    try:
+        pong = observer.record(Float64, PONG_TOPIC, rosutil.RELIABLE_QOS)
+        ping_pub = observer.publisher(WrenchStamped, PING_TOPIC, rosutil.SENSOR_PUB_QOS)
+        ponger = starter.start([sys.executable, str(Path(__file__).resolve()), '--ponger', str(out_path)],
+                               name='ponger')
+        observer.wait_until(lambda: ping_pub.get_subscription_count() >= 1
+                            and observer.node.count_publishers(PONG_TOPIC) >= 1, 30.0,
+                            'the ponger', alive=starter.check_alive)
+        sent_ns: list[int] = []
+        msg = WrenchStamped()
+
+        def ping() -> None:
+            seq = len(sent_ns)
+            msg.wrench.force.y = float(seq)
+            now_ns = time.time_ns()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now_ns, 1_000_000_000)
+            sent_ns.append(now_ns)
+            ping_pub.publish(msg)
+
+        timer = observer.node.create_timer(1.0 / rate_hz, ping)
+        observer.spin_for(warmup_s)
+        cpu = CpuMeter({'pinger': os.getpid(), 'ponger': ponger.pid})
+        first_seq = len(sent_ns)
+        cpu.start()
+        observer.spin_for(duration_s, every=cpu.sample)
+        cpu_result = cpu.stop()
+        last_seq = len(sent_ns)
+        timer.cancel()
+        observer.spin_for(0.5)  # the last pongs
+        pongs, pong_arrival = pong.messages(), pong.arrival_ns
+    finally:
+        observer.close()
+    starter.stop(ponger, 5.0)
+    try:
+        one_way = {seq: ns for seq, ns in json.loads(out_path.read_text(encoding='utf-8'))}
+    except (OSError, ValueError):
+        one_way = {}
+        say(f'warning: no one-way samples from the ponger ({out_path}); its log:\n{ponger.tail(10)}')
+    return PingWindow(sent_ns, first_seq, last_seq, pongs, pong_arrival, one_way, cpu_result)
+
+
 def run_floor(duration_s: float = 20.0, rate_hz: float = 1000.0, *, warmup_s: float = 2.0,
               log_dir: Path | None = None, say: Any = print) -> dict[str, Any]:
     """Run the ping-pong for ``duration_s`` (after ``warmup_s``) and return its figures (ms, %)."""
     import rclpy.time  # noqa: F401  (rclpy loaded before the messages)
-    from geometry_msgs.msg import WrenchStamped
-    from std_msgs.msg import Float64
 
     from deap_common import rosutil
 
     if duration_s <= 0 or rate_hz <= 0 or warmup_s < 0:
         raise ValueError('duration_s and rate_hz must be > 0 and warmup_s >= 0')
-    with bench_graph(log_dir) as (group, domain):
-        out_path = group.log_dir / 'ponger_samples.json'
-        observer = Observer('bench_pinger', domain)
-        try:
-            pong = observer.record(Float64, PONG_TOPIC, rosutil.RELIABLE_QOS)
-            ping_pub = observer.node.create_publisher(WrenchStamped, PING_TOPIC, rosutil.SENSOR_PUB_QOS)
-            ponger = group.start([sys.executable, str(Path(__file__).resolve()), '--ponger', str(out_path)],
-                                 name='ponger')
-            observer.spin_until(lambda: ping_pub.get_subscription_count() >= 1
-                                and observer.node.count_publishers(PONG_TOPIC) >= 1, 30.0,
-                                'the ponger', alive=lambda: check_alive(group))
-            sent_ns: list[int] = []
-            msg = WrenchStamped()
-
-            def ping() -> None:
-                seq = len(sent_ns)
-                msg.wrench.force.y = float(seq)
-                now_ns = time.time_ns()
-                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now_ns, 1_000_000_000)
-                sent_ns.append(now_ns)
-                ping_pub.publish(msg)
-
-            timer = observer.node.create_timer(1.0 / rate_hz, ping)
-            observer.spin_for(warmup_s)
-            cpu = CpuMeter({'pinger': os.getpid(), 'ponger': ponger.pid})
-            first_seq = len(sent_ns)
-            cpu.start()
-            observer.spin_for(duration_s, every=cpu.sample)
-            cpu_result = cpu.stop()
-            last_seq = len(sent_ns)  # pings [first_seq, last_seq) are the window
-            timer.cancel()
-            observer.spin_for(0.5)  # the last pongs
-            pongs = pong.messages()
-            pong_arrival = pong.arrival_ns
-        finally:
-            observer.close()
-        group.stop(ponger, timeout=5.0)
-        try:
-            one_way = {seq: ns for seq, ns in json.loads(out_path.read_text(encoding='utf-8'))}
-        except (OSError, ValueError):
-            one_way = {}
-            say(f'warning: no one-way samples from the ponger ({out_path}); its log:\n{ponger.tail(10)}')
+    with BenchStarter(log_dir) as starter:
+        w = _ping(starter, duration_s, rate_hz, warmup_s, say)
 
     rtt_ms, ping_ms, pong_ms = [], [], []
     answered = set()
-    for m, arrival in zip(pongs, pong_arrival):
+    for m, arrival in zip(w.pongs, w.pong_arrival_ns):
         seq = int(m.data)
-        if first_seq <= seq < last_seq and seq not in answered:
+        if w.first_seq <= seq < w.last_seq and seq not in answered:
             answered.add(seq)
-            rtt = (arrival - sent_ns[seq]) * 1e-6
+            rtt = (arrival - w.sent_ns[seq]) * 1e-6
             rtt_ms.append(rtt)
-            if seq in one_way:
-                pong_ms.append(rtt - one_way[seq] * 1e-6)
-    for seq in range(first_seq, last_seq):
-        if seq in one_way:
-            ping_ms.append(one_way[seq] * 1e-6)
-    sent = last_seq - first_seq
+            if seq in w.one_way_ns:
+                pong_ms.append(rtt - w.one_way_ns[seq] * 1e-6)
+    for seq in range(w.first_seq, w.last_seq):
+        if seq in w.one_way_ns:
+            ping_ms.append(w.one_way_ns[seq] * 1e-6)
+    sent = w.last_seq - w.first_seq
     rtt = summary(rtt_ms)
     return {
         'duration_s': duration_s,
@@ -170,7 +193,7 @@ def run_floor(duration_s: float = 20.0, rate_hz: float = 1000.0, *, warmup_s: fl
         'one_way_pong_ms': summary(pong_ms),
         'round_trip_ms': rtt,
         'half_round_trip_ms': {k: (v / 2.0 if k != 'n' else v) for k, v in rtt.items()},
-        'cpu_pct': cpu_result,
+        'cpu_pct': w.cpu,
     }
 
 

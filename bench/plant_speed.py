@@ -25,8 +25,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO / 'src' / p) for p in ('deap_sim', 'deap_model', 'deap_control', 'deap_common')]
 
-from deap_model import DEFAULT_PARAMETERS  # noqa: E402
-from deap_sim.plant import Plant  # noqa: E402
+from deap_model import DEFAULT_PARAMETERS
+from deap_sim.plant import Plant
 
 DT_S = 1e-3
 

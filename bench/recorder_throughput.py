@@ -39,8 +39,8 @@ except ImportError:  # running from a source checkout without PYTHONPATH
     for _pkg in ('deap_bag', 'deap_analysis', 'deap_common', 'deap_model', 'deap_sim', 'deap_control'):
         sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / _pkg))
 
-from deap_bag import BagReader, BagWriter, bench_typestore  # noqa: E402
-from deap_bag.schemas import BENCH_TOPICS  # noqa: E402
+from deap_bag import BagReader, BagWriter, bench_typestore
+from deap_bag.schemas import BENCH_TOPICS
 
 TICK_NS = 1_000_000  # 1 kHz
 START_NS = 1_700_000_000_000_000_000
@@ -88,7 +88,7 @@ def measure_throughput(tmp: Path, seconds_of_bench: float, **writer_kw: object) 
     elapsed = time.perf_counter() - t0
     flushes = w.flush_count
     fsyncs = w.fsync_count
-    fsync_max = w._fsyncer.max_s if w._fsyncer else 0.0  # noqa: SLF001 - benchmark introspection
+    fsync_max = w._fsyncer.max_s if w._fsyncer else 0.0
     w.close()
     n = ticks * len(tick)
     size = sum(f.stat().st_size for f in path.iterdir())

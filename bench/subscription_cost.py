@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine_info, write_result  # noqa: E402
+from common import machine_info, write_result
 
 CASES = ('timer', 'publish', 'objects', 'raw')
 TOPIC = '/bench/subscription_cost'

@@ -39,9 +39,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import REPO, machine_info, write_result  # noqa: E402
+from common import REPO, machine_info, write_result
 
-from deap_common.machine_probe import PROBE_PRIORITY, MachineProbe, covered_s, merge, permitted_priority  # noqa: E402
+from deap_common.machine_probe import PROBE_PRIORITY, MachineProbe, covered_s, merge, permitted_priority
 
 
 def loop_gaps(bags_dir: Path, gap_s: float) -> list[dict]:
@@ -54,7 +54,7 @@ def loop_gaps(bags_dir: Path, gap_s: float) -> list[dict]:
         bag = meta.parent
         try:
             run = load_run(bag)
-        except Exception as exc:  # noqa: BLE001 - a bag that does not load is reported, not fatal
+        except Exception as exc:
             print(f'  skipped {bag}: {exc}', file=sys.stderr)
             continue
         state = run.controller

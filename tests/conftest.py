@@ -1,28 +1,35 @@
 """Fixtures of the deap-bench test suite.
 
 Pure-logic tests need nothing from here. ROS tests take ``ros_graph``: a
-:class:`rosgraph.RosGraph` on a domain of their own whose processes are
-always ended when the test ends, pass or fail; their logs are printed when
-a test fails.
+:class:`deap_testing.rosgraph.RosGraph` (the product's bench starter,
+:class:`deap_bench.starter.BenchStarter`, with the test's probe) on a domain
+of their own whose processes are always ended when the test ends, pass or
+fail; their logs are printed when a test fails. What the tests share (the
+graph and bench fixtures, the board's vectors, the firmware builds, the laws
+of the shipped configuration) is the package ``deap_testing``.
+
+SIGINT is the default Ctrl-C handler in this process and every process it
+starts, however the suite was started: a job started with ``&`` from a shell
+without job control inherits SIGINT ignored, and the tests of Ctrl-C would
+then test that disposition instead.
 """
 
 from __future__ import annotations
 
 import gc
 import os
+import signal
 import sys
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from deap_bench.processes import dds_env  # noqa: E402
+from deap_bench.processes import dds_env
+from deap_testing.rosgraph import RosGraph
 
 # the test process's own participants (probes) use the project's DDS settings too
 os.environ.update(dds_env(os.environ))
-
-from rosgraph import RosGraph  # noqa: E402
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture

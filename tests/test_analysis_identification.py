@@ -1,11 +1,10 @@
-"""Identifying the film model from an open-loop ramp (issue 11): ``identify`` on a ramp of the
+"""Identifying the film model from an open-loop ramp: ``identify`` on a ramp of the
 simulated plant, stepped offline, recovers the plant's true parameters; bad input ends with a
 message and exit code 1, and nothing is written."""
 
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,14 +13,12 @@ import pytest
 from deap_analysis import load_run
 from deap_analysis.identification import IdentificationError, identify, quasi_static_error
 from deap_analysis.identify_cli import main
-from deap_analysis.synthetic import (simulated_voltage_ramp, write_staircase_run, write_voltage_ramp_run)
-from deap_sim.closed_loop import PAPER_STAIRCASE, simulate, step_metrics
+from deap_analysis.synthetic import simulated_voltage_ramp, write_staircase_run, write_voltage_ramp_run
 from deap_control.laws import NonlinearController, NonlinearSettings, PidGains
 from deap_control.laws.film_model import mechanical_force_n, thickness_table
 from deap_model import DEFAULT_PARAMETERS, load_parameters_yaml, prestretched_film
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_control_closed_loop import GAIN_NAMES, defaults, limits_from_config  # noqa: E402
+from deap_sim.closed_loop import PAPER_STAIRCASE, simulate, step_metrics
+from deap_testing.shipped_laws import GAIN_NAMES, defaults, limits_from_config
 
 TRUE = DEFAULT_PARAMETERS
 #: A base file that is wrong in everything the ramp determines.

@@ -1,26 +1,22 @@
-"""Metrics that noise cannot decide (issue 11): the noise-aware band, the spectral oscillation
+"""Metrics that noise cannot decide: the noise-aware band, the spectral oscillation
 test, and the same verdicts on the measured and the true force of demo-like bags."""
 
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from deap_analysis import analyze_run, load_run, steps_table_markdown
 from deap_analysis.metrics import step_metrics
-from deap_analysis.report import FORCE_SOURCES
 from deap_analysis.noise import noise_aware_band_n, smoothed, steady_sigma_n, white_noise_sigma
+from deap_analysis.report import FORCE_SOURCES
 from deap_analysis.spectrum import dominant_peak
 from deap_analysis.steps import Step
 from deap_analysis.synthetic import write_bench_run
 from deap_sim.closed_loop import PAPER_STAIRCASE, Staircase, simulate
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_control_closed_loop import nonlinear_from_config, pid_from_config  # noqa: E402
+from deap_testing.shipped_laws import nonlinear_from_config, pid_from_config
 
 LOAD_CELL_NOISE_N = 6.7e-3  # the simulated load cell at 1 kHz
 RATE_HZ = 1000.0
@@ -134,9 +130,10 @@ def test_nonlinear_law_settles_consistently_on_the_measured_force(bench_bags):
 
 
 def test_the_report_and_analyze_give_the_same_numbers_for_the_same_force(bench_bags, tmp_path):
+    import json
+
     from deap_analysis.cli import main
     from deap_bench.report_writer import ReportInputs, RunRecord, write_report
-    import json
     report = write_report(tmp_path / 'report', ReportInputs(pid=RunRecord('pid', bench_bags['pid'])))
     assert report.metrics['pid']['force_used'] == FORCE_SOURCES['true']
     assert main([str(bench_bags['pid']), '--force', 'true', '--no-plots', '--json', str(tmp_path / 'a.json')]) == 0

@@ -2,7 +2,7 @@
 line per problem, no traceback; exit 0 with a warning when data was skipped, 1 when the input
 is unusable.
 
-Two tests run the commands as a user runs them (``ros2run deap_bench analyze``,
+Two tests run the commands as a user runs them (``ros2run deap_analysis analyze``,
 ``python -m deap_bag.recover``), in processes of their own; the others call the same
 entry points in the test's process (a process costs 2-3 s of start-up here), output captured.
 """
@@ -84,7 +84,7 @@ def run_process(*argv: str) -> subprocess.CompletedProcess:
     """The command in a process of its own, as a user types it."""
     cmd = list(argv)
     if cmd[0] in ('analyze', 'identify'):
-        cmd = [shutil.which('ros2run') or 'ros2run', 'deap_bench', *cmd]
+        cmd = [shutil.which('ros2run') or 'ros2run', 'deap_analysis', *cmd]
     elif cmd[0] == 'recover':
         cmd = [sys.executable, '-m', 'deap_bag.recover', *cmd[1:]]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=180)
@@ -102,7 +102,7 @@ def run(*argv: str) -> subprocess.CompletedProcess:
             code = main(list(argv[1:]))
         except SystemExit as exc:
             code = exc.code if isinstance(exc.code, int) else 1
-        except Exception:  # noqa: BLE001 - what a user would see, for no_traceback
+        except Exception:
             traceback.print_exc()
             code = 1
     return subprocess.CompletedProcess(list(argv), code, out.getvalue(), err.getvalue())
@@ -155,6 +155,23 @@ def test_a_bag_with_nothing_readable_is_one_error_line_and_exit_1(tmp_path):
         (error,) = [line for line in p.stderr.splitlines() if line.strip()]
         assert error.startswith(f'{cmd[0]}: error:') and f'byte {offset}' in error and f'lost {lost}' in error
     assert not (tmp_path / 'out').exists()
+
+def test_the_deprecated_deap_bench_analyze_names_the_new_command_and_still_works(tmp_path):
+    bag = tmp_path / 'tiny'
+    with BagWriter(bag, fsync=False) as w:
+        for i in range(10):  # one chunk
+            w.write('/force_setpoint', STORE.serialize_cdr(F64(data=1.0), 'std_msgs/msg/Float64'),
+                    T0 + i * MS, msgtype='std_msgs/msg/Float64')
+    offset, lost = damage_chunk(bag, 0)
+    p = subprocess.run([shutil.which('ros2run') or 'ros2run', 'deap_bench', 'analyze', str(bag), '--no-plots'],
+                       capture_output=True, text=True, timeout=180)
+    no_traceback(p)
+    assert p.returncode == 1, p.stderr
+    note, error = [line for line in p.stderr.splitlines() if line.strip()]
+    assert note == 'note: `ros2 run deap_bench analyze` is deprecated; use `ros2 run deap_analysis analyze`'
+    assert error.startswith('analyze: error:') and f'byte {offset}' in error
+
+
 
 
 def test_recover_reports_the_loss_and_writes_it_into_the_recovered_bag(tmp_path):

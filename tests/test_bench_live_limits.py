@@ -17,8 +17,8 @@ from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
 from std_msgs.msg import Float64
 
-from benchgraph import HV_TEST_DEFAULTS, start_closed_loop, start_sim_bench
 from deap_driver.hv_safety import HV_SAFETY_PARAMS, LOWER_IS_SAFER, HvSafetySettings
+from deap_testing.benchgraph import HV_TEST_DEFAULTS, start_closed_loop, start_sim_bench
 
 HOLD_V = 3.0   # V_sig: about 3.4 kV
 

@@ -9,11 +9,10 @@ near 7.5 kV (the paper's Sec. 5.2 and Fig. 7).
 import time
 
 import numpy as np
-
 from std_msgs.msg import Float64
 
-from benchgraph import start_sim_bench
 from deap_model import DEFAULT_PARAMETERS, breakdown_voltage_v, static_force_n
+from deap_testing.benchgraph import start_sim_bench
 
 C10, C11 = DEFAULT_PARAMETERS.amplifier_gain_c10, DEFAULT_PARAMETERS.amplifier_offset_c11_v
 

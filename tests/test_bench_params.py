@@ -7,9 +7,9 @@ and leaves the running value untouched; accepted values take effect.
 import pytest
 from rcl_interfaces.msg import ParameterType
 
-from benchgraph import start_sim_bench
 from deap_common import rosutil  # noqa: F401  (the environment is importable)
-from rosgraph import parameter_value
+from deap_testing.benchgraph import start_sim_bench
+from deap_testing.rosgraph import parameter_value
 
 
 def test_cli_text_is_typed_as_ros2_param_set_types_it():

@@ -14,8 +14,8 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from benchgraph import start_sim_bench
 from deap_driver.hv_safety import HvSafetySettings
+from deap_testing.benchgraph import start_sim_bench
 
 HOLD_V = 2.0
 

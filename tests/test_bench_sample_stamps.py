@@ -19,11 +19,10 @@ import time
 
 import numpy as np
 
-from deap_msgs.msg import WireSample
-
-from benchgraph import start_sim_bench
-from deap_driver.load_cell_logic import PAPER_C2_V_PER_N
 from deap_common import rosutil, wires
+from deap_driver.load_cell_logic import PAPER_C2_V_PER_N
+from deap_msgs.msg import WireSample
+from deap_testing.benchgraph import start_sim_bench
 
 STEP_NS = 1_000_000      # the plant's step at its default 1 kHz
 #: a stamp is moved through two pairs of clock readings (sim backend, load cell node), each

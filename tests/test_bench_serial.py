@@ -15,10 +15,10 @@ from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from std_msgs.msg import Float64
 
+from deap_common import rosutil
 from deap_driver.fake_board import FakeAmplifier, FakeLoadCell
 from deap_driver.protocol import EnableCommand, VoltageCommand
-from benchgraph import HV_TEST_DEFAULTS, diagnostic_status
-from deap_common import rosutil
+from deap_testing.benchgraph import HV_TEST_DEFAULTS, diagnostic_status
 
 #: the fake board's threads share this process: no full collection may stop them (conftest)
 pytestmark = pytest.mark.usefixtures('frozen_heap')

@@ -13,9 +13,8 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64, String
 
-from deap_msgs.msg import WireSample
-
 from deap_common import cdr
+from deap_msgs.msg import WireSample
 
 
 def _wrench(frame_id: str, sec: int, nanosec: int, values: tuple[float, ...]) -> WrenchStamped:

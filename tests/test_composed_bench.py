@@ -14,7 +14,7 @@ import yaml
 from lifecycle_msgs.msg import State
 from lifecycle_msgs.srv import GetState
 
-from benchgraph import start_sim_bench
+from deap_testing.benchgraph import start_sim_bench
 
 NODES = ('plant', 'load_cell', 'hv_amplifier', 'force_controller', 'recorder')
 

@@ -18,15 +18,15 @@ import re
 import time
 
 import pytest
-from deap_msgs.msg import AmplifierStatus, ControllerState
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from benchgraph import CONTROLLER_TEST_DEFAULTS, diagnostic_status, start_sim_bench
 from deap_common import rosutil
 from deap_driver.hv_safety import HvSafetySettings
+from deap_msgs.msg import AmplifierStatus, ControllerState
+from deap_testing.benchgraph import CONTROLLER_TEST_DEFAULTS, diagnostic_status, start_sim_bench
 
 CLAMP_KV_V = HvSafetySettings().v_kv_max_v            # 7450 V, the driver's default
 CLAMP_V_SIG_V = HvSafetySettings().v_sig_limit_v      # 6.760 V through Eq. 12

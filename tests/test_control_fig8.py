@@ -19,22 +19,18 @@ load-cell driver publishes, as on a real bench.
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from deap_analysis.metrics import StepMetrics
 from deap_analysis.loop_report import staircase_metrics
+from deap_analysis.metrics import StepMetrics
 from deap_control import settings
-from deap_sim.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, LoopElements, simulate
 from deap_control.laws.film_model import thickness_table
 from deap_control.loop_model import pole_sweep
 from deap_model import DEFAULT_PARAMETERS
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_control_closed_loop import pid_from_config  # noqa: E402
+from deap_sim.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, LoopElements, simulate
+from deap_testing.shipped_laws import pid_from_config
 
 DELAYS = (0, 1, 2)
 #: Issue 11 item 2 is not met by today's defaults: with the drive lag off the PID's ring is

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from std_msgs.msg import Float64
 
-from benchgraph import start_closed_loop
 from deap_common import rosutil
 from deap_control import settings
-from rosgraph import Inbox
+from deap_testing.benchgraph import start_closed_loop
+from deap_testing.rosgraph import Inbox
 
 HIGH_N = 4.0
 

@@ -18,12 +18,21 @@ from pathlib import Path
 import pytest
 
 from deap_control import settings
-from deap_sim.closed_loop import PAPER_STAIRCASE, simulate
-from deap_control.laws import (ENTRY_POINT_GROUP, ControlLaw, CreepCompensatedController,
-                               FeedforwardController, LawContext, LawRegistry, NonlinearController,
-                               OutputLimits, PidController, default_params)
+from deap_control.laws import (
+    ENTRY_POINT_GROUP,
+    ControlLaw,
+    CreepCompensatedController,
+    FeedforwardController,
+    LawContext,
+    LawRegistry,
+    NonlinearController,
+    OutputLimits,
+    PidController,
+    default_params,
+)
 from deap_control.laws.registry import load_entry
 from deap_model import DEFAULT_PARAMETERS
+from deap_sim.closed_loop import PAPER_STAIRCASE, simulate
 
 OURS = ('pid', 'nonlinear', 'feedforward', 'creep_compensated')
 DEFAULTS = {spec.name: spec.default for spec in settings.CONTROLLER_PARAMS}
@@ -246,8 +255,8 @@ def write_lab_package(prefix: Path) -> Path:
 
 
 def test_the_tuner_builds_any_law_with_pid_gains_by_name():
-    from deap_sim.closed_loop import law_factory
     from deap_control.laws import PidGains
+    from deap_sim.closed_loop import law_factory
     gains = PidGains(kp=0.3, ti_s=0.05, td_s=0.002, derivative_filter_s=0.0002)
     for name in OURS:
         law = law_factory(name)(gains)
@@ -273,8 +282,8 @@ def test_tune_gains_takes_a_law_by_name():
     gains, score = tune_gains('creep_compensated', grid=start, restarts=1, max_iterations=8,
                               levels_n=(4.3, 4.0), dwell_s=1.0, lead_in_s=1.0)
     profile = Staircase((4.3, 4.0), dwell_s=1.0, lead_in_s=1.0)
-    from deap_sim.closed_loop import law_factory
     from deap_control.laws import PidGains
+    from deap_sim.closed_loop import law_factory
     noise_free = DEFAULT_PARAMETERS.replace(load_cell_noise_rms_v=0.0)
     first = step_metrics(simulate(law_factory('creep_compensated')(
         PidGains(0.6, 0.012, 0.0117, 0.00117)), profile, params=noise_free), profile)[0]

@@ -17,10 +17,10 @@ import time
 
 import pytest
 from std_msgs.msg import Float64
-
-from benchgraph import start_closed_loop
-from deap_common import rosutil
 from test_control_law_interface import write_lab_package
+
+from deap_common import rosutil
+from deap_testing.benchgraph import start_closed_loop
 
 NODE = '/force_controller'
 

@@ -3,21 +3,17 @@
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from deap_analysis.spectrum import dominant_peak
-from deap_sim.closed_loop import PAPER_STAIRCASE, LoopElements, simulate
 from deap_control.laws import PidGains
 from deap_control.loop_model import loop_point, plant_gain_n_per_v, pole_sweep
 from deap_model import DEFAULT_PARAMETERS, prestretched_film, thickness_m, voltage_for_force_v
+from deap_sim.closed_loop import PAPER_STAIRCASE, LoopElements, simulate
 from deap_sim.plant import Plant
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_control_closed_loop import pid_from_config  # noqa: E402
+from deap_testing.shipped_laws import pid_from_config
 
 
 def test_plant_gain_is_the_slope_of_eq_13():

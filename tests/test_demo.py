@@ -17,8 +17,13 @@ import numpy as np
 import pytest
 
 from deap_analysis import StepMetrics, open_loop_error
-from deap_analysis.paper_comparison import (comparison_rows, consistency, lowest_setpoint_n,
-                                         reached_without_oscillation, rows_markdown)
+from deap_analysis.paper_comparison import (
+    comparison_rows,
+    consistency,
+    lowest_setpoint_n,
+    reached_without_oscillation,
+    rows_markdown,
+)
 
 
 def step(to_n: float, overshoot_pct: float, settling_time_s: float, index: int = 0,
@@ -187,8 +192,9 @@ def test_report_puts_the_laws_side_by_side_offline_and_on_the_graph(tmp_path):
 
 def test_report_judges_the_pid_row_on_its_levels_held_offline(tmp_path, monkeypatch):
     import dataclasses
-    from deap_bench import report_writer
+
     from deap_analysis.synthetic import write_staircase_run
+    from deap_bench import report_writer
     from deap_bench.report_writer import ReportInputs, RunRecord, write_report
     calls = []
 
@@ -262,13 +268,14 @@ def test_demo_refuses_bad_laws_before_starting_anything(capsys):
 
 
 def test_the_offline_law_runs_play_the_demo_staircase():
-    from deap_bench.demo import _profile_args, offline_staircase
-    stairs = offline_staircase(_profile_args('staircase', 1.0)[0])
+    from deap_bench.demo_args import profile_args
+    from deap_bench.demo_report import offline_staircase
+    stairs = offline_staircase(profile_args('staircase', 1.0)[0])
     assert stairs.levels_n == (4.3, 4.0, 3.7, 3.4, 3.1, 2.8)
     assert (stairs.dwell_s, stairs.lead_in_s) == (5.0, 5.0)
-    quick = offline_staircase(_profile_args('staircase', 0.25)[0])
+    quick = offline_staircase(profile_args('staircase', 0.25)[0])
     assert (quick.dwell_s, quick.lead_in_s) == (1.25, 1.25)
-    assert offline_staircase(_profile_args('voltage_ramp', 1.0)[0]) is None
+    assert offline_staircase(profile_args('voltage_ramp', 1.0)[0]) is None
 
 
 # ---------------------------------------------------------------- end to end
@@ -352,8 +359,14 @@ def test_demo_quick_writes_the_report_and_leaves_no_process(ros_graph, tmp_path)
 
 
 def test_demo_interrupted_stops_every_process(ros_graph, tmp_path):
-    demo = ros_graph.launch('deap_bench', 'demo', '--quick', '--skip-ogden', '--out', str(tmp_path / 'r'),
-                            '--runs', str(tmp_path / 'runs'))
+    # started with SIGINT ignored, as nohup, `demo &` in a script or a CI runner start it (the
+    # demo inherits that disposition): its Ctrl-C must not depend on how it was started
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        demo = ros_graph.launch('deap_bench', 'demo', '--quick', '--skip-ogden', '--out', str(tmp_path / 'r'),
+                                '--runs', str(tmp_path / 'runs'))
+    finally:
+        signal.signal(signal.SIGINT, previous)
     deadline = time.monotonic() + 60.0
     while 'bench up' not in demo.output():
         assert demo.alive() and time.monotonic() < deadline, demo.output()

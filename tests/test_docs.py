@@ -1,16 +1,20 @@
-"""The README and docs/ agree with the code and with themselves (issue 15).
+"""The README and docs/ agree with the code and with themselves.
 
 * the parameter tables of docs/topics-and-parameters.md are what
   tools/param_table.py generates from the nodes' ``ParamSpec`` tables, and its topic
   table names every topic of the bench and of the simulator's wires with its type;
+* the package graph of docs/architecture.md is what tools/structure_report.py reads
+  from the imports and the ``package.xml`` files;
 * the README stays a page a newcomer reads (at most 10 KB), and links every page of docs/;
-* every relative link of the README and docs/ reaches a file.
+* every page of docs/results/ is linked from a page of docs/;
+* every relative link of the README, CHANGELOG.md and docs/ reaches a file.
 """
 
 from __future__ import annotations
 
 import importlib.util
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -19,7 +23,17 @@ REPO = Path(__file__).resolve().parents[1]
 README = REPO / 'README.md'
 DOCS = REPO / 'docs'
 PAGES = sorted(DOCS.glob('*.md'))
+RESULTS = sorted((DOCS / 'results').glob('*.md'))
+CHANGELOG = REPO / 'CHANGELOG.md'
 LINK = re.compile(r'!?\[[^\]]*\]\(([^)\s]+)(?:\s+"[^"]*")?\)')
+
+
+def _load_tool(name: str):
+    spec = importlib.util.spec_from_file_location(name, REPO / 'tools' / f'{name}.py')
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
 
 
 def _param_table():
@@ -79,6 +93,15 @@ def test_the_topic_table_names_every_topic_with_its_type():
         assert rows[topic] == msgtype.replace('/msg/', '/'), (topic, rows[topic], msgtype)
 
 
+def test_the_package_graph_is_what_the_code_imports_and_declares():
+    tool = _load_tool('structure_report')
+    text = tool.ARCHITECTURE_PAGE.read_text(encoding='utf-8')
+    assert text == tool.page_with_graph(text, tool.build()), (
+        'docs/architecture.md disagrees with the packages: scripts/in-env python tools/structure_report.py '
+        '--write-docs')
+    assert tool.PACKAGE_PICTURE.is_file()
+
+
 def test_the_generator_refuses_a_page_without_its_markers():
     tool = _param_table()
     with pytest.raises(ValueError, match='BEGIN'):
@@ -96,7 +119,14 @@ def test_the_readme_is_short_and_links_every_page():
         assert f'](docs/{page.name})' in text, f'the README does not link docs/{page.name}'
 
 
-@pytest.mark.parametrize('page', [README, *PAGES], ids=lambda p: p.relative_to(REPO).as_posix())
+def test_every_results_page_is_linked_from_the_docs():
+    linked = '\n'.join(page.read_text(encoding='utf-8') for page in PAGES)
+    for page in RESULTS:
+        assert f'](results/{page.name}' in linked, f'no page of docs/ links docs/results/{page.name}'
+
+
+@pytest.mark.parametrize('page', [README, CHANGELOG, *PAGES, *RESULTS],
+                         ids=lambda p: p.relative_to(REPO).as_posix())
 def test_every_relative_link_reaches_a_file(page):
     text = page.read_text(encoding='utf-8')
     text = re.sub(r'```.*?```', '', text, flags=re.S)  # links in code blocks are not links

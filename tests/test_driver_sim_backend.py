@@ -11,10 +11,9 @@ import pytest
 from rclpy.clock import ClockType
 from rclpy.serialization import serialize_message
 
-from deap_msgs.msg import WireSample
-
-from deap_driver.backends import sim
 from deap_common import clocks
+from deap_driver.backends import sim
+from deap_msgs.msg import WireSample
 
 NS = 1_000_000_000
 
@@ -117,6 +116,7 @@ def test_the_plant_watchdog_trip_is_the_boards_wd_fault():
     the sim backend reports it once, as the serial board's ``F WD`` line, so that the HV
     driver latches it instead of believing it still drives the film."""
     from std_msgs.msg import Float64
+
     from deap_common import wires
     from deap_driver.backends.sim import SimAmplifier
     node = _AmplifierNode()

@@ -12,16 +12,15 @@ from pathlib import Path
 
 import pytest
 import yaml
-from deap_msgs.msg import ControllerState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from std_msgs.msg import Float64, String
 
-from benchgraph import start_sim_bench
-from deap_bench.experiment_node import (EXIT_ABORTED, EXIT_BAD_CONFIG, EXIT_BENCH_NOT_UP, EXIT_DONE,
-                                        EXIT_INTERRUPTED)
+from deap_bench.experiment_node import EXIT_ABORTED, EXIT_BAD_CONFIG, EXIT_BENCH_NOT_UP, EXIT_DONE, EXIT_INTERRUPTED
 from deap_bench.profiles import profile_from_yaml
 from deap_common import rosutil
+from deap_msgs.msg import ControllerState
+from deap_testing.benchgraph import start_sim_bench
 
 
 def write_profile(tmp_path: Path, data: dict, name: str = 'profile.yaml') -> Path:

@@ -19,10 +19,10 @@ from pathlib import Path
 
 from std_msgs.msg import Float64
 
-from benchgraph import start_closed_loop, start_sim_bench
-from deap_driver.hv_safety import HvSafetySettings
 from deap_common import rosutil, wires
-from rosgraph import RosGraph
+from deap_driver.hv_safety import HvSafetySettings
+from deap_testing.benchgraph import start_closed_loop, start_sim_bench
+from deap_testing.rosgraph import RosGraph
 
 SETPOINT_N = 4.2
 COMMAND_TIMEOUT_S = HvSafetySettings().command_timeout_s  # the HV driver's default

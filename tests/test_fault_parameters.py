@@ -11,8 +11,7 @@ from deap_driver import hv_amplifier_node, load_cell_node
 from deap_driver.hv_safety import HV_SAFETY_PARAMS
 from deap_driver.load_cell_logic import LOAD_CELL_PARAMS
 from deap_sim import plant_node
-
-from benchgraph import start_sim_bench
+from deap_testing.benchgraph import start_sim_bench
 
 NODES = {
     '/plant': plant_node.NODE_PARAMS + plant_node.model_param_specs(),

@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from board_vectors import CoreShell
 from deap_driver.backends.serial_amplifier import SerialAmplifier, SerialAmplifierSettings
 from deap_driver.hv_safety import FaultCode, HvSafety
 from deap_driver.protocol import (
@@ -41,7 +40,8 @@ from deap_driver.protocol import (
     OutputSchedule,
     format_monitor_line,
 )
-from firmware_build import build_firmware
+from deap_testing.board_vectors import CoreShell
+from deap_testing.firmware_build import build_firmware
 
 #: the fault lines of the firmware, as board.c sends them (with their checksums)
 FAULTS = ('OC', 'OV', 'WD')

@@ -13,14 +13,13 @@ from collections.abc import Iterator
 
 import pytest
 
-from board_vectors import CoreShell, FakeBoardBackend, load_vectors, outcome, run_sequence, to_bytes
 from deap_driver.protocol import (
     MAX_LINE_BYTES,
+    BoardMode,
+    BoardState,
     InfoLine,
     LineFramer,
     LoadCellStreamDecoder,
-    BoardMode,
-    BoardState,
     MonitorLine,
     Reject,
     Rejected,
@@ -30,7 +29,8 @@ from deap_driver.protocol import (
     parse_amplifier_line,
     parse_load_cell_line,
 )
-from firmware_build import FirmwareBuild, build_firmware
+from deap_testing.board_vectors import CoreShell, FakeBoardBackend, load_vectors, outcome, run_sequence, to_bytes
+from deap_testing.firmware_build import FirmwareBuild, build_firmware
 
 VECTORS = load_vectors()
 SEQUENCES = VECTORS['sequences']
@@ -201,7 +201,7 @@ def test_watchdog_fires_at_500_ms_to_the_millisecond(core: CoreShell) -> None:
     core.wait_ms(1)
     assert core.check({'enabled': False, 'output_mv': 0, 'dac': 0, 'faults': ['WD']})
     fault = parse_amplifier_line(core.amp_lines[-1] if core.amp_lines[-1].startswith(b'F')
-                                 else next(l for l in core.amp_lines if l.startswith(b'F')),
+                                 else next(line for line in core.amp_lines if line.startswith(b'F')),
                                  require_checksum=True)
     assert fault.code == 'WD'
 
@@ -222,8 +222,8 @@ def test_scheduler_one_sample_per_tick_with_increasing_stamps(core: CoreShell) -
     samples = _stream(core)
     assert [s.t_us for s in samples] == [1000 * k for k in range(1, 251)]
     assert {s.counts for s in samples} == {-81234}
-    monitors = [parse_amplifier_line(l, require_checksum=True) for l in core.call('amp')
-                if l.startswith(b'M ')]
+    monitors = [parse_amplifier_line(line, require_checksum=True) for line in core.call('amp')
+                if line.startswith(b'M ')]
     assert len(monitors) == 25                                   # 100 Hz
     assert all(isinstance(m, MonitorLine) for m in monitors)
 

@@ -11,11 +11,11 @@ import re
 
 import pytest
 
-from board_vectors import FIRMWARE, CoreShell
 from deap_driver.fake_board import BoardLimits
 from deap_driver.hv_safety import HV_SAFETY_PARAMS, HvSafetySettings
 from deap_driver.protocol import KEEPALIVE_PERIOD_S, MAX_COMMAND_MV
-from firmware_build import build_firmware
+from deap_testing.board_vectors import FIRMWARE, CoreShell
+from deap_testing.firmware_build import build_firmware
 
 HOST = HvSafetySettings()
 RANGE = {spec.name: spec for spec in HV_SAFETY_PARAMS}

@@ -19,12 +19,10 @@ over-current / over-voltage readings of the monitors. Each sequence runs on the 
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import pytest
-
-from board_vectors import CoreShell
 from deap_driver.fake_board import BoardCore, BoardLimits
 from deap_driver.protocol import (
     EnableCommand,
@@ -35,7 +33,8 @@ from deap_driver.protocol import (
     frame,
     parse_amplifier_command,
 )
-from firmware_build import build_firmware
+from deap_testing.board_vectors import CoreShell
+from deap_testing.firmware_build import build_firmware
 
 LIMITS = BoardLimits()
 MAX_MV = 10000

@@ -28,12 +28,12 @@ from lifecycle_msgs.srv import ChangeState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from deap_driver.fake_board import LoadCellCalibration
 from deap_common import rosutil
-from firmware_build import build_firmware
-from benchgraph import diagnostic_status
-from rosgraph import RosProcess
-from sim_board import SimBoard
+from deap_driver.fake_board import LoadCellCalibration
+from deap_testing.benchgraph import diagnostic_status
+from deap_testing.firmware_build import build_firmware
+from deap_testing.rosgraph import RosProcess
+from deap_testing.sim_board import SimBoard
 
 FORCE_N = 2.5
 DAC_FULL_SCALE_MV = 10240     # firmware/core/config.h: 4.096 V reference x 2.5

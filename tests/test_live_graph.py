@@ -14,15 +14,15 @@ from __future__ import annotations
 import socket
 import time
 
-from deap_msgs.msg import ControllerState
 from std_msgs.msg import Float64
 
-from benchgraph import CONTROLLER_TEST_DEFAULTS, start_sim_bench
-from rosgraph import Inbox
 from deap_bag.schemas import bench_typestore
 from deap_bench.live import LIVE_TOPICS, channel_schema
 from deap_bench.live_client import FoxgloveClient, MessageData
 from deap_common import rosutil
+from deap_msgs.msg import ControllerState
+from deap_testing.benchgraph import CONTROLLER_TEST_DEFAULTS, start_sim_bench
+from deap_testing.rosgraph import Inbox
 
 ALL_TOPICS = [t.topic for t in LIVE_TOPICS]
 TYPES = {t.topic: t.msgtype for t in LIVE_TOPICS}

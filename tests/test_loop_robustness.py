@@ -41,11 +41,11 @@ from typing import NamedTuple
 import pytest
 from std_msgs.msg import Float64
 
-from benchgraph import start_sim_bench
-from deap_control.settings import CONTROLLER_PARAMS
-from deap_common.machine_probe import MachineProbe, ProbeResult, permitted_priority
-from deap_driver.hv_safety import HvSafetySettings
 from deap_common import rosutil, scheduling
+from deap_common.machine_probe import MachineProbe, ProbeResult, permitted_priority
+from deap_control.settings import CONTROLLER_PARAMS
+from deap_driver.hv_safety import HvSafetySettings
+from deap_testing.benchgraph import start_sim_bench
 
 SETPOINT_N = 3.5
 FORCE_BAND_N = 0.020

@@ -83,7 +83,7 @@ def test_the_drivers_and_the_controller_build_and_import_in_a_scratch_workspace_
         'import deap_driver.backends.sim, deap_driver.backends.serial_load_cell, '
         'deap_driver.backends.serial_amplifier\n'
         'from deap_control.laws.registry import LawRegistry\n'
-        'print(sorted(LawRegistry.discover().names()))\n'
+        'print(sorted(LawRegistry.discover().names))\n'
         'from ament_index_python.packages import get_package_prefix\n'
         'assert "deap_sim" not in sys.modules\n'
         'print(get_package_prefix("deap_driver"))\n'

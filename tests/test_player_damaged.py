@@ -9,7 +9,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
 from deap_bag import BagReader, BagWriter
-from rosgraph import Inbox
+from deap_testing.rosgraph import Inbox
 
 MS = 1_000_000
 T0 = 1_700_000_000_000_000_000

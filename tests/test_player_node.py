@@ -13,7 +13,7 @@ from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import Float64, String
 
 from deap_bag import BagWriter
-from rosgraph import Inbox
+from deap_testing.rosgraph import Inbox
 
 MS = 1_000_000
 T0 = 1_700_000_000_000_000_000

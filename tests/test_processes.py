@@ -5,6 +5,7 @@ say ``ready``; the tests wait for that line in the child's log before
 signalling it (a wait on the child's own output, not a sleep).
 """
 
+import contextlib
 import os
 import signal
 import sys
@@ -14,10 +15,20 @@ from pathlib import Path
 
 import pytest
 
-from deap_bench.processes import (DDS_MODES, DDS_PROFILE_VAR, SETPRIV, DomainLease, NodeProcess,
-                                  ProcessGroup, dds_env, dds_profile_dir, resolve_executable, ros_args,
-                                  ros_env, yaml_scalar)
-
+from deap_bench.processes import (
+    DDS_MODES,
+    DDS_PROFILE_VAR,
+    SETPRIV,
+    DomainLease,
+    NodeProcess,
+    ProcessGroup,
+    dds_env,
+    dds_profile_dir,
+    resolve_executable,
+    ros_args,
+    ros_env,
+    yaml_scalar,
+)
 
 
 def child(tmp_path: Path, name: str, body: str) -> list[str]:
@@ -33,6 +44,16 @@ def child(tmp_path: Path, name: str, body: str) -> list[str]:
             time.sleep(0.05)
         '''))
     return [sys.executable, str(script)]
+
+
+@contextlib.contextmanager
+def sigint_handler(handler):
+    """``handler`` for SIGINT in this process while the block runs."""
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def alive_pid(pid: int) -> bool:
@@ -268,8 +289,29 @@ def test_stop_all_defers_a_second_ctrl_c_until_everything_is_stopped(tmp_path):
     procs = [group.start(child(tmp_path, n, body), name=n) for n in ('a', 'b')]
     for p in procs:
         p.wait_output('ready')
-    with pytest.raises(KeyboardInterrupt):
+    # SIGINT raises KeyboardInterrupt here, however the suite was started: under nohup or
+    # `cmd &` in a script this process inherits SIGINT ignored, and stop_all then rightly
+    # hands the deferred SIGINT to that disposition (test below)
+    with sigint_handler(signal.default_int_handler), pytest.raises(KeyboardInterrupt):
         group.stop_all(timeout=5.0)
+    assert [p.returncode for p in procs] == [0, 0]
+
+
+def test_stop_all_leaves_an_ignored_sigint_ignored(tmp_path):
+    """The deferral is transparent: a SIGINT this process ignores is still ignored after the stop."""
+    body = '''
+        def bye(*_):
+            os.kill(os.getppid(), signal.SIGINT)
+            sys.exit(0)
+        signal.signal(signal.SIGINT, bye)
+        '''
+    group = ProcessGroup(tmp_path / 'logs')
+    procs = [group.start(child(tmp_path, n, body), name=n) for n in ('a', 'b')]
+    for p in procs:
+        p.wait_output('ready')
+    with sigint_handler(signal.SIG_IGN):
+        group.stop_all(timeout=5.0)
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
     assert [p.returncode for p in procs] == [0, 0]
 
 
@@ -305,9 +347,8 @@ def test_domain_leases_are_exclusive(tmp_path):
 
 
 def test_process_state_tells_a_spinning_process_from_a_sleeping_one(tmp_path):
-    """rosgraph.process_state, the failure message of a wait on a silent node."""
-    sys.path.insert(0, str(Path(__file__).parent))
-    from rosgraph import process_state
+    """deap_testing.rosgraph.process_state, the failure message of a wait on a silent node."""
+    from deap_testing.rosgraph import process_state
     spin = NodeProcess([sys.executable, '-c', 'print("ready", flush=True)\nwhile True: pass'], None,
                        tmp_path / 'spin.log')
     idle = NodeProcess([sys.executable, '-c', 'import time; print("ready", flush=True); time.sleep(60)'], None,

@@ -34,12 +34,12 @@ from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_typestore
 
-from benchgraph import start_sim_bench
-from deap_driver.hv_safety import HvSafetySettings
 from deap_bag import BagReader
 from deap_bench.topic_qos import message_class
 from deap_common import rosutil
-from rosgraph import Inbox, RosGraph
+from deap_driver.hv_safety import HvSafetySettings
+from deap_testing.benchgraph import start_sim_bench
+from deap_testing.rosgraph import Inbox, RosGraph
 
 WRENCH = '/load_cell/wrench'
 VOLTAGE = '/hv_amplifier/voltage'
@@ -176,6 +176,107 @@ def find_run(haystack: list, needle: list) -> int:
     return -1
 
 
+class _CommandStream:
+    """The probe's 100 Hz command stream, 1.0 +- 0.5 V at 0.5 Hz, in a thread of its own: the
+    probe's executor falls behind on a busy machine, and its timers with it."""
+
+    def __init__(self, command, Float64) -> None:
+        self._command, self._Float64 = command, Float64
+        self.t0 = time.monotonic()
+        self.sent: list[float] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._stream, name='command-stream', daemon=True)
+        self._thread.start()
+
+    def _stream(self) -> None:
+        next_s = time.monotonic()
+        while not self._stop.is_set():
+            value = 1.0 + 0.5 * math.sin(math.pi * (time.monotonic() - self.t0))
+            self._command.publish(self._Float64(data=value))
+            self.sent.append(value)
+            next_s += 0.01
+            self._stop.wait(max(0.0, next_s - time.monotonic()))
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+
+
+def _change_while_recording(probe, bag: Path, bag_killed: Path, Float64, phase) -> None:
+    """Once both recorders stored the configuration: a parameter change and a topic that appears."""
+    probe.wait_until(lambda: recorder_subscribed(probe, 'recorder', [WRENCH, EVENTS, PROFILE, COMMAND])
+                     and recorder_subscribed(probe, 'recorder_killed', [WRENCH]),
+                     20.0, 'the recorders subscribed')
+    # a parameter changed while recording (after the configuration is stored), as
+    # `ros2 param set` does
+    probe.wait_until(lambda: has_record(bag, 'deap_bench.config')
+                     and has_record(bag_killed, 'deap_bench.config'), 30.0,
+                     'the configuration record in both bags', poll_s=0.1)
+    phase('recorders subscribed, configuration stored')
+    result, = probe.set_parameters('/hv_amplifier', {'slew_rate_v_per_s': '8.5'})
+    assert result.successful, result.reason
+    # a topic that appears while recording
+    setpoint = probe.publisher(Float64, SETPOINT, rosutil.RELIABLE_QOS)
+    probe.wait_for_subscribers(setpoint, 2, timeout=10.0)
+    for value in LATE_SETPOINTS:
+        setpoint.publish(Float64(data=value))
+
+
+def _kill_then_stop(inbox: dict, recorder, killed, phase) -> int:
+    """SIGKILL one recorder half-way, SIGINT the other at the end; the time of the kill [ns]."""
+    inbox[WRENCH].wait_count(len(inbox[WRENCH]) + KILL_AFTER_WRENCHES, timeout=30.0)
+    kill_ns = time.time_ns()
+    killed.popen.kill()
+    assert killed.wait(10.0) == -signal.SIGKILL
+    phase('recorder_killed killed')
+    inbox[WRENCH].wait_count(len(inbox[WRENCH]) + RECORD_WRENCHES - KILL_AFTER_WRENCHES,
+                             timeout=30.0)
+    recorder.signal(signal.SIGINT)
+    code = recorder.wait(15.0)
+    phase('recorder stopped')
+    assert code == 0, recorder.output()[-3000:]
+    # the probe may lag behind (it takes ~3 kHz in Python): let it catch up to now
+    stopped_ns = time.time_ns()
+    for topic in (WRENCH, ACTUATOR):
+        inbox[topic].wait_for(lambda m: m and stamp_ns(m[-1]) > stopped_ns, 30.0,
+                              'the probe to catch up')
+    # the HV monitor has no stamps to wait on: 4 s more of it (100 Hz), past Fast DDS's
+    # 3 s heartbeat, after which a reliable sample lost on the way is sent again
+    inbox[VOLTAGE].wait_count(len(inbox[VOLTAGE]) + 400, timeout=30.0)
+    return kill_ns
+
+
+def _record_twice(graph: RosGraph, probe, tmp: Path, phase) -> dict:
+    """Run the bench and record it twice (SIGINT, SIGKILL); the bags and what the probe got."""
+    inbox = {
+        WRENCH: raw_inbox(probe, 'geometry_msgs/msg/WrenchStamped', WRENCH),
+        VOLTAGE: raw_inbox(probe, 'std_msgs/msg/Float64', VOLTAGE),
+        ACTUATOR: raw_inbox(probe, 'deap_msgs/msg/ActuatorState', ACTUATOR),
+    }
+    String, Float64 = message_class('std_msgs/msg/String'), message_class('std_msgs/msg/Float64')
+    latched = probe.publisher(String, PROFILE, rosutil.LATCHED_QOS)
+    latched.publish(String(data=PROFILE_YAML))
+    graph.launch('deap_control', 'force_controller', remap=IDLE_CONTROLLER)
+    bench = start_sim_bench(graph)
+    phase('bench armed')
+    # Two recorders of the running bench: run 1 is stopped with SIGINT at the end,
+    # run 2 killed with SIGKILL half-way. The command stream starts after them.
+    bag, bag_killed = tmp / 'run1', tmp / 'run2'
+    recorder = graph.launch('deap_bench', 'recorder',
+                            params={'bag': str(bag), 'config_timeout_s': 30.0})
+    killed = graph.launch('deap_bench', 'recorder', params={'bag': str(bag_killed)},
+                          name='recorder_killed')
+    stream = _CommandStream(bench.command_publisher(), Float64)
+    _change_while_recording(probe, bag, bag_killed, Float64, phase)
+    kill_ns = _kill_then_stop(inbox, recorder, killed, phase)
+    stream.stop()
+    probe_messages = {topic: box.snapshot()[0] for topic, box in inbox.items()}
+    return {
+        'bag': bag, 'bag_killed': bag_killed, 'probe': probe_messages,
+        'kill_ns': kill_ns, 'commands': list(stream.sent),
+    }
+
+
 @pytest.fixture(scope='module')
 def run(tmp_path_factory):
     """Record the bench twice (SIGINT, SIGKILL); return the bags and what the probe got."""
@@ -187,84 +288,7 @@ def run(tmp_path_factory):
 
         def phase(what: str) -> None:
             print(f'\n[{time.monotonic() - t_setup:6.2f} s] {what}', end='')
-        inbox = {
-            WRENCH: raw_inbox(probe, 'geometry_msgs/msg/WrenchStamped', WRENCH),
-            VOLTAGE: raw_inbox(probe, 'std_msgs/msg/Float64', VOLTAGE),
-            ACTUATOR: raw_inbox(probe, 'deap_msgs/msg/ActuatorState', ACTUATOR),
-        }
-        String, Float64 = message_class('std_msgs/msg/String'), message_class('std_msgs/msg/Float64')
-        latched = probe.publisher(String, PROFILE, rosutil.LATCHED_QOS)
-        latched.publish(String(data=PROFILE_YAML))
-        graph.launch('deap_control', 'force_controller', remap=IDLE_CONTROLLER)
-        bench = start_sim_bench(graph)
-        phase('bench armed')
-        # Two recorders of the running bench: run 1 is stopped with SIGINT at the end,
-        # run 2 killed with SIGKILL half-way. The command stream starts after them.
-        bag, bag_killed = tmp / 'run1', tmp / 'run2'
-        recorder = graph.launch('deap_bench', 'recorder',
-                                params={'bag': str(bag), 'config_timeout_s': 30.0})
-        killed = graph.launch('deap_bench', 'recorder', params={'bag': str(bag_killed)},
-                              name='recorder_killed')
-        command = bench.command_publisher()
-        t0 = time.monotonic()
-        sent_commands: list[float] = []
-
-        streaming = threading.Event()
-
-        def stream() -> None:  # 100 Hz command stream, 1.0 +- 0.5 V at 0.5 Hz, in a thread of
-            # its own: the probe's executor falls behind on a busy machine, and its timers with it
-            next_s = time.monotonic()
-            while not streaming.is_set():
-                value = 1.0 + 0.5 * math.sin(math.pi * (time.monotonic() - t0))
-                command.publish(Float64(data=value))
-                sent_commands.append(value)
-                next_s += 0.01
-                streaming.wait(max(0.0, next_s - time.monotonic()))
-        streamer = threading.Thread(target=stream, name='command-stream', daemon=True)
-        streamer.start()
-        probe.wait_until(lambda: recorder_subscribed(probe, 'recorder', [WRENCH, EVENTS, PROFILE, COMMAND])
-                         and recorder_subscribed(probe, 'recorder_killed', [WRENCH]),
-                         20.0, 'the recorders subscribed')
-        # a parameter changed while recording (after the configuration was stored), as
-        # `ros2 param set` does
-        probe.wait_until(lambda: has_record(bag, 'deap_bench.config')
-                         and has_record(bag_killed, 'deap_bench.config'), 30.0,
-                         'the configuration record in both bags', poll_s=0.1)
-        phase('recorders subscribed, configuration stored')
-        result, = probe.set_parameters('/hv_amplifier', {'slew_rate_v_per_s': '8.5'})
-        assert result.successful, result.reason
-        # a topic that appears while recording
-        setpoint = probe.publisher(Float64, SETPOINT, rosutil.RELIABLE_QOS)
-        probe.wait_for_subscribers(setpoint, 2, timeout=10.0)
-        for value in LATE_SETPOINTS:
-            setpoint.publish(Float64(data=value))
-
-        inbox[WRENCH].wait_count(len(inbox[WRENCH]) + KILL_AFTER_WRENCHES, timeout=30.0)
-        kill_ns = time.time_ns()
-        killed.popen.kill()
-        assert killed.wait(10.0) == -signal.SIGKILL
-        phase('recorder_killed killed')
-        inbox[WRENCH].wait_count(len(inbox[WRENCH]) + RECORD_WRENCHES - KILL_AFTER_WRENCHES,
-                                 timeout=30.0)
-        recorder.signal(signal.SIGINT)
-        code = recorder.wait(15.0)
-        phase('recorder stopped')
-        assert code == 0, recorder.output()[-3000:]
-        # the probe may lag behind (it takes ~3 kHz in Python): let it catch up to now
-        stopped_ns = time.time_ns()
-        for topic in (WRENCH, ACTUATOR):
-            inbox[topic].wait_for(lambda m: m and stamp_ns(m[-1]) > stopped_ns, 30.0,
-                                  'the probe to catch up')
-        # the HV monitor has no stamps to wait on: 4 s more of it (100 Hz), past Fast DDS's
-        # 3 s heartbeat, after which a reliable sample lost on the way has been sent again
-        inbox[VOLTAGE].wait_count(len(inbox[VOLTAGE]) + 400, timeout=30.0)
-        streaming.set()
-        streamer.join(timeout=5.0)
-        probe_messages = {topic: box.snapshot()[0] for topic, box in inbox.items()}
-        data = {
-            'bag': bag, 'bag_killed': bag_killed, 'probe': probe_messages,
-            'kill_ns': kill_ns, 'commands': list(sent_commands),
-        }
+        data = _record_twice(graph, probe, tmp, phase)
     except BaseException:
         for process in graph.processes:
             sys.stderr.write(f'\n----- {process.log_path.name} -----\n{process.output()[-4000:]}')
@@ -443,7 +467,7 @@ def test_killed_recording_is_recovered_up_to_the_flush_bound(run):
     # every sample the load cell stamped (and published) up to 0.3 s before the kill is in
     # the bag: the recorder's 100 ms flush bound (bench/recorder_throughput.py measures it:
     # 47 ms at most) plus the delivery to a recorder at the normal priority on a busy
-    # 2-core machine (a sample 0.1-0.2 s late was seen)
+    # 2-core machine (a sample may arrive 0.1-0.2 s late)
     cutoff_ns = run['kill_ns'] - 3 * NS // 10
     due = [m for m in run['probe'][WRENCH] if stamp_ns(raw[0]) <= stamp_ns(m) <= cutoff_ns]
     assert len(due) > 400 and set(due) <= set(raw)
@@ -502,8 +526,8 @@ def _check_timing(topic: str, sent_ns: list[int], log_ns: list[int], rate: float
     # 2-core machine one interval in ten is a few ms late (5.4 ms seen on a 54-message clip)
     assert _quantile(errors, 0.9) < 10.0, report
     # no drift: the player's clock is anchored at its start, so the span error is the last
-    # message's lateness, not a sum of them; 21 ms was seen once over a 4.3 s replay (the
-    # player at the normal priority, behind for a while), where a 1 % rate error would be 43 ms
+    # message's lateness, not a sum of them; up to 21 ms over a 4.3 s replay (the player
+    # at the normal priority, behind for a while), where a 1 % rate error would be 43 ms
     assert abs(span_error_ms) < 30.0, report
     return report
 

@@ -14,7 +14,7 @@ from std_msgs.msg import Float64, String
 from deap_bag import BagReader
 from deap_bag.run_config import config_from_record
 from deap_common import rosutil
-from rosgraph import process_state
+from deap_testing.rosgraph import process_state
 
 PEER = """
 import time, rclpy
@@ -126,7 +126,7 @@ def test_qos_follows_the_publishers_and_late_nodes_are_stored(ros_graph, tmp_pat
     late_best_effort = probe.publisher(Float64, '/mixed', qos_profile_sensor_data)
     probe.wait_until(lambda: 'incompatible QoS' in recorder.output(), 20.0,
                      'the recorder to report the incompatible publisher', poll_s=0.05)
-    for i in range(3):
+    for _ in range(3):
         late_best_effort.publish(Float64(data=-1.0))
     reliable.publish(Float64(data=10.0))
     reliable.publish(Float64(data=11.0))

@@ -18,7 +18,7 @@ def _in_thread(fn):
     def run():
         try:
             result['value'] = fn()
-        except BaseException as exc:  # noqa: BLE001 - handed back to the test
+        except BaseException as exc:
             result['error'] = exc
 
     thread = threading.Thread(target=run)

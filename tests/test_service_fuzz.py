@@ -18,17 +18,22 @@ import time
 
 import pytest
 from lifecycle_msgs.msg import State, Transition
-from lifecycle_msgs.srv import (ChangeState, GetAvailableStates, GetAvailableTransitions,
-                                GetState)
+from lifecycle_msgs.srv import ChangeState, GetAvailableStates, GetAvailableTransitions, GetState
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import (DescribeParameters, GetParameters, GetParameterTypes,
-                                ListParameters, SetParameters, SetParametersAtomically)
+from rcl_interfaces.srv import (
+    DescribeParameters,
+    GetParameters,
+    GetParameterTypes,
+    ListParameters,
+    SetParameters,
+    SetParametersAtomically,
+)
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from benchgraph import start_closed_loop, start_sim_bench
 from deap_common import rosutil
 from deap_driver.hv_safety import HvSafetySettings
+from deap_testing.benchgraph import start_closed_loop, start_sim_bench
 
 #: 3.45 V of amplifier input, ~3.9 kV on the film: the incident's operating point.
 HOLD_V = 3.45

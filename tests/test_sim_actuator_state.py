@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from std_msgs.msg import Float64
 
-from benchgraph import start_sim_bench
 from deap_model import DEFAULT_PARAMETERS
+from deap_testing.benchgraph import start_sim_bench
 
 
 def test_actuator_state_publishes_the_load_cell_force_beside_the_films(ros_graph):

@@ -25,12 +25,12 @@ import pytest
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
 from std_msgs.msg import Float64
-
-from benchgraph import HV_TEST_DEFAULTS, start_sim_bench
 from test_service_fuzz import Commander
+
 from deap_common import rosutil, wires
 from deap_model import DEFAULT_PARAMETERS
 from deap_sim.watchdog import MAX_TICK_GAP_S, WATCHDOG_TIMEOUT_S, AmplifierWatchdog
+from deap_testing.benchgraph import HV_TEST_DEFAULTS, start_sim_bench
 
 HOLD_V = 3.45  # ~3.9 kV
 
@@ -136,8 +136,9 @@ def test_a_killed_driver_leaves_no_high_voltage_on_the_simulated_bench(ros_graph
 
 
 def test_a_killed_serial_driver_leaves_no_high_voltage_on_the_board(ros_graph, tmp_path):
-    from deap_driver.fake_board import FakeAmplifier, FakeLoadCell
     import gc
+
+    from deap_driver.fake_board import FakeAmplifier, FakeLoadCell
     gc.collect()
     gc.freeze()  # the fake board's threads share this process (conftest.frozen_heap)
     load_cell_board = FakeLoadCell(str(tmp_path / 'ttyLOADCELL'))
@@ -274,7 +275,7 @@ sys.exit(rosutil.run_nodes([hv, (Bomb, None)], ['crash', '--ros-args', *sys.argv
 def test_a_callback_that_raises_still_ramps_the_output_down(ros_graph):
     """A bug (an exception out of a callback) ends the process, after the HV driver's
     shutdown hook ramped the output to 0 at its slew limit."""
-    from rosgraph import RosProcess
+    from deap_testing.rosgraph import RosProcess
     params = {'auto_activate': True, 'slew_rate_v_per_s': 10.0, 'command_timeout_s': 1.0,
               **HV_TEST_DEFAULTS}
     argv = [arg for name, value in params.items()

@@ -1,4 +1,5 @@
-"""ament_python package deap_bag: MCAP bags of the DEAP bench: writer, reader, scanner, recovery and the run configuration they carry. No ROS client library, no analysis."""
+"""ament_python package deap_bag: MCAP bags of the DEAP bench: writer, reader, scanner, recovery and
+the run configuration they carry. No ROS client library, no analysis."""
 
 from setuptools import find_packages, setup
 
@@ -13,9 +14,11 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=['setuptools'],
+    tests_require=['pytest'],
     zip_safe=True,
     maintainer='deap-bench maintainers',
     maintainer_email='deap-bench@example.org',
-    description='MCAP bags of the DEAP bench: writer, reader, scanner, recovery and the run configuration they carry. No ROS client library, no analysis.',
+    description=('MCAP bags of the DEAP bench: writer, reader, scanner, recovery and the run configuration '
+                 'they carry. No ROS client library, no analysis.'),
     license='Apache-2.0',
 )

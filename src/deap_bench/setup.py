@@ -18,6 +18,7 @@ setup(
         ('share/' + package_name + '/config/dds', glob('config/dds/*.xml')),
     ],
     install_requires=['setuptools'],
+    tests_require=['pytest'],
     zip_safe=True,
     maintainer='deap-bench maintainers',
     maintainer_email='deap-bench@example.org',

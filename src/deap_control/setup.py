@@ -1,4 +1,4 @@
-"""ament_python package deap_control: Force controllers of the DEAP bench: the paper's standard PID and its nonlinear controller, and the laws that build on them (entry-point group deap_control.laws)."""
+"""ament_python package deap_control: Force controllers of the DEAP bench: the paper's standard PID and its nonlinear controller, and two more laws made of the same parts (entry-point group deap_control.laws)."""
 
 from glob import glob
 
@@ -16,6 +16,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools'],
+    tests_require=['pytest'],
     zip_safe=True,
     maintainer='deap-bench maintainers',
     maintainer_email='deap-bench@example.org',

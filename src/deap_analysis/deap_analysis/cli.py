@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from deap_bag.reader import BagError
+
 from .loader import RunData, load_for_cli, load_run
 from .open_loop import ForceModel, ramp_samples
 from .plots import figure_comparison, figure_force_vs_voltage, figure_run, save_png

@@ -1,4 +1,4 @@
-"""Identify the film model from a recorded open-loop voltage ramp (issue 11; the paper's Secs. 4, 5.2).
+"""Identify the film model from a recorded open-loop voltage ramp (the paper's Secs. 4, 5.2).
 
 A lab fits the model to what it measured. From a bag with ``/load_cell/wrench`` and
 ``/hv_amplifier/voltage`` (and ``/hv_amplifier/command`` for the amplifier) of a ramp
@@ -44,8 +44,15 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from deap_model import (VACUUM_PERMITTIVITY_F_PER_M, Parameters, PronyKernel, hereditary_response,
-                            parameter_specs, prestretched_film, static_force_n)
+from deap_model import (
+    VACUUM_PERMITTIVITY_F_PER_M,
+    Parameters,
+    PronyKernel,
+    hereditary_response,
+    parameter_specs,
+    prestretched_film,
+    static_force_n,
+)
 from deap_model.thickness_solver import stable_thickness_ratio
 
 from .loader import RunData, sample_and_hold
@@ -135,7 +142,7 @@ class AmplifierFit:
     delay_s: float = 0.0
 
 
-def fit_amplifier_delayed(record: 'RampRecord', max_output_v: float, max_delay_s: float = 0.2,
+def fit_amplifier_delayed(record: RampRecord, max_output_v: float, max_delay_s: float = 0.2,
                           step_s: float = 1e-3) -> AmplifierFit:
     """:func:`fit_amplifier` with the command shifted by the delay d in [0, ``max_delay_s``] that fits best.
 

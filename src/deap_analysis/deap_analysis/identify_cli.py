@@ -66,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print('\n'.join(lines))
     try:
         path = write_plant_yaml(args.output, result.params,
-                                [f'Film model identified by `ros2 run deap_bench identify` from {args.bag}',
+                                [f'Film model identified by `ros2 run deap_analysis identify` from {args.bag}',
                                  *lines])
     except OSError as exc:
         print(f'identify: error: cannot write {args.output}: {exc}', file=err)

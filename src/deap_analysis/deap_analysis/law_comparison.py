@@ -1,4 +1,4 @@
-"""The control laws side by side on the same staircase, offline (issue 12's table).
+"""The control laws side by side on the same staircase, offline, with their targets.
 
 Each law of the entry-point group (by default the project's four: ``pid``,
 ``nonlinear``, ``feedforward``, ``creep_compensated``) runs with its default
@@ -34,11 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from deap_model import DEFAULT_PARAMETERS, Parameters
-
 from deap_control import settings
-from deap_sim.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, Staircase, simulate, step_metrics
 from deap_control.laws.registry import LawRegistry
+from deap_model import DEFAULT_PARAMETERS, Parameters
+from deap_sim.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, Staircase, simulate, step_metrics
 
 LAW_NAMES = ('pid', 'nonlinear', 'feedforward', 'creep_compensated')
 """The laws of the table, in its order."""
@@ -218,7 +217,12 @@ def format_table(figures: Sequence[LawFigures], title: str = '') -> str:
 
 
 def target_verdicts(figures: Sequence[LawFigures]) -> list[tuple[str, bool, str]]:
-    """Issue 12's targets against ``figures``: (target, met, the figures behind it)."""
+    """The laws' targets against ``figures``: (target, met, the figures behind it).
+
+    The feedforward law settles in at most half the nonlinear law's time, at <= 1 % overshoot,
+    its settling within 1.2x over all levels; the creep-compensated law's integral drifts
+    <= 0.25x the nonlinear law's over the hold.
+    """
     by = {f.name: f for f in figures}
     verdicts = []
     if 'feedforward' in by and 'nonlinear' in by:

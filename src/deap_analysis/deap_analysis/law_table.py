@@ -1,4 +1,4 @@
-"""The control laws side by side, offline and on the graph, in one table (issue 12, item 4).
+"""The control laws side by side, offline and on the graph, in one table.
 
 Each row is one law on the staircase 4.3 → 2.5 N, either simulated offline
 (:func:`deap_analysis.law_comparison.compare_laws`: the film's force, the 1 % band

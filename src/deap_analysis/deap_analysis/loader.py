@@ -190,7 +190,7 @@ def load_for_cli(path: Path, prog: str, err: TextIO,
     except OSError as exc:
         print(f'{prog}: error: {exc.filename or path}: {exc.strerror or exc}', file=err)
         return None
-    except Exception as exc:  # noqa: BLE001 - e.g. a damaged message in a chunk without CRC
+    except Exception as exc:
         print(f'{prog}: error: {path} cannot be read ({type(exc).__name__}: {exc})', file=err)
         return None
     for line in run.warnings + run.damage:

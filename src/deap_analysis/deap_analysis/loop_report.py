@@ -1,4 +1,4 @@
-"""The report's sections of issue 11: the open loop against the identified film, and the closed
+"""Two sections of the report: the open loop against the identified film, and the closed
 loop's poles against the set point beside the oscillation the graph showed.
 
 * :func:`identified_open_loop`: :func:`~deap_analysis.identification.identify` on the
@@ -35,10 +35,10 @@ from deap_analysis.metrics import SUSTAINED_ENVELOPE_VARIATION
 from deap_analysis.plots import _new_figure, save_png
 from deap_analysis.steps import Step
 from deap_control import settings
-from deap_sim.closed_loop import LoopElements, Staircase, simulate
 from deap_control.laws.pid import gains_from_params
 from deap_control.loop_model import LoopPoint, pole_sweep
 from deap_model import Parameters
+from deap_sim.closed_loop import LoopElements, Staircase, simulate
 
 
 def staircase_metrics(time_s: np.ndarray, force_n: np.ndarray, profile: Staircase) -> dict[float, StepMetrics]:
@@ -129,14 +129,15 @@ def identified_open_loop(run: RunData, params: Parameters) -> tuple[list[str], d
     except IdentificationError as exc:
         return [f'Identification from this ramp failed: {exc}'], {'error': str(exc)}
     f = found.film
-    lines = ['**Against the model identified from this ramp** (`ros2 run deap_bench identify BAG`: Eq. 12, '
+    lines = ['**Against the model identified from this ramp** (`ros2 run deap_analysis identify BAG`: Eq. 12, '
              'pre-tension, the Eq. 13 coefficient with z(V) by Eq. 9, the creep; `deap_analysis.'
              'identification`):', '',
              '| quantity | value |', '|---|---|',
              f'| RMS error [mN] (paper: 10.5) | {f.rms_error_n * 1e3:.3g} |',
              f'| max abs error [mN] (paper: 26.7) | {f.max_error_n * 1e3:.3g} |',
              f'| max abs error / force [%] (paper: ≈ 1) | {f.max_error_rel * 100:.3g} |',
-             f'| on 10 ms means: RMS / max [mN] | {f.binned_rms_error_n * 1e3:.3g} / {f.binned_max_error_n * 1e3:.3g} |',
+             f'| on 10 ms means: RMS / max [mN] | {f.binned_rms_error_n * 1e3:.3g} / '
+             f'{f.binned_max_error_n * 1e3:.3g} |',
              '', 'Identified: ' + '; '.join(found.summary_lines()[:-1]) + '.']
     metrics = {'rms_error_n': f.rms_error_n, 'max_abs_error_n': f.max_error_n, 'max_abs_error_rel': f.max_error_rel,
                'binned_rms_error_n': f.binned_rms_error_n, 'binned_max_error_n': f.binned_max_error_n,

@@ -33,14 +33,14 @@ steps up and down alike. Definitions:
   kept: ``spectral_peak_hz`` and ``spectral_peak_amplitude_n`` give the clear spectral
   peak of the unsmoothed force after the rise, whatever its frequency.
 
-Noise (:mod:`.noise`, issue 11). Where the force carries white noise (the load cell's,
+Noise (:mod:`.noise`). Where the force carries white noise (the load cell's,
 about 6.7 mN rms at 1 kHz) every metric but the spectrum is computed on the force
 low-passed with zero phase at ``smoothing_hz`` (10 Hz for the rise, overshoot, peak and
 IAE and the band crossings and swings of the oscillation: a PID's fast rise passes nearly
-unchanged); a noise-free force is used as it
-is (5 Hz for the settling band, its σ, the settling time and the steady-state error: the band is a statement about the force the loop holds, and at 5 Hz the
-noise leaves a ±3σ band seldom enough within a step of seconds). With ``noise_sigmas``
-> 0 (default 3) the settling band is
+unchanged); a noise-free force is used as it is (5 Hz for the settling band, its σ, the
+settling time and the steady-state error: the band is a statement about the force the
+loop holds, and at 5 Hz the noise leaves a ±3σ band seldom enough within a step of
+seconds). With ``noise_sigmas`` > 0 (default 3) the settling band is
 ``max(settling_band × basis, noise_sigmas × σ)``, σ the standard deviation of the
 (smoothed) steady force over the last ``noise_window_s`` before the step (at most the second
 half of the previous step) about its trend.
@@ -67,12 +67,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from .noise import noise_aware_band_n, smoothed, steady_sigma_n
-from .spectrum import DETERMINISTIC_ENVELOPE_VARIATION, RingGrowth, dominant_peak, ring_growth
+from .spectrum import DETERMINISTIC_ENVELOPE_VARIATION, RingGrowth, SpectralPeak, dominant_peak, ring_growth
 from .steps import Step
 
 BAND_BASES = ('step', 'setpoint')
@@ -350,6 +350,45 @@ def step_metrics(
     Raises:
         ValueError: A zero-size step, bad options, or fewer than two samples in the step.
     """
+    size = _check_step_options(step, settling_band, band_basis, steady_state_fraction)
+    s = _step_samples(t_s, force_n, step, smoothing_hz, settling_smoothing_hz, noise_window_s, previous_start_s)
+    t_s, y_raw, t, y, y_slow = s.t_s, s.y_raw, s.t, s.y, s.y_slow
+    sigma = steady_sigma_n(s.t_pre, s.y_pre, step.t_start_s, s.window_s) if noise_sigmas > 0 else math.nan
+    basis = abs(size) if band_basis == 'step' else abs(step.to_n)
+    band = noise_aware_band_n(basis, sigma, fraction=settling_band, sigmas=noise_sigmas)
+    if band == 0:
+        raise ValueError(f'step {step.index}: a set-point-relative band is zero at a zero set point')
+    r = (y - step.from_n) / size
+    e_meas = y - step.to_n  # measured minus set point
+    e_slow = y_slow - step.to_n
+    t_rel = t - step.t_start_s
+    tail = _steady_tail(t_rel, step, steady_state_fraction)
+    amp, freq, peak, t_risen = _oscillation_after_rise(
+        t_s, y_raw, step, t_rel, r, e_meas, band if hysteresis_n is None else hysteresis_n, false_alarm)
+    ring_from_s = t_risen + ring_start_after_rise_s
+    ring_to_s = held_until_s(t, y, step, t_risen)
+    ring = hold_ring(t_s, y_raw, ring_from_s, ring_to_s, false_alarm=false_alarm,
+                     frequency_hz=peak.frequency_hz if peak.clear else None)
+    return StepMetrics(
+        index=step.index,
+        t_start_s=step.t_start_s,
+        from_n=step.from_n,
+        to_n=step.to_n,
+        **_response_fields(t_rel, r, y, e_meas, e_slow, tail, band),
+        oscillation_amplitude_n=amp,
+        oscillation_frequency_hz=freq,
+        band_n=band,
+        noise_sigma_n=sigma,
+        oscillation_peak_to_floor=peak.peak_to_floor,
+        spectral_peak_hz=peak.frequency_hz if peak.clear else math.nan,
+        spectral_peak_amplitude_n=peak.amplitude if peak.clear else 0.0,
+        **_ring_fields(ring),
+        hold_s=max(0.0, ring_to_s - ring_from_s),
+    )
+
+
+def _check_step_options(step: Step, settling_band: float, band_basis: str, steady_state_fraction: float) -> float:
+    """The step's size [N]; ValueError for bad options or a zero-size step."""
     if band_basis not in BAND_BASES:
         raise ValueError(f'band_basis must be one of {BAND_BASES}, got {band_basis!r}')
     if not 0 < settling_band < 1:
@@ -359,6 +398,26 @@ def step_metrics(
     size = step.size_n
     if size == 0:
         raise ValueError(f'step {step.index} has zero size')
+    return size
+
+
+class _StepSamples(NamedTuple):
+    """The finite force samples of a run, and those of one step and of the steady window before it."""
+
+    t_s: np.ndarray  #: finite samples of the whole run [s]
+    y_raw: np.ndarray  #: their force, unsmoothed [N]
+    t: np.ndarray  #: the step's sample times, from the step's start [s]
+    y: np.ndarray  #: the step's force smoothed at ``smoothing_hz`` [N]
+    y_slow: np.ndarray  #: the step's force smoothed at ``settling_smoothing_hz`` [N]
+    t_pre: np.ndarray  #: sample times of the steady window before the step [s]
+    y_pre: np.ndarray  #: its force smoothed at ``settling_smoothing_hz`` [N]
+    window_s: float  #: length of the steady window [s]
+
+
+def _step_samples(t_s: np.ndarray, force_n: np.ndarray, step: Step, smoothing_hz: float,
+                  settling_smoothing_hz: float, noise_window_s: float,
+                  previous_start_s: float | None) -> _StepSamples:
+    """Cut the step and the steady window before it out of the run and smooth each on its own."""
     t_s, y_raw = _check_xy(t_s, force_n)
     finite = np.isfinite(y_raw)
     t_s, y_raw = t_s[finite], y_raw[finite]
@@ -380,59 +439,60 @@ def step_metrics(
         t = np.concatenate(([step.t_start_s], t))
         held = y_pre[-1] if len(y_pre) else y[0]
         y, y_slow = np.concatenate(([held], y)), np.concatenate(([held], y_slow))
-    sigma = steady_sigma_n(t_s[pre], y_pre, step.t_start_s, window_s) if noise_sigmas > 0 else math.nan
-    basis = abs(size) if band_basis == 'step' else abs(step.to_n)
-    band = noise_aware_band_n(basis, sigma, fraction=settling_band, sigmas=noise_sigmas)
-    if band == 0:
-        raise ValueError(f'step {step.index}: a set-point-relative band is zero at a zero set point')
-    r = (y - step.from_n) / size
-    e_meas = y - step.to_n  # measured minus set point
-    e_slow = y_slow - step.to_n
-    t_rel = t - step.t_start_s
+    return _StepSamples(t_s, y_raw, t, y, y_slow, t_s[pre], y_pre, window_s)
+
+
+def _steady_tail(t_rel: np.ndarray, step: Step, steady_state_fraction: float) -> np.ndarray:
+    """The samples of the last ``steady_state_fraction`` of the step (at least the last one)."""
     tail = t_rel >= (1 - steady_state_fraction) * (step.t_end_s - step.t_start_s)
     if tail.sum() == 0:
         tail = np.zeros_like(tail)
         tail[-1] = True
-    amp, _, crossings = oscillation(t_rel, e_meas, band if hysteresis_n is None else hysteresis_n)
+    return tail
+
+
+def _oscillation_after_rise(t_s: np.ndarray, y_raw: np.ndarray, step: Step, t_rel: np.ndarray, r: np.ndarray,
+                            e_meas: np.ndarray, hysteresis_n: float,
+                            false_alarm: float) -> tuple[float, float, SpectralPeak, float]:
+    """(oscillation amplitude [N], frequency [Hz], the spectral peak of the unsmoothed force after
+    the rise, the time the response first reaches 90 % [s]); amplitude 0 and frequency NaN when the
+    peak is not clear of the noise or the smoothed response crosses the band fewer than three times."""
+    amp, _, crossings = oscillation(t_rel, e_meas, hysteresis_n)
     risen = np.flatnonzero(r >= 0.9)
     t_risen = step.t_start_s + (t_rel[risen[0]] if len(risen) else 0.0)
     after = (t_s >= t_risen) & (t_s < step.t_end_s)
     peak = dominant_peak(t_s[after], y_raw[after] - step.to_n, false_alarm=false_alarm)
     oscillates = peak.clear and crossings >= 3
     amp, freq = (amp, peak.frequency_hz) if oscillates else (0.0, math.nan)
+    return amp, freq, peak, t_risen
+
+
+def _response_fields(t_rel: np.ndarray, r: np.ndarray, y: np.ndarray, e_meas: np.ndarray,
+                     e_slow: np.ndarray, tail: np.ndarray, band: float) -> dict[str, float]:
+    """The :class:`StepMetrics` fields of the response itself: rise, overshoot, settling, error, IAE, peak."""
     peak_idx = int(np.argmax(r))
-    ring_from_s = t_risen + ring_start_after_rise_s
-    ring_to_s = held_until_s(t, y, step, t_risen)
-    ring = hold_ring(t_s, y_raw, ring_from_s, ring_to_s, false_alarm=false_alarm,
-                     frequency_hz=peak.frequency_hz if peak.clear else None)
-    return StepMetrics(
-        index=step.index,
-        t_start_s=step.t_start_s,
-        from_n=step.from_n,
-        to_n=step.to_n,
-        rise_time_s=rise_time(t_rel, r),
-        overshoot_pct=overshoot_pct(r),
-        settling_time_s=settling_time(t_rel, e_slow, band),
-        steady_state_error_n=float(np.mean(-e_slow[tail])),
-        iae_n_s=integral_abs_error(t_rel, e_meas),
-        oscillation_amplitude_n=amp,
-        oscillation_frequency_hz=freq,
-        peak_n=float(y[peak_idx]),
-        band_n=band,
-        noise_sigma_n=sigma,
-        oscillation_peak_to_floor=peak.peak_to_floor,
-        spectral_peak_hz=peak.frequency_hz if peak.clear else math.nan,
-        spectral_peak_amplitude_n=peak.amplitude if peak.clear else 0.0,
-        ring_frequency_hz=ring.frequency_hz,
-        ring_growth_per_s=ring.growth_rate_per_s,
-        ring_growth_stderr_per_s=ring.growth_rate_stderr_per_s,
-        ring_damping_ratio=ring.damping_ratio,
-        ring_amplitude_n=ring.amplitude_end,
-        ring_envelope_variation=ring.envelope_variation,
-        ring_verdict=ring.verdict,
-        ring_saturated=ring.saturated,
-        hold_s=max(0.0, ring_to_s - ring_from_s),
-    )
+    return {
+        'rise_time_s': rise_time(t_rel, r),
+        'overshoot_pct': overshoot_pct(r),
+        'settling_time_s': settling_time(t_rel, e_slow, band),
+        'steady_state_error_n': float(np.mean(-e_slow[tail])),
+        'iae_n_s': integral_abs_error(t_rel, e_meas),
+        'peak_n': float(y[peak_idx]),
+    }
+
+
+def _ring_fields(ring: RingGrowth) -> dict[str, Any]:
+    """The ``ring_*`` fields of :class:`StepMetrics` from the ring over the hold."""
+    return {
+        'ring_frequency_hz': ring.frequency_hz,
+        'ring_growth_per_s': ring.growth_rate_per_s,
+        'ring_growth_stderr_per_s': ring.growth_rate_stderr_per_s,
+        'ring_damping_ratio': ring.damping_ratio,
+        'ring_amplitude_n': ring.amplitude_end,
+        'ring_envelope_variation': ring.envelope_variation,
+        'ring_verdict': ring.verdict,
+        'ring_saturated': ring.saturated,
+    }
 
 
 def held_until_s(t_s: np.ndarray, smoothed_force_n: np.ndarray, step: Step, t_risen_s: float) -> float:

@@ -1,4 +1,4 @@
-"""The load cell's noise and the settling band it allows (issue 11: metrics that noise cannot decide).
+"""The load cell's noise and the settling band it allows: metrics that noise cannot decide.
 
 The simulated load cell adds about 6.7 mN rms of white noise at 1 kHz (0.03 % of the
 22.24 N full scale, Eq. 14), more than the ±3 mN of a 1 % band about a 0.3 N step.

@@ -15,21 +15,20 @@ from typing import Any
 
 import numpy as np
 
+from deap_common.machine_probe import covered_s
 from deap_driver.hv_safety import HV_SAFETY_PARAMS, HvSafetySettings, limits_in_force
 
 from .loader import RunData, Signal
-from deap_common.machine_probe import covered_s
 from .metrics import StepMetrics, largest_gap_window, step_metrics
 from .open_loop import ForceModel, OpenLoopError, open_loop_error, ramp_samples
 from .steps import detect_steps
-
 
 #: The forces a run can be analysed on: the load cell's (all a real bench has) or the simulator's truth.
 FORCE_SOURCES = {
     'measured': 'measured force (/load_cell/wrench)',
     'true': 'true force at the load cell (/sim/actuator_state load_cell_force_n)',
 }
-#: What ``true`` is on a bag recorded before ``ActuatorState`` had ``load_cell_force_n``.
+#: What ``true`` is on a bag whose ``ActuatorState`` has no ``load_cell_force_n``.
 FILM_FORCE_SOURCE = "film's force before the clamp mode (/sim/actuator_state force_n; an older bag)"
 
 #: How the settling band is chosen (:mod:`.metrics`, :mod:`.noise`), for tables and reports.

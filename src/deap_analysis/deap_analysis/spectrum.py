@@ -5,8 +5,9 @@ times jitter), removes its linear trend, applies a Hann window and takes the
 periodogram. Under noise alone every periodogram bin is, to a good approximation, an
 exponentially distributed variable about the local noise density, so the largest of
 ``n`` bins exceeds ``ln(n / p)`` times that density with probability ``p``. The local
-noise density at bin ``k`` (a local maximum of the periodogram within two bins) is the median of the bins in ``[k/2, 2k]`` (at least 8 of
-them, the bin itself and its two neighbours on each side left out) divided by ln 2
+noise density at bin ``k`` (a local maximum of the periodogram within two bins) is the
+median of the bins in ``[k/2, 2k]`` (at least 8 of them, the bin itself and its two
+neighbours on each side left out) divided by ln 2
 (the median of an exponential variable over its mean): it follows a coloured floor (a
 loop shaping the noise, a slow trend) as well as a white one. The peak is *clear*
 when its ratio to that density exceeds ``ln(n / false_alarm)``; its frequency is
@@ -265,23 +266,10 @@ def ring_growth(t_s: np.ndarray, x: np.ndarray, *, frequency_hz: float | None = 
     f_lo, f_hi = f * (1.0 - relative_half_bandwidth), min(f * (1.0 + relative_half_bandwidth), 0.98 * nyquist)
     if not 0 < f_lo < f_hi:
         return NO_RING
-    y = detrend(y, type='linear')
-    n = len(y)
-    sos = butter(2, [f_lo, f_hi], btype='bandpass', fs=fs, output='sos')
-    band = sosfiltfilt(sos, y)
-    # noise power in the band: the local periodogram floor outside the band, through |H|⁴ (filtfilt)
-    w = hann(n, sym=False)
-    power = np.abs(np.fft.rfft(y * w)) ** 2
-    freqs = np.fft.rfftfreq(n, dt)
-    near = (freqs >= 0.5 * f) & (freqs <= min(2.0 * f, nyquist)) & ((freqs < f_lo) | (freqs > f_hi))
-    if near.sum() < 8:
+    filtered = _band_passed(detrend(y, type='linear'), dt, f, f_lo, f_hi)
+    if filtered is None:
         return NO_RING
-    variance_density = float(np.median(power[near])) / math.log(2.0) / float(np.sum(w * w))
-    _, h = sosfreqz(sos, worN=freqs, fs=fs)
-    noise_var = variance_density * 2.0 * float(np.sum(np.abs(h) ** 4)) / n
-    trim = int(math.ceil(2.0 / (f_hi - f_lo) / dt))
-    band = band[trim:n - trim]
-    tb = dt * (trim + np.arange(len(band)))
+    band, tb, noise_var = filtered
     per_block = max(int(round(max(block_s, 4.0 / f) / dt)), 4)
     n_blocks = len(band) // per_block
     if n_blocks < min_blocks:
@@ -293,31 +281,8 @@ def ring_growth(t_s: np.ndarray, x: np.ndarray, *, frequency_hz: float | None = 
     noise_amp = math.sqrt(2.0 * noise_var)
     if above.sum() < min_blocks:
         return dataclasses.replace(NO_RING, frequency_hz=f, noise_amplitude=noise_amp)
-    tc, log_a = centres[above], 0.5 * np.log(2.0 * ring_power[above])
-    # A ring that grew into a limit cycle: fit the growth, up to where the amplitude (a running
-    # median of three blocks) first reaches 80 % of its largest, if it grew by e² before that
-    # and grew less than a quarter as fast after it, over at least as many blocks.
-    smooth = np.array([np.median(log_a[max(0, i - 1):i + 2]) for i in range(len(log_a))])
-    top = int(np.argmax(smooth))
-    saturated = False
-    if smooth[top] - smooth[0] >= 2.0:
-        end = int(np.flatnonzero(smooth >= smooth[top] + math.log(0.8))[0]) + 1
-        if end >= 3 and len(log_a) - end >= max(min_blocks, end):
-            rise = np.polyfit(tc[:end], log_a[:end], 1)[0]
-            after = np.polyfit(tc[end:], log_a[end:], 1)[0]
-            if rise > 0 and after < 0.25 * rise:
-                saturated = True
-                tc, log_a = tc[:end], log_a[:end]
-    design = np.column_stack([np.ones_like(tc), tc - tc[0]])
-    coef, *_ = np.linalg.lstsq(design, log_a, rcond=None)
-    resid = log_a - design @ coef
-    dof = len(tc) - 2
-    s2 = float(resid @ resid) / dof if dof > 0 else 0.0
-    sxx = float(np.sum((tc - tc.mean()) ** 2))
-    se = math.sqrt(s2 / sxx) if sxx > 0 else math.inf
-    if len(resid) > 2 and np.any(resid):
-        rho = float(np.clip(np.corrcoef(resid[:-1], resid[1:])[0, 1], 0.0, 0.9))
-        se *= math.sqrt((1 + rho) / (1 - rho))
+    tc, log_a, saturated = _growth_only(centres[above], 0.5 * np.log(2.0 * ring_power[above]), min_blocks)
+    coef, se = _log_linear_fit(tc, log_a)
     sigma = float(coef[1])
     omega = 2.0 * math.pi * f
     # the envelope about the fitted exponential, over the fitted span
@@ -337,3 +302,64 @@ def ring_growth(t_s: np.ndarray, x: np.ndarray, *, frequency_hz: float | None = 
         amplitude_start=float(math.exp(coef[0])), amplitude_end=float(math.exp(coef[0] + sigma * (tc[-1] - tc[0]))),
         noise_amplitude=noise_amp, envelope_variation=variation, duration_s=float(tc[-1] - tc[0]),
         blocks=int(len(tc)), verdict=verdict, saturated=saturated and verdict == 'growing')
+
+
+def _band_passed(y: np.ndarray, dt: float, f: float, f_lo: float,
+                 f_hi: float) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The uniform, detrended record ``y`` band-passed from ``f_lo`` to ``f_hi`` with zero phase,
+    trimmed at both ends: (band, its times from the record's start [s], the noise's variance in
+    the band); None when the periodogram has too few bins about ``f`` for the noise floor."""
+    fs = 1.0 / dt
+    nyquist = 0.5 * fs
+    n = len(y)
+    sos = butter(2, [f_lo, f_hi], btype='bandpass', fs=fs, output='sos')
+    band = sosfiltfilt(sos, y)
+    # noise power in the band: the local periodogram floor outside the band, through |H|⁴ (filtfilt)
+    w = hann(n, sym=False)
+    power = np.abs(np.fft.rfft(y * w)) ** 2
+    freqs = np.fft.rfftfreq(n, dt)
+    near = (freqs >= 0.5 * f) & (freqs <= min(2.0 * f, nyquist)) & ((freqs < f_lo) | (freqs > f_hi))
+    if near.sum() < 8:
+        return None
+    variance_density = float(np.median(power[near])) / math.log(2.0) / float(np.sum(w * w))
+    _, h = sosfreqz(sos, worN=freqs, fs=fs)
+    noise_var = variance_density * 2.0 * float(np.sum(np.abs(h) ** 4)) / n
+    trim = int(math.ceil(2.0 / (f_hi - f_lo) / dt))
+    band = band[trim:n - trim]
+    tb = dt * (trim + np.arange(len(band)))
+    return band, tb, noise_var
+
+
+def _growth_only(tc: np.ndarray, log_a: np.ndarray, min_blocks: int) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The blocks to fit (centre times, ln amplitude) and whether the ring saturated.
+
+    A ring that grew into a limit cycle: fit the growth, up to where the amplitude (a running
+    median of three blocks) first reaches 80 % of its largest, if it grew by e² before that
+    and grew less than a quarter as fast after it, over at least as many blocks.
+    """
+    smooth = np.array([np.median(log_a[max(0, i - 1):i + 2]) for i in range(len(log_a))])
+    top = int(np.argmax(smooth))
+    if smooth[top] - smooth[0] >= 2.0:
+        end = int(np.flatnonzero(smooth >= smooth[top] + math.log(0.8))[0]) + 1
+        if end >= 3 and len(log_a) - end >= max(min_blocks, end):
+            rise = np.polyfit(tc[:end], log_a[:end], 1)[0]
+            after = np.polyfit(tc[end:], log_a[end:], 1)[0]
+            if rise > 0 and after < 0.25 * rise:
+                return tc[:end], log_a[:end], True
+    return tc, log_a, False
+
+
+def _log_linear_fit(tc: np.ndarray, log_a: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares ``ln a = c0 + σ (t - tc[0])``: (c0, σ) and the standard error of σ, inflated
+    by √((1 + ρ)/(1 − ρ)), ρ the lag-one correlation of the residuals."""
+    design = np.column_stack([np.ones_like(tc), tc - tc[0]])
+    coef, *_ = np.linalg.lstsq(design, log_a, rcond=None)
+    resid = log_a - design @ coef
+    dof = len(tc) - 2
+    s2 = float(resid @ resid) / dof if dof > 0 else 0.0
+    sxx = float(np.sum((tc - tc.mean()) ** 2))
+    se = math.sqrt(s2 / sxx) if sxx > 0 else math.inf
+    if len(resid) > 2 and np.any(resid):
+        rho = float(np.clip(np.corrcoef(resid[:-1], resid[1:])[0, 1], 0.0, 0.9))
+        se *= math.sqrt((1 + rho) / (1 - rho))
+    return coef, se

@@ -21,8 +21,15 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from deap_model import (DEFAULT_PARAMETERS, OgdenFit, Parameters, StretchTestResult, fit_ogden,
-                            ogden_model, simulate_stretch_test)
+from deap_model import (
+    DEFAULT_PARAMETERS,
+    OgdenFit,
+    Parameters,
+    StretchTestResult,
+    fit_ogden,
+    ogden_model,
+    simulate_stretch_test,
+)
 
 
 @dataclass(frozen=True)

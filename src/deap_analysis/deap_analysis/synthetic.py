@@ -46,7 +46,8 @@ def unit_step_response(t_s: np.ndarray, *, kind: str = 'second_order', zeta: flo
             raise ValueError(f'zeta and wn_rad_s must be positive, got {zeta}, {wn_rad_s}')
         if zeta < 1:
             wd = wn_rad_s * math.sqrt(1 - zeta ** 2)
-            y = 1 - np.exp(-zeta * wn_rad_s * tp) * (np.cos(wd * tp) + zeta / math.sqrt(1 - zeta ** 2) * np.sin(wd * tp))
+            y = 1 - np.exp(-zeta * wn_rad_s * tp) * (np.cos(wd * tp)
+                                                  + zeta / math.sqrt(1 - zeta ** 2) * np.sin(wd * tp))
         elif zeta == 1:
             y = 1 - np.exp(-wn_rad_s * tp) * (1 + wn_rad_s * tp)
         else:

@@ -15,7 +15,7 @@ from .schemas import BENCH_TOPICS, bench_typestore, message_definition
 from .writer import DEFAULT_FLUSH_BYTES, DEFAULT_FLUSH_INTERVAL_S, BagWriter
 
 
-def __getattr__(name: str):  # noqa: ANN202 - lazy, so `python -m deap_bag.recover` runs clean
+def __getattr__(name: str):
     if name in ('recover_bag', 'RecoveryReport'):
         from . import recover
 

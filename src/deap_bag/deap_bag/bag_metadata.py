@@ -176,7 +176,7 @@ def read_metadata_file(bag_dir: Path) -> dict[str, Any] | None:
         raise MetadataError(f'{path} is not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r})') \
             from None
     try:
-        doc = yaml.load(text, Loader=_SAFE_LOADER)  # noqa: S506 - a safe loader (libyaml's where built)
+        doc = yaml.load(text, Loader=_SAFE_LOADER)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         where = f' (line {mark.line + 1}, column {mark.column + 1})' if mark is not None else ''

@@ -172,7 +172,7 @@ def parse_qos_profiles(value: str | Sequence[Mapping[str, Any]] | None) -> list[
     """Parse ``offered_qos_profiles`` given as a YAML string or an already loaded list."""
     if value is None or value == '':
         return []
-    items = yaml.load(value, Loader=_SAFE_LOADER) if isinstance(value, str) else value  # noqa: S506 - safe
+    items = yaml.load(value, Loader=_SAFE_LOADER) if isinstance(value, str) else value
     if items is None:
         return []
     if not isinstance(items, list):

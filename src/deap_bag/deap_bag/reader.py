@@ -230,7 +230,7 @@ class BagReader:
         try:
             definition = message_definition(msgtype, self._typestore)
             encoding, text = definition.encoding, definition.text.encode('utf-8')
-        except Exception:  # noqa: BLE001 - a type the typestore does not know: name only
+        except Exception:
             encoding, text = 'ros2msg', b''
         scan.schemas[sid] = SchemaInfo(sid, msgtype, encoding, text)
 

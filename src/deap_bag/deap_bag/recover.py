@@ -109,6 +109,76 @@ def _default_output(src: Path) -> Path:
     return base.with_name(base.name + '_recovered')
 
 
+def _clear_output(dst: Path, overwrite: bool) -> None:
+    """Remove the bag folder at ``dst`` if ``overwrite``; FileExistsError if it is not to be removed."""
+    if dst.exists():
+        if not overwrite:
+            raise FileExistsError(f'output {dst} exists; pass overwrite=True (--force) to replace it')
+        if not dst.is_dir() or not ((dst / METADATA_FILENAME).exists() or not any(dst.iterdir())):
+            raise FileExistsError(f'output {dst} exists and is not a bag folder; not removing it')
+        shutil.rmtree(dst)
+
+
+def _custom_data(reader: BagReader, recovery: dict[str, str]) -> dict[str, str]:
+    """``custom_data`` of the recovered bag: the run's configuration and the recovery counts."""
+    config = None
+    for name, data in reader.metadata_records:
+        if name == CONFIG_RECORD:
+            config = config_from_record(data)
+            break
+    custom = dict(flatten_config(config)) if config else {}
+    custom.update({f'{RECOVERY_RECORD}.{key}': recovery[key]
+                   for key in ('complete', 'lost_messages', 'lost_spans_ns', 'lost_after_ns')})
+    return custom
+
+
+def _copy_bag(reader: BagReader, dst: Path, custom: dict[str, str], recovery: dict[str, str],
+              ) -> tuple[dict[str, int], int | None, int | None, list[str]]:
+    """Write the topics, metadata records and messages of ``reader`` as a bag at ``dst``.
+
+    Returns the messages written per topic, the first and last receive time [ns] and the
+    problems met (the reader's warnings and problems, topics without a schema).
+    """
+    per_topic: dict[str, int] = {}
+    start = end = None
+    writer = BagWriter(
+        dst,
+        flush_interval_s=3600.0,
+        flush_bytes=4 << 20,
+        fsync=False,
+        custom_data=custom,
+    )
+    problems = list(reader.warnings) + list(reader.problems)
+    skipped = {name for name, info in reader.topics.items() if not info.msgtype}
+    problems += [f'topic {name} has no schema; not copied' for name in sorted(skipped)]
+    try:
+        for info in reader.topics.values():
+            if info.name in skipped:
+                continue
+            writer.add_topic(
+                info.name,
+                info.msgtype,
+                qos=info.offered_qos_profiles,
+                msgdef=(info.schema_encoding or 'ros2msg', info.schema_text)
+                if info.schema_text or info.msgtype not in reader.typestore.fielddefs else None,
+                type_hash=info.type_description_hash,
+                serialization_format=info.serialization_format,
+            )
+        for name, data in reader.metadata_records:
+            if name not in ('rosbag2', RECOVERY_RECORD):
+                writer.add_metadata(name, data)
+        writer.add_metadata(RECOVERY_RECORD, recovery)
+        copied = [name for name in reader.topics if name not in skipped]
+        for info, t, pub, data in reader.iter_records(copied):
+            writer.write(info.name, data, t, publish_time_ns=pub)
+            per_topic[info.name] = per_topic.get(info.name, 0) + 1
+            start = t if start is None or t < start else start
+            end = t if end is None or t > end else end
+    finally:
+        writer.close()
+    return per_topic, start, end, problems
+
+
 def recover_bag(
     source: Path | str,
     output: Path | str | None = None,
@@ -130,12 +200,7 @@ def recover_bag(
     """
     src = Path(source)
     dst = Path(output) if output is not None else _default_output(src)
-    if dst.exists():
-        if not overwrite:
-            raise FileExistsError(f'output {dst} exists; pass overwrite=True (--force) to replace it')
-        if not dst.is_dir() or not ((dst / METADATA_FILENAME).exists() or not any(dst.iterdir())):
-            raise FileExistsError(f'output {dst} exists and is not a bag folder; not removing it')
-        shutil.rmtree(dst)
+    _clear_output(dst, overwrite)
 
     with BagReader(src) as reader:
         damage = reader.verify()
@@ -147,11 +212,6 @@ def recover_bag(
         scans = reader.scans
         truncated = [seg for scan in scans for seg in scan.segments if seg.truncated]
         salvaged = reader.salvaged_message_count()
-        config = None
-        for name, data in reader.metadata_records:
-            if name == CONFIG_RECORD:
-                config = config_from_record(data)
-                break
         meta_count = None
         if reader.bag_metadata is not None:
             meta_count = int(reader.bag_metadata.get('message_count') or 0)
@@ -166,47 +226,7 @@ def recover_bag(
             'damage': '\n'.join(damage),
             'complete': str(complete).lower(),
         }
-        custom = dict(flatten_config(config)) if config else {}
-        custom.update({f'{RECOVERY_RECORD}.{key}': recovery[key]
-                       for key in ('complete', 'lost_messages', 'lost_spans_ns', 'lost_after_ns')})
-
-        per_topic: dict[str, int] = {}
-        start = end = None
-        writer = BagWriter(
-            dst,
-            flush_interval_s=3600.0,
-            flush_bytes=4 << 20,
-            fsync=False,
-            custom_data=custom,
-        )
-        problems = list(reader.warnings) + list(reader.problems)
-        skipped = {name for name, info in reader.topics.items() if not info.msgtype}
-        problems += [f'topic {name} has no schema; not copied' for name in sorted(skipped)]
-        try:
-            for info in reader.topics.values():
-                if info.name in skipped:
-                    continue
-                writer.add_topic(
-                    info.name,
-                    info.msgtype,
-                    qos=info.offered_qos_profiles,
-                    msgdef=(info.schema_encoding or 'ros2msg', info.schema_text)
-                    if info.schema_text or info.msgtype not in reader.typestore.fielddefs else None,
-                    type_hash=info.type_description_hash,
-                    serialization_format=info.serialization_format,
-                )
-            for name, data in reader.metadata_records:
-                if name not in ('rosbag2', RECOVERY_RECORD):
-                    writer.add_metadata(name, data)
-            writer.add_metadata(RECOVERY_RECORD, recovery)
-            copied = [name for name in reader.topics if name not in skipped]
-            for info, t, pub, data in reader.iter_records(copied):
-                writer.write(info.name, data, t, publish_time_ns=pub)
-                per_topic[info.name] = per_topic.get(info.name, 0) + 1
-                start = t if start is None or t < start else start
-                end = t if end is None or t > end else end
-        finally:
-            writer.close()
+        per_topic, start, end, problems = _copy_bag(reader, dst, _custom_data(reader, recovery), recovery)
         return RecoveryReport(
             source=src,
             output=dst,
@@ -246,7 +266,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         print(f'recover: error: {exc.filename or args.bag}: {exc.strerror or exc}', file=sys.stderr)
         return 1
-    except Exception as exc:  # noqa: BLE001 - e.g. a damaged message in a chunk without CRC
+    except Exception as exc:
         print(f'recover: error: {args.bag} cannot be recovered ({type(exc).__name__}: {exc})', file=sys.stderr)
         return 1
     print(report.summary())

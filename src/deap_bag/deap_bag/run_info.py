@@ -34,13 +34,13 @@ import yaml
 from .run_config import config_record, software_provenance
 from .schemas import BENCH_TOPICS
 
-#: The bench's nodes whose parameters are the run's configuration (DESIGN.md).
+#: The bench's nodes whose parameters are the run's configuration (docs/architecture.md, "Parameters").
 BENCH_NODES: tuple[str, ...] = ('/plant', '/load_cell', '/hv_amplifier', '/force_controller')
 #: The node whose ``controller_type`` parameter names the control law.
 CONTROLLER_NODE = '/force_controller'
 #: The latched topic on which the experiment node publishes its set-point profile (YAML).
 PROFILE_TOPIC = '/experiment/profile'
-#: What the recorder records by default: every topic of DESIGN.md plus the profile.
+#: What the recorder records by default: every topic of docs/architecture.md plus the profile.
 DEFAULT_TOPICS: tuple[str, ...] = tuple(spec.topic for spec in BENCH_TOPICS.values()) + (PROFILE_TOPIC,)
 #: Name of the MCAP metadata record holding the recorder's counts, written at close.
 STATS_RECORD = 'deap_bench.recorder_stats'

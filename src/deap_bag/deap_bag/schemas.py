@@ -1,6 +1,6 @@
 """Message types of the bench and their ``ros2msg`` schemas (no rclpy).
 
-The bench records six message types (DESIGN.md, "Topics"): ``std_msgs/msg/Float64``
+The bench records six message types (docs/architecture.md, "Topics"): ``std_msgs/msg/Float64``
 (set point, amplifier command, HV monitor), ``geometry_msgs/msg/WrenchStamped``
 (load cell, force along y), the project's own ``deap_msgs/msg/ControllerState`` and
 ``deap_msgs/msg/ActuatorState``, plus ``std_msgs/msg/String``,
@@ -21,11 +21,11 @@ from __future__ import annotations
 import os
 import warnings
 from collections.abc import Iterable, Mapping
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 from typing import NamedTuple
 
-from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 #: Separator between a definition and each of its dependencies (rosbag2, rosbags, ROS 1).
@@ -36,7 +36,7 @@ DEAP_MSGS_DIR_ENV = 'DEAP_MSGS_DIR'
 
 
 class TopicSpec(NamedTuple):
-    """Default name and type of one recorded topic (DESIGN.md, "Topics")."""
+    """Default name and type of one recorded topic (docs/architecture.md, "Topics")."""
 
     topic: str
     msgtype: str
@@ -124,7 +124,7 @@ def _jazzy_with_deap_msgs(msg_dir: str | None) -> Typestore:
     return store
 
 
-@lru_cache(maxsize=None)
+@cache
 def _cached_typestore(msg_dir: str | None) -> Typestore:
     return _jazzy_with_deap_msgs(msg_dir)
 
@@ -195,6 +195,6 @@ def register_schema(typestore: Typestore, msgtype: str, encoding: str, text: str
             typestore.register(types)
         else:
             return False
-    except Exception:  # noqa: BLE001 - a schema we cannot parse only disables deserialization
+    except Exception:
         return False
     return msgtype in typestore.fielddefs

@@ -102,6 +102,19 @@ class _Fsyncer(threading.Thread):
         self.join()
 
 
+def _check_options(flush_interval_s: float, flush_bytes: int, compression: str,
+                   config: Mapping[str, Any] | None) -> None:
+    """ValueError if a flush bound, the compression name or the configuration is not usable."""
+    if not (isinstance(flush_interval_s, (int, float)) and 0 < flush_interval_s < float('inf')):
+        raise ValueError(f'flush_interval_s must be a positive finite number, got {flush_interval_s!r}')
+    if isinstance(flush_bytes, bool) or not isinstance(flush_bytes, int) or flush_bytes <= 0:
+        raise ValueError(f'flush_bytes must be a positive integer, got {flush_bytes!r}')
+    if compression not in _COMPRESSION:
+        raise ValueError(f'compression must be one of {sorted(_COMPRESSION)}, got {compression!r}')
+    if config is not None and not isinstance(config, Mapping):
+        raise ValueError(f'config must be a mapping, got {type(config).__name__}')
+
+
 class BagWriter:
     """Write a rosbag2 MCAP bag. Opens (creates the folder) on construction.
 
@@ -139,14 +152,7 @@ class BagWriter:
         custom_data: Mapping[str, str] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        if not (isinstance(flush_interval_s, (int, float)) and 0 < flush_interval_s < float('inf')):
-            raise ValueError(f'flush_interval_s must be a positive finite number, got {flush_interval_s!r}')
-        if isinstance(flush_bytes, bool) or not isinstance(flush_bytes, int) or flush_bytes <= 0:
-            raise ValueError(f'flush_bytes must be a positive integer, got {flush_bytes!r}')
-        if compression not in _COMPRESSION:
-            raise ValueError(f'compression must be one of {sorted(_COMPRESSION)}, got {compression!r}')
-        if config is not None and not isinstance(config, Mapping):
-            raise ValueError(f'config must be a mapping, got {type(config).__name__}')
+        _check_options(flush_interval_s, flush_bytes, compression, config)
         self.path = Path(path)
         if self.path.exists():
             raise FileExistsError(f'bag path {self.path} exists already; not overwriting')
@@ -175,14 +181,18 @@ class BagWriter:
         self._chunk_opened_wall = 0.0
         self._clock = clock
         self._closed = False
+        self._open(flush_interval_s, fsync, config)
 
+    def _open(self, flush_interval_s: float, fsync: bool, config: Mapping[str, Any] | None) -> None:
+        """Create the folder and the MCAP file, write its header and metadata records, and
+        write ``metadata.yaml`` (zero counts until :meth:`close`)."""
         self.path.mkdir(parents=True)
         self.mcap_path = self.path / f'{self.path.name}_0.mcap'
-        self._file = open(self.mcap_path, 'xb', buffering=256 * 1024)  # noqa: SIM115 - closed in close()
+        self._file = open(self.mcap_path, 'xb', buffering=256 * 1024)
         self._mcap = McapWriter(
             self._file,
             chunk_size=1 << 62,  # chunks are closed by the flush policy, not by the library
-            compression=_COMPRESSION[compression],
+            compression=_COMPRESSION[self.compression],
             index_types=IndexType.ALL,
             enable_crcs=True,
             enable_data_crcs=True,  # DataEnd's CRC also covers the records outside chunks
@@ -193,9 +203,9 @@ class BagWriter:
             **software_provenance(),
             'writer': _LIBRARY,
             'flush_interval_s': repr(flush_interval_s),
-            'flush_bytes': str(flush_bytes),
+            'flush_bytes': str(self.flush_bytes),
             'fsync': str(bool(fsync)).lower(),
-            'compression': compression,
+            'compression': self.compression,
             'created_unix_ns': str(time.time_ns()),
         }
         self._mcap.add_metadata(RECORDING_RECORD, recording)

@@ -1,6 +1,6 @@
 # Default parameters of the player node (deap_bench/player_node.py).
 # Load with: ros2 run deap_bench player --ros-args --params-file <this file> -p bag:=runs/NAME
-# tests/test_player_logic.py checks that these values are the node's defaults.
+# src/deap_bench/test/test_player_logic.py checks that these values are the node's defaults.
 player:
   ros__parameters:
     # Bag folder (or .mcap file) to play; required. Start-up only.

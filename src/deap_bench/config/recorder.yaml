@@ -1,6 +1,6 @@
 # Default parameters of the recorder node (deap_bench/recorder_node.py).
 # Load with: ros2 run deap_bench recorder --ros-args --params-file <this file> -p bag:=runs/NAME
-# Every parameter is read at start-up only. tests/test_recorder_logic.py checks that
+# Every parameter is read at start-up only. src/deap_bench/test/test_recorder_logic.py checks that
 # these values are the node's defaults.
 recorder:
   ros__parameters:

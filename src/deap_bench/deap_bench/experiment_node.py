@@ -54,7 +54,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from deap_msgs.msg import ActuatorState, ControllerState
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.duration import Duration
@@ -65,6 +64,7 @@ from std_srvs.srv import Trigger
 from deap_bench.profiles import VOLTAGE, Profile, builtin_profile_names, load_builtin_profile, load_profile
 from deap_common import rosutil
 from deap_common.params import ParamSpec
+from deap_msgs.msg import ActuatorState, ControllerState
 
 PROFILE_TOPIC = '/experiment/profile'
 

@@ -4,8 +4,8 @@ The live view forwards the bench's topics, as the CDR bytes DDS delivered, to
 Foxglove's WebSocket protocol (:mod:`deap_bench.live_node`). This module holds
 the parts that need no ROS:
 
-* :data:`LIVE_TOPICS`: the served topics and their types (DESIGN.md, "Topics",
-  plus ``/diagnostics``), the same names a recorded bag has, so that one
+* :data:`LIVE_TOPICS`: the served topics and their types (docs/architecture.md, "Topics":
+  the bench's, ``/diagnostics`` among them), the same names a recorded bag has, so that one
   Foxglove layout (``config/foxglove_layout.json``) opens both;
 * :func:`channel_schema`: the ``ros2msg`` schema Foxglove decodes a channel
   with, the concatenated definition a rosbag2 MCAP bag stores

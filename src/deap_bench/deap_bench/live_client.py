@@ -188,7 +188,7 @@ class FoxgloveClient:
             self._sock.settimeout(left)
         try:
             data = self._sock.recv(65536)
-        except socket.timeout:
+        except TimeoutError:
             raise TimeoutError('timed out waiting for the Foxglove server') from None
         if not data:
             raise ConnectionError('the server closed the connection')

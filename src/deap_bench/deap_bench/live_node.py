@@ -33,8 +33,15 @@ from foxglove import Channel, Context, Schema
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from deap_bench.live import (DEFAULT_HOST, DEFAULT_PORT, DEFAULT_RATE_HZ, LIVE_TOPICS, Decimator,
-                             channel_schemas, port_in_use_message)
+from deap_bench.live import (
+    DEFAULT_HOST,
+    DEFAULT_PORT,
+    DEFAULT_RATE_HZ,
+    LIVE_TOPICS,
+    Decimator,
+    channel_schemas,
+    port_in_use_message,
+)
 from deap_bench.topic_qos import message_class
 from deap_common import rosutil
 from deap_common.params import ParamSpec

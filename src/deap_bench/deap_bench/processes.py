@@ -1,7 +1,8 @@
 """Start and stop ROS node processes the way ``ros2 run`` does (pure Python, no rclpy).
 
-The demo and the integration tests run every node as a process of its own, so
-that the graph is the one a user gets with ``ros2 run`` in separate terminals:
+The demo, the integration tests and the benchmarks run every node as a process
+of its own (through :class:`deap_bench.starter.BenchStarter`), so that the graph
+is the one a user gets with ``ros2 run`` in separate terminals:
 
 * :func:`resolve_executable` finds ``<prefix>/lib/<pkg>/<exe>`` through the ament
   index (``ament_index_python``), exactly what ``ros2 run <pkg> <exe>`` executes;
@@ -348,9 +349,11 @@ def _signals_deferred(signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM)) 
         return
     received: list[int] = []
     previous = {}
-    for sig in signals:
-        previous[sig] = signal.signal(sig, lambda signum, _frame: received.append(signum))
     try:
+        # inside the try: a handler that runs while the next one is installed still gets every
+        # installed one restored
+        for sig in signals:
+            previous[sig] = signal.signal(sig, lambda signum, _frame: received.append(signum))
         yield received
     finally:
         for sig, handler in previous.items():
@@ -384,8 +387,10 @@ class ProcessGroup:
         """Start ``argv`` with the group's environment updated by ``env``."""
         name = name or Path(str(argv[0])).name
         log_path = self.log_dir / f'{len(self.processes):02d}-{name}.log'
-        process = NodeProcess(argv, {**self.env, **(env or {})}, log_path, name=name)
-        self.processes.append(process)
+        # a Ctrl-C between the start and the append would leave a running process out of the group
+        with _signals_deferred():
+            process = NodeProcess(argv, {**self.env, **(env or {})}, log_path, name=name)
+            self.processes.append(process)
         return process
 
     def run(self, package: str, executable: str, *args: str, params: Mapping[str, Any] | None = None,
@@ -431,5 +436,5 @@ class ProcessGroup:
         return codes
 
 
-__all__ = ['DDS_MODES', 'DDS_PROFILE_VAR', 'DOMAIN_IDS', 'dds_env', 'dds_profile_dir', 'DomainLease', 'NodeProcess', 'ProcessGroup', 'STOP_TIMEOUT_S',
-           'resolve_executable', 'ros_args', 'ros_env', 'yaml_scalar']
+__all__ = ['DDS_MODES', 'DDS_PROFILE_VAR', 'DOMAIN_IDS', 'dds_env', 'dds_profile_dir', 'DomainLease', 'NodeProcess',
+           'ProcessGroup', 'STOP_TIMEOUT_S', 'resolve_executable', 'ros_args', 'ros_env', 'yaml_scalar']

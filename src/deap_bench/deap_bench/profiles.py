@@ -57,7 +57,7 @@ VOLTAGE = 'voltage'
 TOPICS = {SETPOINT: '/force_setpoint', VOLTAGE: '/hv_amplifier/command'}
 UNITS = {SETPOINT: 'N', VOLTAGE: 'V'}
 
-#: Range of the amplifier input V_sig [V] (DESIGN.md, "Topics").
+#: Range of the amplifier input V_sig [V] (docs/architecture.md, "Topics").
 V_SIG_MAX_V = 10.0
 #: A set point above this is almost surely a unit slip (mN for N): the bench's
 #: load cell is rated for 22 N.

@@ -1,7 +1,7 @@
 """The bench recorder: ``ros2 run deap_bench recorder --ros-args -p bag:=runs/NAME``.
 
-Records the bench's topics (DESIGN.md, "Topics", plus ``/parameter_events``,
-``/diagnostics`` and the latched ``/experiment/profile``; parameter ``topics``) as
+Records the bench's topics (docs/architecture.md, "Topics", ``/parameter_events``,
+``/diagnostics`` and the latched ``/experiment/profile`` among them; parameter ``topics``) as
 serialized CDR, without deserialising, into a rosbag2 MCAP bag written by
 :class:`deap_bag.BagWriter` -- from the executor thread only, with a
 ``poll_period_s`` timer that flushes a chunk when messages stop. A SIGKILL loses at
@@ -63,9 +63,19 @@ from std_msgs.msg import String
 
 from deap_bag import BagWriter, QosProfile
 from deap_bag.run_config import CONFIG_RECORD, config_record
-from deap_bag.run_info import (BENCH_NODES, CONTROLLER_NODE, DEFAULT_TOPICS, PROFILE_TOPIC,
-                                 STATS_RECORD, RunConfig, TopicStats, parameter_changes,
-                                 software_versions, stats_lines, stats_record)
+from deap_bag.run_info import (
+    BENCH_NODES,
+    CONTROLLER_NODE,
+    DEFAULT_TOPICS,
+    PROFILE_TOPIC,
+    STATS_RECORD,
+    RunConfig,
+    TopicStats,
+    parameter_changes,
+    software_versions,
+    stats_lines,
+    stats_record,
+)
 from deap_bench.topic_qos import Policies, incompatible, message_class, subscription_policies
 from deap_common import rosutil
 from deap_common.params import ParamSpec
@@ -435,7 +445,7 @@ class RecorderNode(Node):
     def destroy_node(self) -> None:
         try:
             self.close()
-        except Exception as exc:  # noqa: BLE001 - the bag is as closed as it can be
+        except Exception as exc:
             self.get_logger().error(f'closing the bag failed: {exc}')
         super().destroy_node()
 

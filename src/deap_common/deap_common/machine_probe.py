@@ -310,8 +310,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-__all__ = ['DEFAULT_THRESHOLD_S', 'MachineProbe', 'PROBE_PRIORITY', 'ProbeResult', 'RESULT_FILE', 'covered_s', 'intersect',
-           'machine_pauses', 'merge', 'permitted_priority']
+__all__ = ['DEFAULT_THRESHOLD_S', 'MachineProbe', 'PROBE_PRIORITY', 'ProbeResult', 'RESULT_FILE', 'covered_s',
+           'intersect', 'machine_pauses', 'merge', 'permitted_priority']
 
 if __name__ == '__main__':
     sys.exit(main())

@@ -44,14 +44,12 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 
 from deap_common.params import ParamSpec
@@ -205,14 +203,14 @@ def _guard_callback(node: Node, service: Any, callback: Callable[[Any, Any], Any
     logger = node.get_logger()
     try:
         name = service.service_name  # resolved: /hv_amplifier/reset, not ~/reset
-    except Exception:  # noqa: BLE001 -- only for the log line
+    except Exception:
         name = service.srv_name
     srv_type = service.srv_type
 
     def guarded(request: Any, response: Any) -> Any:
         try:
             return callback(request, response)
-        except Exception as exc:  # noqa: BLE001 -- any request must get an answer, not a dead node
+        except Exception as exc:
             reason = f'{type(exc).__name__}: {exc}'
             logger.error(f'{name}: request failed: {_short(reason)}')
             return failure_response(srv_type, request, reason)
@@ -354,7 +352,7 @@ def spin(nodes: Node | Sequence[Node], *,
     logger = nodes[0].get_logger()
     _schedule_process(nodes)
     # What start-up built (modules, tables, the nodes) lives as long as the process. Frozen,
-    # the collector no longer walks it: a collection of the older generations over it took
+    # the collector does not walk it: a collection of the older generations over it takes
     # 30-120 ms here, a gap in a 1 kHz loop; the loop's own garbage is young and cheap.
     gc.collect()
     gc.freeze()
@@ -466,7 +464,7 @@ def run_nodes(factories: Sequence[tuple[Callable[[], Node], ShutdownHook | None]
         for node in reversed(nodes):
             try:
                 node.destroy_node()
-            except Exception as destroy_exc:  # noqa: BLE001 -- the first error is the one told
+            except Exception as destroy_exc:
                 print(f'error: destroying {node.get_name()}: {_one_line(destroy_exc)}',
                       file=sys.stderr)
         rclpy.try_shutdown()

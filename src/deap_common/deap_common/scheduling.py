@@ -30,6 +30,7 @@ import os
 
 from deap_common.params import ParamSpec
 
+
 def thread_priority_param(default: int = 0, why: str = '') -> ParamSpec:
     """The ``thread_priority`` parameter; read once, when the node's executor starts."""
     return ParamSpec(

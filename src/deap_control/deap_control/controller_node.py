@@ -43,22 +43,21 @@ import math
 import time
 from pathlib import Path
 
-from deap_msgs.msg import AmplifierStatus, ControllerState
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 
-from rclpy.parameter import Parameter
-
+from deap_common import rosutil
+from deap_common.cdr import Wrench
+from deap_common.params import ParamSpec
+from deap_common.scheduling import THREAD_PRIORITY_PARAM
 from deap_control import settings
 from deap_control.laws import ControlLaw, ControlOutput
 from deap_control.laws.film_model import thickness_table
 from deap_control.laws.filters import FirstOrderLowPass
-from deap_common import rosutil
-from deap_common.cdr import Wrench
 from deap_model import DEFAULT_PARAMETERS, load_parameters_yaml
-from deap_common.params import ParamSpec
-from deap_common.scheduling import THREAD_PRIORITY_PARAM
+from deap_msgs.msg import AmplifierStatus, ControllerState
 
 NODE_PARAMS = (
     ParamSpec('film_params_file', '', 'Plant parameter file (deap_sim config/plant.yaml format) '

@@ -61,7 +61,7 @@ class LoopElements:
         require_non_negative('driver_v_sig_limit_v', self.driver_v_sig_limit_v)
 
     @classmethod
-    def with_driver_defaults(cls, **changes: Any) -> 'LoopElements':
+    def with_driver_defaults(cls, **changes: Any) -> LoopElements:
         """The default loop with the HV driver's default clamp too (``hv_amplifier``'s
         ``v_kv_max_v`` 7450 V, C10 1071, C11 210 V through Eq. 12: 6.760 V)."""
         return cls(**{'driver_v_sig_limit_v': (7450.0 - 210.0) / 1071.0, **changes})

@@ -36,12 +36,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.polynomial import polynomial as P
 
 from deap_model import DEFAULT_PARAMETERS, Parameters, static_force_n, voltage_for_force_v
 
+from .laws.pid_core import PidGains
 from .loop_elements import LoopElements
-from .laws.pid import PidGains
 
 
 def _zeta(p: complex) -> float:

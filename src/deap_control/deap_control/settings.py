@@ -17,13 +17,13 @@ from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from deap_common.params import ParamSpec
 from deap_control.laws import ControlLaw, LawContext, LawRegistry, OutputLimits
 from deap_control.laws.film_model import thickness_table
 from deap_model import DEFAULT_PARAMETERS, Parameters, reachable_force_range_n
-from deap_common.params import ParamSpec
 
 NODE_LAW_PARAMS: tuple[ParamSpec, ...] = (
-    # defaults: config/force_controller.yaml (tests/test_control_config.py checks they agree)
+    # defaults: config/force_controller.yaml (tests/test_config_files.py checks they agree)
     ParamSpec('amplifier_gain_c10', 1071.0, 'C10 of the amplifier model Eq. 12 (used by Eq. 18 '
               'and the feedforward)', 'V/V', min=1.0, max=10000.0),
     ParamSpec('amplifier_offset_c11_v', 210.0, 'C11 of the amplifier model Eq. 12 (used by Eq. 18 '
@@ -57,8 +57,8 @@ def discover_laws() -> LawRegistry:
     """The laws of the entry-point group ``deap_control.laws`` on ``sys.path``.
 
     ``pid`` and ``nonlinear`` are entries of this package's own ``setup.py``;
-    should the installed metadata be stale (a build from before they were
-    declared), they are registered from this package directly.
+    when the installed metadata lacks them (a stale build), they are registered
+    from this package directly.
     """
     from deap_control.laws import NonlinearController, PidController
     from deap_control.laws.registry import load_entry

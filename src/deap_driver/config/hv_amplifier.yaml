@@ -1,7 +1,7 @@
 # Default parameters of the hv_amplifier node (deap_driver), safety limits and Eq. 12.
 # Load with: ros2 run deap_driver hv_amplifier --ros-args --params-file <this file>
 # Mirrors the settings dataclasses (names, defaults; comments = descriptions);
-# tests/test_driver_params.py checks that they agree. Node-level keys (backend, rates)
+# src/deap_driver/test/test_driver_params.py checks that they agree. Node-level keys (backend, rates)
 # are declared by the node itself and may be added here.
 hv_amplifier:
   ros__parameters:

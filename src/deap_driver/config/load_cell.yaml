@@ -1,7 +1,7 @@
 # Default parameters of the load_cell node (deap_driver), Eq. 14 calibration.
 # Load with: ros2 run deap_driver load_cell --ros-args --params-file <this file>
 # Mirrors the settings dataclasses (names, defaults; comments = descriptions);
-# tests/test_driver_params.py checks that they agree. Node-level keys (backend, rates)
+# src/deap_driver/test/test_driver_params.py checks that they agree. Node-level keys (backend, rates)
 # are declared by the node itself and may be added here.
 load_cell:
   ros__parameters:

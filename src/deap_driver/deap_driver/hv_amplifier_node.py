@@ -7,7 +7,8 @@ absolute V_sig and kV limits, a slew-rate limit, the command and load-cell
 watchdogs, NaN/negative rejection, breakdown (a persistent force step, an HV
 collapse, over-current) and oscillation detection with a latched fault that
 only ``~/reset`` (std_srvs/Trigger) clears. Its safety limits loosen only while
-it is disarmed (``HvSafety.change_refusal``); every change is logged at WARN. It publishes the monitored high voltage on ``/hv_amplifier/voltage``
+it is disarmed (``HvSafety.change_refusal``); every change is logged at WARN. It publishes the monitored
+high voltage on ``/hv_amplifier/voltage``
 (V), its state on ``/diagnostics`` and on ``/hv_amplifier/status``
 (deap_msgs/AmplifierStatus: live or not, lifecycle and fault, the applied V_sig,
 the clamp and slew it applies; reliable, transient local), on every change and
@@ -33,7 +34,6 @@ import math
 import time
 from collections.abc import Callable
 
-from deap_msgs.msg import AmplifierStatus
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from lifecycle_msgs.msg import State
@@ -41,15 +41,22 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from deap_driver import diagnostics
-from deap_driver.backends.base import AmplifierBackend
-from deap_driver.hv_safety import (HV_SAFETY_PARAMS, FaultCode, HvSafety, HvSafetySettings,
-                                   changed_settings, limits_in_force)
-from deap_driver.protocol import OutputSchedule
 from deap_common import rosutil
 from deap_common.cdr import Wrench
 from deap_common.params import ParamSpec, settings_from_mapping, with_prefix
 from deap_common.scheduling import THREAD_PRIORITY_PARAM
+from deap_driver import diagnostics
+from deap_driver.backends.base import AmplifierBackend
+from deap_driver.hv_safety import (
+    HV_SAFETY_PARAMS,
+    FaultCode,
+    HvSafety,
+    HvSafetySettings,
+    changed_settings,
+    limits_in_force,
+)
+from deap_driver.protocol import OutputSchedule
+from deap_msgs.msg import AmplifierStatus
 
 NODE_PARAMS = (
     diagnostics.BACKEND_PARAM,

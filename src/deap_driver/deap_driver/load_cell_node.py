@@ -25,13 +25,13 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
+from deap_common import rosutil
+from deap_common.clocks import read_clock_pair
+from deap_common.params import ParamSpec, settings_from_mapping, with_prefix
+from deap_common.scheduling import THREAD_PRIORITY_PARAM
 from deap_driver import diagnostics
 from deap_driver.backends.base import LoadCellBackend, Sample
 from deap_driver.load_cell_logic import LOAD_CELL_PARAMS, LoadCellLogic, LoadCellSettings
-from deap_common import rosutil
-from deap_common.clocks import read_clock_pair
-from deap_common.scheduling import THREAD_PRIORITY_PARAM
-from deap_common.params import ParamSpec, settings_from_mapping, with_prefix
 
 NODE_PARAMS = (
     diagnostics.BACKEND_PARAM,

@@ -20,19 +20,36 @@ Modules (each function's docstring cites the paper's equation):
 from .amplifier import HighVoltageAmplifier, amplifier_input_for_output_v, amplifier_output_v
 from .breakdown import breakdown_field_v_per_m, is_breakdown
 from .clamp_mode import ClampMode, clamp_mode_transition
-from .electrostatics import (VACUUM_PERMITTIVITY_F_PER_M, capacitive_force_n, electric_field_v_per_m,
-                             maxwell_pressure_pa)
+from .electrostatics import VACUUM_PERMITTIVITY_F_PER_M, capacitive_force_n, electric_field_v_per_m, maxwell_pressure_pa
 from .errors import PullInError
 from .film import PrestretchedFilm, ogden_model, prestretched_film, prony_series
 from .load_cell import LoadCell, load_cell_signal_v, quantise_v
-from .mechanics import (RectangularActuatorState, force_control_strain_z, force_control_stresses_pa,
-                        force_control_thickness_m, pull_in_voltage_v, rectangular_actuator,
-                        rectangular_force_y_n, rectangular_strain_y, rectangular_strain_z)
+from .mechanics import (
+                             RectangularActuatorState,
+                             force_control_strain_z,
+                             force_control_stresses_pa,
+                             force_control_thickness_m,
+                             pull_in_voltage_v,
+                             rectangular_actuator,
+                             rectangular_force_y_n,
+                             rectangular_strain_y,
+                             rectangular_strain_z,
+)
 from .ogden import OgdenFit, OgdenModel, fit_ogden, ogden_stress_pa
-from .parameters import DEFAULT_PARAMETERS, ParameterSpec, Parameters, load_parameters_yaml, parameter_specs
-from .static import (breakdown_voltage_v, electrostatic_force_n, lowest_reachable_force_n, pretension_force_n,
-                     reachable_force_range_n, static_force_n, thickness_for_electrostatic_force_m, thickness_m,
-                     v_sig_for_voltage, voltage_for_electrostatic_force_v, voltage_for_force_v)
+from .parameters import DEFAULT_PARAMETERS, Parameters, ParameterSpec, load_parameters_yaml, parameter_specs
+from .static import (
+                             breakdown_voltage_v,
+                             electrostatic_force_n,
+                             lowest_reachable_force_n,
+                             pretension_force_n,
+                             reachable_force_range_n,
+                             static_force_n,
+                             thickness_for_electrostatic_force_m,
+                             thickness_m,
+                             v_sig_for_voltage,
+                             voltage_for_electrostatic_force_v,
+                             voltage_for_force_v,
+)
 from .stretch_test import StretchTestResult, simulate_stretch_test
 from .viscoelastic import HereditaryFilter, PronyKernel, PronySeries, hereditary_response
 

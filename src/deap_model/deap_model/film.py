@@ -1,6 +1,6 @@
 """The pre-stretched bench film: everything that follows from :class:`~.parameters.Parameters`.
 
-How ν and E_z of Eq. 9 are obtained (DESIGN.md physics notes). The film is
+How ν and E_z of Eq. 9 are obtained (docs/architecture.md, "Physics notes"). The film is
 nearly incompressible and much stiffer pre-stretched than at rest, so both
 come from the Ogden model at the pre-stretched state, not from small-strain
 values:

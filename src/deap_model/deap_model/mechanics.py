@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 from deap_common.checks import require_finite, require_in_range, require_non_negative, require_positive
+
 from .electrostatics import VACUUM_PERMITTIVITY_F_PER_M, maxwell_pressure_pa
 from .errors import PullInError
 from .thickness_solver import PULL_IN_COEFFICIENT, stable_thickness_ratio

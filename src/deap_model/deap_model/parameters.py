@@ -31,9 +31,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 _TYPES = {'float': float, 'int': int}
 
@@ -112,7 +113,7 @@ class Parameters:
     ogden_alpha2: float = _p(4.0, '-', 'Ogden alpha2 of Eq. 20', 'chosen (strain stiffening, Fig. 6)',
                              minimum=0.0, maximum=20.0, exclusive_minimum=True)
     bulk_to_shear_ratio: float = _p(1.0e5, '-', 'bulk modulus K over the small-strain shear modulus G0',
-                                    'DESIGN.md physics notes (VHB: K ~ 1e5 G)', minimum=1.0, maximum=1e9)
+                                    'docs/architecture.md physics notes (VHB: K ~ 1e5 G)', minimum=1.0, maximum=1e9)
     electrode_spread_modulus_pa: float = _p(
         0.0, 'Pa', 'in-plane stiffness M_s against which the electroded strip spreads into the passive film: the '
         'Maxwell pressure thins it by a further P/M_s beyond Eq. 9 (0 = fully confined, Eq. 9 alone)',
@@ -220,7 +221,7 @@ class Parameters:
         return {spec.name: getattr(self, spec.name) for spec in parameter_specs()}
 
     @classmethod
-    def from_dict(cls, values: Mapping[str, Any], *, ignore_unknown: bool = False) -> 'Parameters':
+    def from_dict(cls, values: Mapping[str, Any], *, ignore_unknown: bool = False) -> Parameters:
         """Build from a flat mapping (missing names keep their defaults).
 
         Args:
@@ -240,7 +241,7 @@ class Parameters:
             kwargs[name] = value
         return cls(**kwargs)
 
-    def replace(self, **changes: float | int) -> 'Parameters':
+    def replace(self, **changes: float | int) -> Parameters:
         """A copy with some fields changed (validated)."""
         return dataclasses.replace(self, **changes)
 

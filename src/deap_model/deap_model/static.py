@@ -19,6 +19,7 @@ import math
 from scipy.optimize import brentq
 
 from deap_common.checks import require_finite, require_in_range, require_non_negative, require_positive
+
 from .amplifier import amplifier_input_for_output_v
 from .breakdown import breakdown_field_v_per_m
 from .errors import PullInError

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from deap_common.checks import require_non_negative, require_positive
+
 from .film import ogden_model, prony_series
 from .parameters import DEFAULT_PARAMETERS, Parameters
 from .viscoelastic import hereditary_response

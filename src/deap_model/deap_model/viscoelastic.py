@@ -72,11 +72,11 @@ class PronySeries:
             result = result + g * np.exp(-t / tau)
         return float(result) if result.ndim == 0 else result
 
-    def relaxation_kernel(self) -> 'PronyKernel':
+    def relaxation_kernel(self) -> PronyKernel:
         """K = G: stress relaxation (Fig. 5)."""
         return PronyKernel(self.g_inf, tuple(self.weights), tuple(self.tau_s))
 
-    def creep_kernel(self, creep_fraction: float) -> 'PronyKernel':
+    def creep_kernel(self, creep_fraction: float) -> PronyKernel:
         """K(t) = 1 + κ (1 - Σ (g_i/Σg) exp(-t/τ_i)): a load that creeps by κ (Figs. 10–11)."""
         kappa = require_non_negative('creep_fraction', creep_fraction)
         total = sum(self.weights)

@@ -9,7 +9,7 @@ float64 voltage_v
 # load_cell_force_n at rest [N].
 float64 force_n
 # Force the load cell senses along y: the film's force through the clamp and
-# load-cell mode (deap_sim.model.clamp_mode, 40 Hz), before sensor noise [N].
+# load-cell mode (deap_model.clamp_mode, 40 Hz), before sensor noise [N].
 float64 load_cell_force_n
 # Electrostatic part of the force, Eq. 13, summed over the layers [N].
 float64 electrostatic_force_n

@@ -3,7 +3,7 @@
 # The paper's double-layer VHB 4905 actuator, pre-stretched 400 % x 360 %, its
 # HV amplifier (Eq. 12) and load cell (Eq. 14). SI units; each value's source is
 # in the comment ("chosen" where the paper is silent; see
-# deap_model/parameters.py). tests/test_model_parameters.py checks that these
+# deap_model/parameters.py). src/deap_model/test/test_model_parameters.py checks that these
 # values equal the Parameters defaults.
 #
 # Load with: ros2 run deap_sim plant --ros-args --params-file <this file>

@@ -1,7 +1,7 @@
 """Offline closed-loop simulation of the bench: plant + load cell + law, no ROS.
 
 One tick of the loop at the sample rate (1 kHz by default) is what the ROS
-graph does once per load-cell sample (DESIGN.md, "The signal chain"):
+graph does once per load-cell sample (docs/architecture.md, "The signal chain"):
 
 1. the plant (:class:`deap_sim.plant.Plant`: amplifier of Eq. 12 with its lag
    and slew, the film, the clamp mode between the film and the load cell,
@@ -47,15 +47,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
-from deap_common.checks import require_finite, require_non_negative, require_positive
-from deap_model import DEFAULT_PARAMETERS, Parameters
-from deap_sim.plant import Plant
-
+from deap_common.checks import require_finite, require_positive
 from deap_control.laws.base import ControlLaw
 from deap_control.laws.filters import FirstOrderLowPass
-from deap_control.laws.limits import OutputLimits
-from deap_control.loop_elements import LoopElements, driver_limits
-from deap_control.laws.pid import PidController, PidGains
+from deap_control.laws.pid import PidGains
+from deap_control.loop_elements import LoopElements
+from deap_control.loop_elements import driver_limits as driver_limits  # re-exported: tests import it here
+from deap_model import DEFAULT_PARAMETERS, Parameters
+from deap_sim.plant import Plant, PlantState
 
 
 @dataclass(frozen=True)
@@ -99,7 +98,7 @@ class Staircase:
 PAPER_STAIRCASE = Staircase(levels_n=(4.3, 4.0, 3.7, 3.4, 3.1, 2.8, 2.5), dwell_s=2.5, lead_in_s=2.0)
 """Equal 0.3 N steps down from 4.3 N to 2.5 N, like the paper's Figs. 8–9, 2.5 s
 per level (long enough to tell a decaying from a sustained oscillation); the
-default gains in ``config/force_controller.yaml`` were judged on it."""
+default gains in ``config/force_controller.yaml`` are judged on it."""
 
 
 @dataclass(frozen=True)
@@ -170,14 +169,12 @@ def simulate(law: ControlLaw, profile: Staircase, *, params: Parameters = DEFAUL
     law.reset(command_v=0.0)
     pending = deque([0.0] * elements.delay_samples)
 
-    t_out, sp_out, meas_out, force_out, lc_out, cmd_out, sig_out, volt_out, gain_out, sat_out, raw_out = \
-        [], [], [], [], [], [], [], [], [], [], []
-    i_out = []
+    rows = _RunRows()
     applied_v = 0.0
     breakdown_time_s = math.nan
     setpoint_of = profile.setpoint_n
     for k in range(1, n + 1):
-        pending.append(cmd_out[-1] if cmd_out else 0.0)
+        pending.append(rows.command_v[-1] if rows.command_v else 0.0)
         t = k * h
         live = t > live_from_s + 1e-12
         delivered_v = pending.popleft()
@@ -193,41 +190,60 @@ def simulate(law: ControlLaw, profile: Staircase, *, params: Parameters = DEFAUL
         setpoint = setpoint_of(t)
         if not live:   # held: the law does not run, the command is 0
             started = False
-            t_out.append(t)
-            sp_out.append(setpoint)
-            meas_out.append(filtered)
-            force_out.append(state.force_n)
-            lc_out.append(state.load_cell_force_n)
-            cmd_out.append(0.0)
-            sig_out.append(applied_v)
-            volt_out.append(state.voltage_v)
-            gain_out.append(math.nan)
-            sat_out.append(False)
-            raw_out.append(raw)
-            i_out.append(0.0)
+            rows.add(t, setpoint, filtered, state, 0.0, applied_v, math.nan, False, raw, 0.0)
             continue
         if not started:
             law.reset(command_v=applied_v)   # bumpless start from what the driver applies
             started = True
         out = law.update(setpoint, filtered, t)
-        t_out.append(t)
-        sp_out.append(setpoint)
-        meas_out.append(filtered)
-        force_out.append(state.force_n)
-        lc_out.append(state.load_cell_force_n)
-        cmd_out.append(out.command_v)
-        sig_out.append(applied_v)
-        volt_out.append(state.voltage_v)
-        gain_out.append(out.gain_factor)
-        sat_out.append(out.saturated)
-        raw_out.append(raw)
-        i_out.append(getattr(out, 'i_term_v', math.nan))
-    return ClosedLoopRun(
-        time_s=np.array(t_out), setpoint_n=np.array(sp_out), measured_force_n=np.array(meas_out),
-        force_n=np.array(force_out), load_cell_force_n=np.array(lc_out), command_v=np.array(cmd_out),
-        v_sig_v=np.array(sig_out), voltage_v=np.array(volt_out), gain_factor=np.array(gain_out),
-        saturated=np.array(sat_out, dtype=bool), breakdown_time_s=breakdown_time_s,
-        raw_force_n=np.array(raw_out), i_term_v=np.array(i_out))
+        rows.add(t, setpoint, filtered, state, out.command_v, applied_v, out.gain_factor, out.saturated, raw,
+                 getattr(out, 'i_term_v', math.nan))
+    return rows.run(breakdown_time_s)
+
+
+class _RunRows:
+    """The rows of a :class:`ClosedLoopRun` while it is simulated, one per sample."""
+
+    def __init__(self) -> None:
+        self.time_s: list[float] = []
+        self.setpoint_n: list[float] = []
+        self.measured_force_n: list[float] = []
+        self.force_n: list[float] = []
+        self.load_cell_force_n: list[float] = []
+        self.command_v: list[float] = []
+        self.v_sig_v: list[float] = []
+        self.voltage_v: list[float] = []
+        self.gain_factor: list[float] = []
+        self.saturated: list[bool] = []
+        self.raw_force_n: list[float] = []
+        self.i_term_v: list[float] = []
+
+    def add(self, t: float, setpoint: float, filtered: float, state: PlantState, command_v: float,
+            applied_v: float, gain_factor: float, saturated: bool, raw: float, i_term_v: float) -> None:
+        """One sample: the plant's ``state`` after the step, the law's output (or the hold's)."""
+        self.time_s.append(t)
+        self.setpoint_n.append(setpoint)
+        self.measured_force_n.append(filtered)
+        self.force_n.append(state.force_n)
+        self.load_cell_force_n.append(state.load_cell_force_n)
+        self.command_v.append(command_v)
+        self.v_sig_v.append(applied_v)
+        self.voltage_v.append(state.voltage_v)
+        self.gain_factor.append(gain_factor)
+        self.saturated.append(saturated)
+        self.raw_force_n.append(raw)
+        self.i_term_v.append(i_term_v)
+
+    def run(self, breakdown_time_s: float) -> ClosedLoopRun:
+        """The run of these rows."""
+        return ClosedLoopRun(
+            time_s=np.array(self.time_s), setpoint_n=np.array(self.setpoint_n),
+            measured_force_n=np.array(self.measured_force_n), force_n=np.array(self.force_n),
+            load_cell_force_n=np.array(self.load_cell_force_n), command_v=np.array(self.command_v),
+            v_sig_v=np.array(self.v_sig_v), voltage_v=np.array(self.voltage_v),
+            gain_factor=np.array(self.gain_factor), saturated=np.array(self.saturated, dtype=bool),
+            breakdown_time_s=breakdown_time_s, raw_force_n=np.array(self.raw_force_n),
+            i_term_v=np.array(self.i_term_v))
 
 
 # ---------------------------------------------------------------------- step metrics

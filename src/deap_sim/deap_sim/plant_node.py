@@ -37,19 +37,19 @@ from __future__ import annotations
 import math
 
 from builtin_interfaces.msg import Time
-from deap_msgs.msg import ActuatorState, WireSample
 from rclpy.node import Node
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from deap_common import rosutil, wires
 from deap_common.clocks import clock_stamp_ns, read_clock_pair
-from deap_sim.stepping import WallClockStepper
-from deap_sim.watchdog import AmplifierWatchdog
-from deap_model import Parameters, parameter_specs
-from deap_sim.plant import Plant
 from deap_common.params import ParamSpec
 from deap_common.scheduling import THREAD_PRIORITY_PARAM
+from deap_model import Parameters, parameter_specs
+from deap_msgs.msg import ActuatorState, WireSample
+from deap_sim.plant import Plant
+from deap_sim.stepping import WallClockStepper
+from deap_sim.watchdog import AmplifierWatchdog
 
 NODE_PARAMS = (
     ParamSpec('rate_hz', 1000.0, 'Rate at which the physics is stepped and the bridge published',

@@ -1,4 +1,4 @@
-"""The interface every force-control law implements, and what the laws share.
+"""The interface every force-control law implements, and what it takes and returns.
 
 A law is a pure class (no rclpy) that the ``force_controller`` node finds by
 name in the entry-point group ``deap_control.laws`` (:mod:`.registry`):
@@ -10,32 +10,29 @@ name in the entry-point group ``deap_control.laws`` (:mod:`.registry`):
   and a :class:`LawContext` (the settings every law shares: command limits,
   the amplifier model of Eq. 12, the film model of Eqs. 1, 9, 13);
 * :meth:`ControlLaw.update` runs one step per load-cell sample and returns a
-  :class:`~.pid.ControlOutput`; :meth:`ControlLaw.reset` forgets the state,
+  :class:`ControlOutput`; :meth:`ControlLaw.reset` forgets the state,
   optionally starting from the command the actuator holds (bumpless switch);
   :meth:`ControlLaw.configure` applies changed values live, bumplessly.
 
-:class:`~.pid.PidController` (``pid``) and
-:class:`~.nonlinear.NonlinearController` (``nonlinear``) are the first two.
+The project's four laws (:mod:`.pid`, :mod:`.nonlinear`, :mod:`.creep`,
+:mod:`.feedforward`) each subclass :class:`ControlLaw` once and build their
+step from the parts of this package (:mod:`.pid_core`, :mod:`.gain_schedule`,
+:mod:`.amplifier`, :mod:`.setpoint_shaping`, :mod:`.creep_compensation`).
 """
 
 from __future__ import annotations
 
 import abc
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
 from deap_common.checks import require_finite, require_positive
-from deap_model import DEFAULT_PARAMETERS, Parameters
 from deap_common.params import ParamSpec
+from deap_model import DEFAULT_PARAMETERS, Parameters
 
+from .film_model import ThicknessModel, thickness_table
 from .limits import OutputLimits
-
-if TYPE_CHECKING:
-    from .pid import ControlOutput
-
-ThicknessFunction = Callable[[float], float]
-"""z [m] of one film layer as a function of the electrostatic force F_es [N]."""
 
 
 @dataclass(frozen=True)
@@ -56,7 +53,7 @@ class LawContext:
     amplifier_gain_c10: float
     amplifier_offset_c11_v: float
     film: Parameters
-    thickness: ThicknessFunction
+    thickness: ThicknessModel
 
     def __post_init__(self) -> None:
         if not isinstance(self.limits, OutputLimits):
@@ -73,15 +70,59 @@ class LawContext:
     @classmethod
     def for_film(cls, film: Parameters = DEFAULT_PARAMETERS, limits: OutputLimits | None = None, *,
                  amplifier_gain_c10: float | None = None,
-                 amplifier_offset_c11_v: float | None = None) -> 'LawContext':
+                 amplifier_offset_c11_v: float | None = None) -> LawContext:
         """The context of ``film`` with its own amplifier constants and thickness table (offline use)."""
-        from .film_model import thickness_table
         return cls(limits=OutputLimits() if limits is None else limits,
                    amplifier_gain_c10=(film.amplifier_gain_c10 if amplifier_gain_c10 is None
                                        else amplifier_gain_c10),
                    amplifier_offset_c11_v=(film.amplifier_offset_c11_v if amplifier_offset_c11_v is None
                                            else amplifier_offset_c11_v),
                    film=film, thickness=thickness_table(film))
+
+
+@dataclass(slots=True)
+class ControlOutput:
+    """Everything one control step computed; mirrors ``deap_msgs/ControllerState``.
+
+    A new instance per step, to be read, not changed (it is not frozen only
+    because a frozen dataclass costs about 4 µs more to build, per sample).
+
+    Attributes:
+        controller_type: the law's entry-point name (``"pid"``, ``"nonlinear"``, ...).
+        stamp_s: stamp of the load-cell sample this step used [s].
+        setpoint_n: force set point [N].
+        measured_force_n: force measured by the load cell [N].
+        error_n: ``measured_force_n − setpoint_n`` (reverse acting) [N].
+        p_term_v, i_term_v, d_term_v: the terms of Eq. 11 in volts, before
+            any nonlinear scaling [V]. Their sum is the unlimited PID output,
+            except on a limited step, where ``i_term_v`` already holds this
+            step's anti-windup correction (it is the integrator's state).
+        gain_factor: factor applied to the PID output, normalised to 1 at the
+            calibration force (Eqs. 16–17); 1.0 for the standard PID [-].
+        raw_gain_factor: √(z/F_es) of Eqs. 16–17 before normalisation
+            [√(m/N)]; NaN for the standard PID.
+        thickness_estimate_m: film thickness z from the model [m]; NaN for
+            the standard PID.
+        electrostatic_force_estimate_n: F_es estimated from the measurement
+            (Eq. 13) [N]; NaN for the standard PID.
+        command_v: V_sig sent to the amplifier input, after limits [V].
+        saturated: True when an output or rate limit changed the command.
+    """
+
+    controller_type: str
+    stamp_s: float
+    setpoint_n: float
+    measured_force_n: float
+    error_n: float
+    p_term_v: float
+    i_term_v: float
+    d_term_v: float
+    gain_factor: float
+    raw_gain_factor: float
+    thickness_estimate_m: float
+    electrostatic_force_estimate_n: float
+    command_v: float
+    saturated: bool
 
 
 class ControlLaw(abc.ABC):
@@ -103,7 +144,7 @@ class ControlLaw(abc.ABC):
 
     @classmethod
     @abc.abstractmethod
-    def from_params(cls, params: Mapping[str, Any], context: LawContext) -> 'ControlLaw':
+    def from_params(cls, params: Mapping[str, Any], context: LawContext) -> ControlLaw:
         """Build the law from its values (unprefixed, every spec present) and the context.
 
         Raises:
@@ -117,7 +158,7 @@ class ControlLaw(abc.ABC):
         """Apply changed values (all of the law's, unprefixed) live, without a jump of the command."""
 
     @abc.abstractmethod
-    def update(self, setpoint_n: float, measured_force_n: float, stamp_s: float) -> 'ControlOutput':
+    def update(self, setpoint_n: float, measured_force_n: float, stamp_s: float) -> ControlOutput:
         """One control step on a load-cell sample; ``command_v`` within ``context.limits``."""
 
     @abc.abstractmethod
@@ -126,7 +167,7 @@ class ControlLaw(abc.ABC):
 
     @property
     @abc.abstractmethod
-    def last_output(self) -> 'ControlOutput | None':
+    def last_output(self) -> ControlOutput | None:
         """The output of the last step, None before the first."""
 
 

@@ -1,25 +1,14 @@
 """``creep_compensated``: the nonlinear law plus a feed-forward of the film's viscoelastic creep.
 
-What it compensates (the paper's Figs. 10–11). At a constant voltage the
-force drop of the clamped film keeps growing for minutes: "after having
-reached a low desired force (corresponding to high voltages), the controller
-output has to slowly drift to guarantee a constant generated force". The
-film model holds it as a quasi-linear viscoelastic creep of the Eq. 13 force
-(:mod:`deap_model.viscoelastic`): the drop the load cell sees is
-
-    y(t) = ∫ K(t − s) dx(s),   K(t) = 1 + κ (1 − Σ (g_i/Σg) e^(−t/τ_i)),
-
-with x = c V²/z the instantaneous electrostatic force (Eq. 13), g_i, τ_i the
-Prony series of the film's relaxation and κ its long-term creep fraction.
-The nonlinear law (Eqs. 16–19) removes it only through its integral term,
-which therefore drifts for minutes after every step.
-
-This law runs the same hereditary integral on the force it applies
-(:class:`CreepPredictor`, O(1) per sample) and so knows, before each step,
-the part of the drop the history adds, Δ = y − x. The PID output q of the
-nonlinear law asks, through Eq. 19, for a drop F_q = c V_q²/z with
-V_q = 1000 g q; the law applies instead the voltage whose instantaneous
-force is F_q − Δ:
+The nonlinear law (Eqs. 16–19, :mod:`.nonlinear`) removes the creep of the
+paper's Figs. 10–11 only through its integral term, which therefore drifts
+for minutes after every step. This law runs the film model's hereditary
+integral on the force it applies (:class:`~.creep_compensation.CreepPredictor`)
+and so knows, before each step, the part of the drop the history adds, Δ.
+The PID output q of the nonlinear law asks, through Eq. 19, for a drop
+F_q = c V_q²/z with V_q = 1000 g q; the law applies instead the voltage
+whose instantaneous force is F_q − Δ
+(:class:`~.creep_compensation.CreepCompensation`):
 
     V_kv = sign(V_q) √(max(V_q² − Δ z/c, 0)),
 
@@ -29,129 +18,77 @@ scales Δ (1 = the film model's creep, 0 = the plain nonlinear law). The
 kernel comes from the film model the node uses (``film_params_file``, e.g.
 identified), whose Prony series and creep fraction are those of Figs. 5 and
 10–11.
+
+One step: the predictor moves to the sample's stamp and sets Δ z/c (z of the
+factor as it stands, from the previous sample); the nonlinear law's step
+follows, with V_kv corrected; the force the new command applies (Eq. 12,
+then Eq. 13 at the new z) is handed to the predictor.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
-from deap_common.checks import require_finite, require_non_negative
-from deap_model import HereditaryFilter, Parameters, PronyKernel, prony_series
+from deap_common.checks import require_finite
 from deap_common.params import ParamSpec
 
-from .base import LawContext
-from .film_model import FilmInverse
-from .limits import OutputLimits
-from .nonlinear import (NONLINEAR_PARAMS, NonlinearController, NonlinearSettings, nonlinear_settings,
-                        relabelled)
-from .pid import PidGains, gains_from_params
+from .amplifier import HIGH_VOLTAGE_PER_V
+from .base import ControlLaw, ControlOutput, LawContext
+from .creep_compensation import CREEP_GAIN_SPEC, CreepCompensation, CreepPredictor, creep_kernel
+from .film_model import FilmInverse, ThicknessModel
+from .gain_schedule import NONLINEAR_PARAMS, GainSchedule, NonlinearSettings, nonlinear_settings
+from .limits import SATURATION_TOLERANCE_V, OutputLimits, checked_limits
+from .pid_core import PidCore, PidGains, gains_from_params, relabelled
+from .sample_clock import SampleClock
 
-CREEP_GAIN_SPEC = ParamSpec(
-    'creep_compensation_gain', 1.0, 'Fraction of the film model\'s viscoelastic creep (Prony '
-    'series and creep fraction, Figs. 10-11) fed forward; 0 = none', '', min=0.0, max=2.0)
+__all__ = ['CREEP_COMPENSATED_PARAMS', 'CreepCompensatedController', 'CreepPredictor', 'creep_kernel']
 
-
-def creep_kernel(film: Parameters) -> PronyKernel:
-    """The film model's creep kernel K(t) of the Eq. 13 force (module docstring)."""
-    return prony_series(film).creep_kernel(film.electrostatic_creep_fraction)
-
-
-class CreepPredictor:
-    """The hereditary integral of the applied Eq. 13 force, and the drop its history adds.
-
-    Call :meth:`advance` at each sample stamp (the force applied since the
-    last stamp was held, zero-order), then :meth:`apply` with the force the
-    new command applies until the next. :attr:`history_drop_n` is
-    ``gain`` × (y − x): what the creep adds to the drop of the force applied
-    now [N].
-
-    Args:
-        kernel: K(t) of the creep, K(0) = 1.
-        gain: the fraction of the predicted creep reported, >= 0.
-    """
-
-    __slots__ = ('_filter', '_gain', '_x', '_stamp_s')
-
-    def __init__(self, kernel: PronyKernel, gain: float = 1.0) -> None:
-        self._filter = HereditaryFilter(kernel)
-        self._gain = require_non_negative('gain', gain)
-        self.reset()
-
-    @property
-    def gain(self) -> float:
-        return self._gain
-
-    @gain.setter
-    def gain(self, value: float) -> None:
-        self._gain = require_non_negative('gain', value)
-
-    @property
-    def kernel(self) -> PronyKernel:
-        return self._filter.kernel
-
-    def reset(self, electrostatic_force_n: float = 0.0) -> None:
-        """Forget the history: the film is relaxed at this force (held for ever) [N]."""
-        self._x = require_finite('electrostatic_force_n', electrostatic_force_n)
-        self._filter.reset(self._x)
-        self._stamp_s: float | None = None
-
-    def advance(self, stamp_s: float) -> None:
-        """Move to ``stamp_s`` with the last applied force held (a stamp that does not advance: nothing)."""
-        last = self._stamp_s
-        if last is None:
-            self._stamp_s = stamp_s
-        elif stamp_s > last:
-            self._filter.step(self._x, stamp_s - last)
-            self._stamp_s = stamp_s
-
-    def apply(self, electrostatic_force_n: float) -> None:
-        """The force applied from the present stamp on [N]."""
-        self._x = electrostatic_force_n
-
-    @property
-    def history_drop_n(self) -> float:
-        """``gain`` × (y − x): the creep's part of the drop at the force applied now [N]."""
-        return self._gain * (self._filter.output - self._x) if self._stamp_s is not None else 0.0
-
-    @property
-    def total_drop_n(self) -> float:
-        """y: the predicted drop, creep included (without ``gain``) [N]."""
-        return self._filter.output
+# defaults: config/force_controller.yaml (tests/test_config_files.py checks they agree)
+CREEP_COMPENSATED_PARAMS: tuple[ParamSpec, ...] = (
+    *relabelled(NONLINEAR_PARAMS, 'nonlinear controller', 'creep-compensated controller'),
+    CREEP_GAIN_SPEC,
+)
+"""The ``creep_compensated`` law's tunables: the nonlinear law's, and the creep gain."""
 
 
-class CreepCompensatedController(NonlinearController):
+class CreepCompensatedController(ControlLaw):
     """The nonlinear law (Eqs. 16–19) with the creep feed-forward of the module docstring.
 
     Args:
-        gains, settings, thickness, limits: as :class:`NonlinearController`.
+        gains, settings, thickness, limits: as :class:`~.nonlinear.NonlinearController`.
         film: the film inverse (Eq. 13 both ways) of the model the kernel is from.
         predictor: the creep predictor (kernel and gain).
     """
 
     controller_type = 'creep_compensated'
 
+    # ------------------------------------------------------------ the law interface
     @classmethod
     def param_specs(cls) -> tuple[ParamSpec, ...]:
         return CREEP_COMPENSATED_PARAMS
 
     @classmethod
-    def from_params(cls, params: Mapping[str, Any], context: LawContext) -> 'CreepCompensatedController':
+    def from_params(cls, params: Mapping[str, Any], context: LawContext) -> CreepCompensatedController:
         return cls(gains_from_params(params), nonlinear_settings(params, context), context.thickness,
                    context.limits, film=FilmInverse(context.film, context.thickness),
                    predictor=CreepPredictor(creep_kernel(context.film), params['creep_compensation_gain']))
 
     def configure(self, params: Mapping[str, Any], context: LawContext) -> None:
-        """As :meth:`NonlinearController.configure`; the gain applies from the next step.
+        """New creep gain (from the next step), gains, settings, thickness and limits, bumplessly.
 
         A new film model (kernel) takes effect when the law is built again
         (the node's ``film_params_file`` is read at start-up only).
         """
         self._predictor.gain = params['creep_compensation_gain']
-        super().configure(params, context)
+        self.set_limits(context.limits)
+        if self._schedule.reconfigure(nonlinear_settings(params, context), context.thickness):
+            self._rescheduled()
+        gains = gains_from_params(params)
+        if gains != self._pid.gains:
+            self.set_gains(gains)
 
-    def __init__(self, gains: PidGains, settings: NonlinearSettings, thickness,
+    def __init__(self, gains: PidGains, settings: NonlinearSettings, thickness: ThicknessModel | float,
                  limits: OutputLimits | None = None, *, film: FilmInverse,
                  predictor: CreepPredictor) -> None:
         if not isinstance(film, FilmInverse):
@@ -160,54 +97,134 @@ class CreepCompensatedController(NonlinearController):
             raise ValueError(f'predictor must be a CreepPredictor, got {type(predictor).__name__}')
         self._film = film
         self._predictor = predictor
-        self._creep_v2 = 0.0
-        super().__init__(gains, settings, thickness, limits)
+        self._creep = CreepCompensation(film.electrostatic_coefficient)
+        self._schedule = GainSchedule(settings, thickness)
+        self._amplifier = settings.amplifier
+        self._pid = PidCore(gains)
+        self._limits = OutputLimits() if limits is None else checked_limits(limits)
+        self._clock = SampleClock()
+        self.reset()
+
+    # ------------------------------------------------------------------ settings
+    @property
+    def gains(self) -> PidGains:
+        """The gains in use."""
+        return self._pid.gains
+
+    @property
+    def settings(self) -> NonlinearSettings:
+        """The factor's settings in use."""
+        return self._schedule.settings
+
+    @property
+    def limits(self) -> OutputLimits:
+        """The output limits in use."""
+        return self._limits
 
     @property
     def predictor(self) -> CreepPredictor:
+        """The creep predictor (kernel and gain)."""
         return self._predictor
 
+    @property
+    def last_output(self) -> ControlOutput | None:
+        """The output of the last accepted step, None before the first one."""
+        return self._last_output
+
+    def set_gains(self, gains: PidGains) -> None:
+        """Change the gains live; the integral is re-initialised so that the command does not jump."""
+        self._pid.gains = gains
+        self._rebase()
+
+    def set_settings(self, settings: NonlinearSettings) -> None:
+        """Change the factor's settings live; bumpless, as :meth:`set_gains`."""
+        self._schedule.settings = settings
+        self._rescheduled()
+
+    def set_thickness(self, thickness: ThicknessModel | float) -> None:
+        """Change the factor's thickness model live; bumpless, as :meth:`set_gains`."""
+        self._schedule.thickness = thickness
+        self._rescheduled()
+
+    def set_limits(self, limits: OutputLimits) -> None:
+        """Change the output limits; the next step respects them."""
+        self._limits = checked_limits(limits)
+
+    def gain_factor(self, measured_force_n: float) -> tuple[float, float, float, float]:
+        """The factor for a measured force, without the low-pass (as the nonlinear law's)."""
+        return self._schedule.factor_at(measured_force_n)
+
     def reset(self, command_v: float | None = None) -> None:
-        """As :meth:`PidController.reset`; the film is taken as relaxed at the given command."""
-        super().reset(command_v)
+        """Forget all state; the film is taken as relaxed at the given command (0 V_sig if None)."""
+        if command_v is not None:
+            command_v = require_finite('command_v', command_v)
+        self._last_command_v: float | None = command_v
+        self._last_output: ControlOutput | None = None
+        self._pid.reset()
+        self._clock.reset()
+        self._schedule.reset()
         self._predictor.reset(self._applied_force_n(command_v if command_v is not None else 0.0))
 
-    def update(self, setpoint_n: float, measured_force_n: float, stamp_s: float):
+    # ---------------------------------------------------------------- the step
+    def update(self, setpoint_n: float, measured_force_n: float, stamp_s: float) -> ControlOutput:
+        """Run one control step on a load-cell sample and return its output (as ``pid``'s)."""
         setpoint_n = require_finite('setpoint_n', setpoint_n)
         measured_force_n = require_finite('measured_force_n', measured_force_n)
         stamp_s = require_finite('stamp_s', stamp_s)
-        predictor = self._predictor
-        predictor.advance(stamp_s)
-        self._prepare(setpoint_n, measured_force_n, stamp_s)
-        out = super().update(setpoint_n, measured_force_n, stamp_s)
-        predictor.apply(self._applied_force_n(out.command_v))
-        return out
+        predictor, schedule = self._predictor, self._schedule
+        predictor.advance(stamp_s)                                   # the creep up to this sample
+        self._creep.update(predictor.history_drop_n, schedule.thickness_m)   # Δ z/c
+        error_n = measured_force_n - setpoint_n                      # Eq. 10, reverse acting
+        limits = self._limits
+        dt_s = self._clock.period_s(stamp_s, limits.max_dt_s)
+        if dt_s is None:                                             # the stamp does not advance:
+            predictor.apply(self._applied_force_n(self._last_output.command_v))   # the last command
+            return self._last_output
 
-    def _prepare(self, setpoint_n: float, measured_force_n: float, stamp_s: float) -> None:
-        """Before the PID step, with the predictor at ``stamp_s``: the creep term in V² [V²]."""
-        self._creep_v2 = self._predictor.history_drop_n * self._z_m / self._film.electrostatic_coefficient
+        schedule.update(measured_force_n, dt_s)                      # g of Eqs. 16-17
+        pid = self._pid
+        p_v, d_v = pid.step(error_n, measured_force_n, dt_s)        # Eq. 11, D on the measurement
+        last_command_v = self._last_command_v
+        if dt_s == 0.0 and last_command_v is not None:              # no period: continue from the command
+            pid.hold(self._pid_output_v(limits.apply(last_command_v, None, 0.0)), p_v)
+        pid_output_v = p_v + pid.integral_v + d_v
+
+        requested_v = HIGH_VOLTAGE_PER_V * schedule.factor * pid_output_v      # V_q = 1000 g q
+        high_voltage_v = self._creep.high_voltage_v(requested_v)               # less the creep
+        unlimited_v = self._amplifier.command_v(high_voltage_v)                # Eq. 18
+        command_v = limits.apply(unlimited_v, last_command_v, dt_s)
+        saturated = abs(command_v - unlimited_v) > SATURATION_TOLERANCE_V
+        if saturated:
+            pid.track(self._pid_output_v(command_v), pid_output_v, dt_s)        # anti-windup
+        output = ControlOutput(self.controller_type, stamp_s, setpoint_n, measured_force_n, error_n,
+                               p_v, pid.integral_v, d_v, schedule.factor, schedule.raw_factor,
+                               schedule.thickness_m, schedule.electrostatic_force_n,
+                               command_v, saturated)
+        self._clock.accept(stamp_s)
+        self._last_command_v = command_v
+        self._last_output = output
+        predictor.apply(self._applied_force_n(command_v))            # held until the next sample
+        return output
 
     # ---------------------------------------------------------------- internals
     def _applied_force_n(self, command_v: float) -> float:
-        """x = c V_kv²/z of a command, through the amplifier model of Eq. 12 [N]."""
-        s = self._settings
-        v = command_v * s.amplifier_gain_c10 + s.amplifier_offset_c11_v
-        return self._film.force_of_high_voltage_n(v, self._z_m) if v > 0.0 else 0.0
+        """x = c V_kv²/z of a command, through Eq. 12, at the present z [N]."""
+        return self._film.applied_force_n(self._amplifier.high_voltage_v(command_v),
+                                          self._schedule.thickness_m)
 
-    def _high_voltage_v(self, pid_output_v: float) -> float:
-        v = 1000.0 * self._factor * pid_output_v
-        v2 = v * v - self._creep_v2
-        return math.copysign(math.sqrt(v2), v) if v2 > 0.0 else 0.0
+    def _pid_output_v(self, command_v: float) -> float:
+        """The PID output q that gives ``command_v`` at the present factor and creep correction."""
+        requested_v = self._creep.requested_high_voltage_v(self._amplifier.high_voltage_v(command_v))
+        return requested_v / (HIGH_VOLTAGE_PER_V * self._schedule.factor)
 
-    def _pid_output_for_v(self, high_voltage_v: float) -> float:
-        v2 = high_voltage_v * high_voltage_v + self._creep_v2
-        v = math.copysign(math.sqrt(v2), high_voltage_v) if v2 > 0.0 else 0.0
-        return v / (1000.0 * self._factor)
+    def _rebase(self) -> None:
+        """Re-initialise the integral so that the present gains and maps reproduce the last command."""
+        if self._last_output is not None:
+            self._pid.rebase(self._pid_output_v(self._last_command_v))
 
-
-# defaults: config/force_controller.yaml (tests/test_config_files.py checks they agree)
-CREEP_COMPENSATED_PARAMS: tuple[ParamSpec, ...] = (
-    *relabelled(NONLINEAR_PARAMS, 'nonlinear controller', 'creep-compensated controller'),
-    CREEP_GAIN_SPEC,
-)
-"""The ``creep_compensated`` law's tunables: the nonlinear law's, and the creep gain."""
+    def _rescheduled(self) -> None:
+        """After new settings or thickness: the factor at the last sample again, then :meth:`_rebase`."""
+        self._amplifier = self._schedule.settings.amplifier
+        if self._last_output is not None:
+            self._schedule.refresh()
+            self._rebase()

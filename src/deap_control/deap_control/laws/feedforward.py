@@ -5,153 +5,57 @@ point, but it still reaches each level only as fast as its PID lets it. This
 law applies the voltage the film model says the set point needs as soon as
 the set point arrives, and leaves the PID only the model's error:
 
-1. Model inverse. The load cell reads F = F_mech − F_es (pre-tension minus
-   the electrostatic force, the nonlinear law's convention), so the set
-   point F* needs F_es* = F_mech − F*. With Eq. 13, F_es = c V²/z
-   (c = layers · x₀ ε_r ε₀), and the thickness z(F_es) of Eqs. 1 + 9 (the
-   thickness table the nonlinear law already builds), the feedforward is
+1. Model inverse (:class:`~.film_model.FilmInverse`). The load cell reads
+   F = F_mech − F_es (pre-tension minus the electrostatic force, the
+   nonlinear law's convention), so the set point F* needs F_es* = F_mech − F*.
+   With Eq. 13, F_es = c V²/z (c = layers · x₀ ε_r ε₀), and the thickness
+   z(F_es) of Eqs. 1 + 9 (the nonlinear law's thickness table), the
+   feedforward is
 
        V_ff = √(F_es* · z(F_es*) / c),
 
    from the film model the node uses (``film_params_file``, e.g. from
    identification). With ``creep_compensation_gain`` > 0 the creep the film's
-   history adds (:mod:`.creep`, Figs. 10–11) is taken off F_es* first, so the
-   feedforward holds the force while the film creeps.
-2. Set-point shaping. A new set point is reached along a half-cosine in
-   force of ``transition_time_s``: every step then takes the same time,
-   whatever the voltage step (the HV driver slews V_sig at 20 V/s; at the
-   1 kHz loop a 0.3 N step at 4.3 N needs 1.2 kV, at 2.8 N 0.5 kV).
-3. The PID of the nonlinear law (its gain factor √(z/F_es) and the Eq. 18
-   map: a correction q adds 1000 · g · q to V_kv, Eq. 19) acts on the error
-   against the shaped set point passed through ``reference_lowpass_hz``, the
-   first-order low-pass the node puts on the measured force, after a lag of
-   ``reference_lag_s`` for the amplifier and the loop delay: with an exact
-   model the measurement follows that reference, the error stays near zero
-   during a step and the PID does not fight the feedforward.
+   history adds (:class:`~.creep_compensation.CreepPredictor`, Figs. 10–11)
+   is taken off F_es* first, so the feedforward holds the force while the
+   film creeps.
+2. Set-point shaping (:class:`~.setpoint_shaping.SetpointShaper`): a
+   half-cosine in force of ``transition_time_s`` to each new set point, so
+   every step takes the same time whatever its voltage step.
+3. The PID of the nonlinear law (its gain factor √(z/F_es),
+   :class:`~.gain_schedule.GainSchedule`, and the Eq. 18 map: a correction q
+   adds 1000 · g · q to V_kv, Eq. 19) acts on the error against the shaped
+   set point passed through ``reference_lag_s`` (the amplifier and the loop
+   delay) and ``reference_lowpass_hz`` (the node's measurement low-pass):
+   with an exact model the measurement follows that reference, the error
+   stays near zero during a step and the PID does not fight the
+   feedforward. Its derivative acts on that error (the reference is smooth:
+   no kick), and its integral holds still for ``integral_hold_s`` after a
+   set-point change (the feedforward moves the force; the integral takes out
+   the model error after).
 
 The command is V_Nsig = (V_ff + 1000 g q − C₁₁)/C₁₀ (Eqs. 12, 18).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
-from deap_common.checks import require_non_negative
+from deap_common.checks import require_finite, require_non_negative
 from deap_common.params import ParamSpec
 
-from .base import LawContext
-from .creep import CREEP_GAIN_SPEC, CreepCompensatedController, CreepPredictor, creep_kernel
-from .film_model import FilmInverse
-from .filters import FirstOrderLowPass
-from .limits import OutputLimits
-from .nonlinear import NONLINEAR_PARAMS, NonlinearSettings, nonlinear_settings, relabelled
-from .pid import PidGains, gains_from_params
+from .amplifier import HIGH_VOLTAGE_PER_V
+from .base import ControlLaw, ControlOutput, LawContext
+from .creep_compensation import CREEP_GAIN_SPEC, CreepPredictor, creep_kernel
+from .film_model import FilmInverse, ThicknessModel
+from .gain_schedule import NONLINEAR_PARAMS, GainSchedule, NonlinearSettings, nonlinear_settings
+from .limits import SATURATION_TOLERANCE_V, OutputLimits, checked_limits
+from .pid_core import PidCore, PidGains, gains_from_params, relabelled
+from .sample_clock import SampleClock
+from .setpoint_shaping import SetpointShaper
 
-
-class FeedforwardController(CreepCompensatedController):
-    """Model-inverse feedforward plus the nonlinear law's PID (module docstring).
-
-    Args:
-        gains, settings, thickness, limits, film, predictor: as
-            :class:`~.creep.CreepCompensatedController` (``predictor.gain`` is
-            the creep compensation of the feedforward).
-        transition_time_s: time to move the feedforward to a new set point [s]; 0 = at once.
-        reference_lowpass_hz: cut-off of the low-pass between the shaped set
-            point and the PID's reference [Hz]; 0 = none.
-    """
-
-    controller_type = 'feedforward'
-
-    @classmethod
-    def param_specs(cls) -> tuple[ParamSpec, ...]:
-        return FEEDFORWARD_PARAMS
-
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any], context: LawContext) -> 'FeedforwardController':
-        return cls(gains_from_params(params), nonlinear_settings(params, context), context.thickness,
-                   context.limits, film=FilmInverse(context.film, context.thickness),
-                   predictor=CreepPredictor(creep_kernel(context.film), params['creep_compensation_gain']),
-                   transition_time_s=params['transition_time_s'],
-                   reference_lowpass_hz=params['reference_lowpass_hz'],
-                   reference_lag_s=params['reference_lag_s'],
-                   integral_hold_s=params['integral_hold_s'])
-
-    def configure(self, params: Mapping[str, Any], context: LawContext) -> None:
-        """As the nonlinear law's; a new shaping applies from the next set point change."""
-        self._transition_s = require_non_negative('transition_time_s', params['transition_time_s'])
-        self._integral_hold_s = require_non_negative('integral_hold_s', params['integral_hold_s'])
-        self._reference.cutoff_hz = params['reference_lowpass_hz']
-        self._lag.cutoff_hz = self._lag_cutoff_hz(params['reference_lag_s'])
-        super().configure(params, context)
-
-    def __init__(self, gains: PidGains, settings: NonlinearSettings, thickness,
-                 limits: OutputLimits | None = None, *, film: FilmInverse, predictor: CreepPredictor,
-                 transition_time_s: float = 0.08, reference_lowpass_hz: float = 3.0,
-                 reference_lag_s: float = 0.0, integral_hold_s: float = 0.15) -> None:
-        self._transition_s = require_non_negative('transition_time_s', transition_time_s)
-        self._integral_hold_s = require_non_negative('integral_hold_s', integral_hold_s)
-        self._reference = FirstOrderLowPass(reference_lowpass_hz)
-        self._lag = FirstOrderLowPass(self._lag_cutoff_hz(reference_lag_s))
-        self._from_n = self._to_n = self._shaped_n = self._reference_value_n = math.nan
-        self._start_s = 0.0
-        self._feedforward_v = 0.0
-        super().__init__(gains, settings, thickness, limits, film=film, predictor=predictor)
-
-    @property
-    def feedforward_v(self) -> float:
-        """V_ff of the last step, the model's high voltage for the shaped set point [V]."""
-        return self._feedforward_v
-
-    @property
-    def shaped_setpoint_n(self) -> float:
-        """The set point along its transition at the last step [N]."""
-        return self._shaped_n
-
-    def reset(self, command_v: float | None = None) -> None:
-        """As :meth:`PidController.reset`; the next step starts a transition from the force it measures."""
-        super().reset(command_v)
-        self._to_n = math.nan
-        self._reference.reset()
-        self._lag.reset()
-
-    # ---------------------------------------------------------------- internals
-    @staticmethod
-    def _lag_cutoff_hz(lag_s: float) -> float:
-        lag_s = require_non_negative('reference_lag_s', lag_s)
-        return 1.0 / (2.0 * math.pi * lag_s) if lag_s > 0.0 else 0.0
-
-    def _prepare(self, setpoint_n: float, measured_force_n: float, stamp_s: float) -> None:
-        if self._to_n != self._to_n:           # first step: start from where the film is
-            self._from_n = self._shaped_n = measured_force_n
-            self._to_n, self._start_s = setpoint_n, stamp_s
-        elif setpoint_n != self._to_n:         # a new set point: from wherever the transition is
-            self._from_n, self._to_n, self._start_s = self._shaped_n, setpoint_n, stamp_s
-        period = self._transition_s
-        into = (stamp_s - self._start_s) / period if period > 0.0 else 1.0
-        if into >= 1.0:
-            shaped = self._to_n
-        elif into <= 0.0:
-            shaped = self._from_n
-        else:
-            shaped = self._from_n + (self._to_n - self._from_n) * 0.5 * (1.0 - math.cos(math.pi * into))
-        self._shaped_n = shaped
-        self._reference_value_n = self._reference.update(self._lag.update(shaped, stamp_s), stamp_s)
-        self._derivative_offset_n = self._reference_value_n      # D on the error, not the measurement
-        self._integrating = stamp_s - self._start_s >= self._integral_hold_s
-        target_n = self._settings.mechanical_force_n - shaped - self._predictor.history_drop_n
-        self._feedforward_v = self._film.high_voltage_for_force_v(target_n)
-
-    def _reference_n(self, setpoint_n: float, stamp_s: float) -> float:
-        return self._reference_value_n
-
-    def _high_voltage_v(self, pid_output_v: float) -> float:
-        return self._feedforward_v + 1000.0 * self._factor * pid_output_v
-
-    def _pid_output_for_v(self, high_voltage_v: float) -> float:
-        return (high_voltage_v - self._feedforward_v) / (1000.0 * self._factor)
-
+__all__ = ['FEEDFORWARD_PARAMS', 'FeedforwardController']
 
 # defaults: config/force_controller.yaml (tests/test_config_files.py checks they agree)
 FEEDFORWARD_PARAMS: tuple[ParamSpec, ...] = (
@@ -171,3 +75,210 @@ FEEDFORWARD_PARAMS: tuple[ParamSpec, ...] = (
               'after); 0 = never held', 's', min=0.0, max=10.0),
 )
 """The ``feedforward`` law's tunables."""
+
+
+class FeedforwardController(ControlLaw):
+    """Model-inverse feedforward plus the nonlinear law's PID (module docstring).
+
+    Args:
+        gains, settings, thickness, limits: as :class:`~.nonlinear.NonlinearController`.
+        film: the film inverse (Eq. 13 both ways) of the model the kernel is from.
+        predictor: the creep predictor; ``predictor.gain`` is the creep
+            compensation of the feedforward.
+        transition_time_s: time to move the feedforward to a new set point [s]; 0 = at once.
+        reference_lowpass_hz: cut-off of the low-pass between the shaped set
+            point and the PID's reference [Hz]; 0 = none.
+        reference_lag_s: time constant of the lag in the PID's reference [s]; 0 = none.
+        integral_hold_s: the integral holds still this long after a set-point change [s].
+    """
+
+    controller_type = 'feedforward'
+
+    # ------------------------------------------------------------ the law interface
+    @classmethod
+    def param_specs(cls) -> tuple[ParamSpec, ...]:
+        return FEEDFORWARD_PARAMS
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any], context: LawContext) -> FeedforwardController:
+        return cls(gains_from_params(params), nonlinear_settings(params, context), context.thickness,
+                   context.limits, film=FilmInverse(context.film, context.thickness),
+                   predictor=CreepPredictor(creep_kernel(context.film), params['creep_compensation_gain']),
+                   transition_time_s=params['transition_time_s'],
+                   reference_lowpass_hz=params['reference_lowpass_hz'],
+                   reference_lag_s=params['reference_lag_s'],
+                   integral_hold_s=params['integral_hold_s'])
+
+    def configure(self, params: Mapping[str, Any], context: LawContext) -> None:
+        """As the nonlinear law's; a new shaping applies from the next set-point change."""
+        self._shaper.transition_time_s = params['transition_time_s']
+        self._integral_hold_s = require_non_negative('integral_hold_s', params['integral_hold_s'])
+        self._shaper.set_reference(params['reference_lowpass_hz'], params['reference_lag_s'])
+        self._predictor.gain = params['creep_compensation_gain']
+        self.set_limits(context.limits)
+        if self._schedule.reconfigure(nonlinear_settings(params, context), context.thickness):
+            self._rescheduled()
+        gains = gains_from_params(params)
+        if gains != self._pid.gains:
+            self.set_gains(gains)
+
+    def __init__(self, gains: PidGains, settings: NonlinearSettings, thickness: ThicknessModel | float,
+                 limits: OutputLimits | None = None, *, film: FilmInverse, predictor: CreepPredictor,
+                 transition_time_s: float = 0.08, reference_lowpass_hz: float = 3.0,
+                 reference_lag_s: float = 0.0, integral_hold_s: float = 0.15) -> None:
+        transition_time_s = require_non_negative('transition_time_s', transition_time_s)
+        self._integral_hold_s = require_non_negative('integral_hold_s', integral_hold_s)
+        self._shaper = SetpointShaper(transition_time_s, reference_lowpass_hz, reference_lag_s)
+        self._feedforward_v = 0.0
+        if not isinstance(film, FilmInverse):
+            raise ValueError(f'film must be a FilmInverse, got {type(film).__name__}')
+        if not isinstance(predictor, CreepPredictor):
+            raise ValueError(f'predictor must be a CreepPredictor, got {type(predictor).__name__}')
+        self._film = film
+        self._predictor = predictor
+        self._schedule = GainSchedule(settings, thickness)
+        self._amplifier = settings.amplifier
+        self._pid = PidCore(gains)
+        self._limits = OutputLimits() if limits is None else checked_limits(limits)
+        self._clock = SampleClock()
+        self.reset()
+
+    # ------------------------------------------------------------------ settings
+    @property
+    def gains(self) -> PidGains:
+        """The gains in use."""
+        return self._pid.gains
+
+    @property
+    def settings(self) -> NonlinearSettings:
+        """The factor's settings in use."""
+        return self._schedule.settings
+
+    @property
+    def limits(self) -> OutputLimits:
+        """The output limits in use."""
+        return self._limits
+
+    @property
+    def predictor(self) -> CreepPredictor:
+        """The creep predictor (kernel and gain)."""
+        return self._predictor
+
+    @property
+    def last_output(self) -> ControlOutput | None:
+        """The output of the last accepted step, None before the first one."""
+        return self._last_output
+
+    @property
+    def feedforward_v(self) -> float:
+        """V_ff of the last step, the model's high voltage for the shaped set point [V]."""
+        return self._feedforward_v
+
+    @property
+    def shaped_setpoint_n(self) -> float:
+        """The set point along its transition at the last step [N]."""
+        return self._shaper.shaped_n
+
+    def set_gains(self, gains: PidGains) -> None:
+        """Change the gains live; the integral is re-initialised so that the command does not jump."""
+        self._pid.gains = gains
+        self._rebase()
+
+    def set_settings(self, settings: NonlinearSettings) -> None:
+        """Change the factor's settings live; bumpless, as :meth:`set_gains`."""
+        self._schedule.settings = settings
+        self._rescheduled()
+
+    def set_thickness(self, thickness: ThicknessModel | float) -> None:
+        """Change the factor's thickness model live; bumpless, as :meth:`set_gains`."""
+        self._schedule.thickness = thickness
+        self._rescheduled()
+
+    def set_limits(self, limits: OutputLimits) -> None:
+        """Change the output limits; the next step respects them."""
+        self._limits = checked_limits(limits)
+
+    def gain_factor(self, measured_force_n: float) -> tuple[float, float, float, float]:
+        """The factor for a measured force, without the low-pass (as the nonlinear law's)."""
+        return self._schedule.factor_at(measured_force_n)
+
+    def reset(self, command_v: float | None = None) -> None:
+        """Forget all state; the next step starts a transition from the force it measures."""
+        if command_v is not None:
+            command_v = require_finite('command_v', command_v)
+        self._last_command_v: float | None = command_v
+        self._last_output: ControlOutput | None = None
+        self._pid.reset()
+        self._clock.reset()
+        self._schedule.reset()
+        self._predictor.reset(self._applied_force_n(command_v if command_v is not None else 0.0))
+        self._shaper.reset()
+
+    # ---------------------------------------------------------------- the step
+    def update(self, setpoint_n: float, measured_force_n: float, stamp_s: float) -> ControlOutput:
+        """Run one control step on a load-cell sample and return its output (as ``pid``'s).
+
+        ``error_n`` is taken against the PID's reference, not the set point.
+        """
+        setpoint_n = require_finite('setpoint_n', setpoint_n)
+        measured_force_n = require_finite('measured_force_n', measured_force_n)
+        stamp_s = require_finite('stamp_s', stamp_s)
+        predictor, schedule, shaper = self._predictor, self._schedule, self._shaper
+        predictor.advance(stamp_s)                                   # the creep up to this sample
+        shaped_n = shaper.update(setpoint_n, measured_force_n, stamp_s)         # the half-cosine
+        target_n = schedule.settings.mechanical_force_n - shaped_n - predictor.history_drop_n  # F_es*
+        self._feedforward_v = self._film.high_voltage_for_force_v(target_n)     # V_ff, Eq. 13
+        error_n = measured_force_n - shaper.reference_n              # against the lagged reference
+        limits = self._limits
+        dt_s = self._clock.period_s(stamp_s, limits.max_dt_s)
+        if dt_s is None:                                             # the stamp does not advance:
+            predictor.apply(self._applied_force_n(self._last_output.command_v))   # the last command
+            return self._last_output
+
+        schedule.update(measured_force_n, dt_s)                      # g of Eqs. 16-17
+        pid = self._pid
+        integrating = stamp_s - shaper.change_stamp_s >= self._integral_hold_s
+        p_v, d_v = pid.step(error_n, error_n, dt_s, integrate=integrating)    # Eq. 11, D on the error
+        last_command_v = self._last_command_v
+        if dt_s == 0.0 and last_command_v is not None:              # no period: continue from the command
+            pid.hold(self._pid_output_v(limits.apply(last_command_v, None, 0.0)), p_v)
+        pid_output_v = p_v + pid.integral_v + d_v
+
+        high_voltage_v = self._feedforward_v + HIGH_VOLTAGE_PER_V * schedule.factor * pid_output_v
+        unlimited_v = self._amplifier.command_v(high_voltage_v)                 # Eq. 18
+        command_v = limits.apply(unlimited_v, last_command_v, dt_s)
+        saturated = abs(command_v - unlimited_v) > SATURATION_TOLERANCE_V
+        if saturated:
+            pid.track(self._pid_output_v(command_v), pid_output_v, dt_s)         # anti-windup
+        output = ControlOutput(self.controller_type, stamp_s, setpoint_n, measured_force_n, error_n,
+                               p_v, pid.integral_v, d_v, schedule.factor, schedule.raw_factor,
+                               schedule.thickness_m, schedule.electrostatic_force_n,
+                               command_v, saturated)
+        self._clock.accept(stamp_s)
+        self._last_command_v = command_v
+        self._last_output = output
+        predictor.apply(self._applied_force_n(command_v))            # held until the next sample
+        return output
+
+    # ---------------------------------------------------------------- internals
+    def _applied_force_n(self, command_v: float) -> float:
+        """x = c V_kv²/z of a command, through Eq. 12, at the present z [N]."""
+        return self._film.applied_force_n(self._amplifier.high_voltage_v(command_v),
+                                          self._schedule.thickness_m)
+
+    def _pid_output_v(self, command_v: float) -> float:
+        """The PID output q that gives ``command_v`` at the present factor and feedforward."""
+        return ((self._amplifier.high_voltage_v(command_v) - self._feedforward_v)
+                / (HIGH_VOLTAGE_PER_V * self._schedule.factor))
+
+    def _rebase(self) -> None:
+        """Re-initialise the integral so that the present gains and maps reproduce the last command."""
+        if self._last_output is not None:
+            self._pid.rebase(self._pid_output_v(self._last_command_v))
+
+    def _rescheduled(self) -> None:
+        """After new settings or thickness: the factor at the last sample again, then :meth:`_rebase`."""
+        self._amplifier = self._schedule.settings.amplifier
+        if self._last_output is not None:
+            self._schedule.refresh()
+            self._rebase()

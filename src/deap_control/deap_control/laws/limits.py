@@ -1,4 +1,4 @@
-"""The output limits shared by the force-control laws.
+"""The output limits on the command V_sig, shared by the force-control laws.
 
 The laws run once per load-cell sample (1 kHz), so everything here is plain
 Python floats; no numpy in the hot path. Their argument checks are
@@ -11,6 +11,10 @@ from dataclasses import dataclass
 
 from deap_common.checks import require_finite, require_non_negative, require_positive
 
+SATURATION_TOLERANCE_V = 1e-9
+"""A command counts as limited (``ControlOutput.saturated``) only when the limits moved it by
+more than this [V]; it absorbs the round-off of mapping a command back and forth."""
+
 
 @dataclass(frozen=True)
 class OutputLimits:
@@ -20,8 +24,8 @@ class OutputLimits:
     0–10 V). ``max_rate_v_per_s`` bounds how fast the command may change; 0
     disables the rate limit (a ROS parameter cannot hold None). ``max_dt_s``
     is the longest gap between two load-cell stamps still treated as one
-    sample period; a longer gap re-synchronises the law (see
-    :meth:`deap_control.laws.pid.PidController.update`).
+    sample period; a longer gap re-synchronises the law
+    (:class:`~.sample_clock.SampleClock`).
 
     The amplifier driver enforces its own absolute and slew limits whatever
     the law asks; these are the law's, and they feed its anti-windup. The
@@ -58,3 +62,10 @@ class OutputLimits:
             value = min(max(value, last_command_v - step), last_command_v + step)
             value = min(max(value, self.min_v), self.max_v)
         return value
+
+
+def checked_limits(limits: OutputLimits) -> OutputLimits:
+    """``limits``, or ``ValueError`` if it is not an :class:`OutputLimits`."""
+    if not isinstance(limits, OutputLimits):
+        raise ValueError(f'limits must be an OutputLimits, got {type(limits).__name__}')
+    return limits

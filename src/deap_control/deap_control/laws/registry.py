@@ -113,13 +113,13 @@ class LawRegistry:
         self._entries = {n: self._entries[n] for n in order}
 
     @classmethod
-    def discover(cls, group: str = ENTRY_POINT_GROUP) -> 'LawRegistry':
+    def discover(cls, group: str = ENTRY_POINT_GROUP) -> LawRegistry:
         """Every law of the entry-point ``group`` installed on ``sys.path``, loaded once."""
         return cls(load_entry(ep.name, ep.value, ep.load)
                    for ep in importlib.metadata.entry_points(group=group))
 
     @classmethod
-    def of(cls, laws: Mapping[str, type[ControlLaw]]) -> 'LawRegistry':
+    def of(cls, laws: Mapping[str, type[ControlLaw]]) -> LawRegistry:
         """A registry of the given classes (tests, offline tools)."""
         return cls(load_entry(name, f'{law.__module__}:{law.__qualname__}', lambda law=law: law)
                    for name, law in laws.items())

@@ -33,6 +33,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from deap_common.params import param_specs, setting, validate_settings
 from deap_driver.backends.base import AmplifierBackend, AmplifierMonitor, BoardFault
 from deap_driver.backends.serial_link import SerialLink
 from deap_driver.protocol import (
@@ -47,7 +48,6 @@ from deap_driver.protocol import (
     format_reset_command,
     format_voltage_command,
 )
-from deap_common.params import param_specs, setting, validate_settings
 
 
 @dataclass(frozen=True)

@@ -30,10 +30,10 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from deap_common.params import param_specs, setting, validate_settings
 from deap_driver.backends.base import LoadCellBackend, Sample
 from deap_driver.backends.serial_link import SerialLink
 from deap_driver.protocol import DEFAULT_BAUDRATE, LoadCellStreamDecoder
-from deap_common.params import param_specs, setting, validate_settings
 
 
 @dataclass(frozen=True)

@@ -23,16 +23,15 @@ import time
 from collections import deque
 from collections.abc import Callable
 
-from deap_msgs.msg import WireSample
 from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from deap_driver.backends.base import (AmplifierBackend, AmplifierMonitor, BoardFault,
-                                       LoadCellBackend, Sample)
 from deap_common import rosutil, wires
 from deap_common.cdr import WireValue
 from deap_common.clocks import monotonic_stamp_s, read_clock_pair
+from deap_driver.backends.base import AmplifierBackend, AmplifierMonitor, BoardFault, LoadCellBackend, Sample
+from deap_msgs.msg import WireSample
 
 
 class SimLoadCell(LoadCellBackend):

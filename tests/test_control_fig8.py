@@ -33,7 +33,7 @@ from deap_sim.closed_loop import PAPER_STAIRCASE, ClosedLoopRun, LoopElements, s
 from deap_testing.shipped_laws import pid_from_config
 
 DELAYS = (0, 1, 2)
-#: Issue 11 item 2 is not met by today's defaults: with the drive lag off the PID's ring is
+#: The PID's defaults do not show Fig. 8 (the acceptance below): with the drive lag off the PID's ring is
 #: the 40 Hz clamp mode (unstable from about 3.5 N at 0 samples of delay, 3.4 N at 1), and with
 #: film_drive_tau_s = 50 ms and the PID re-tuned at 4.0 N by tune_gains the clamp mode is damped
 #: at every level but no step rings (the slow pair keeps zeta >= 0.53 down to 2.5 N). Adding the
@@ -48,7 +48,7 @@ DELAYS = (0, 1, 2)
 #: force gives the true force's verdict at 3.1 N in 3 of 12 noisy runs; a 60 ms dead time makes a ring
 #: that noise cannot decide, but its frequency does not rise and the bench has no such delay.
 #: These tests state the target; drop the mark when the defaults meet it.
-NOT_YET = pytest.mark.xfail(strict=True, reason='issue 11 item 2: the PID defaults do not yet show Fig. 8')
+NOT_YET = pytest.mark.xfail(strict=True, reason="the PID defaults do not show the paper's Fig. 8 (docs/controllers.md)")
 
 HIGH = (4.0, 3.7, 3.4)          # satisfactory: no oscillation (4.3 N is the lead-in)
 LOW = (3.1, 2.8)                # Fig. 8: oscillating, more and faster as the force falls

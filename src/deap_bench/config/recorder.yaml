@@ -7,7 +7,7 @@ recorder:
     # Bag folder to create (must not exist yet); empty = runs/run_<UTC date and time>
     # in the working directory.
     bag: ''
-    # Topics to record (absolute names). Default: every topic of DESIGN.md, the
+    # Topics to record (absolute names). Default: every topic of docs/architecture.md, the
     # parameter events, the diagnostics and the experiment's latched set-point profile.
     topics:
       - /force_setpoint

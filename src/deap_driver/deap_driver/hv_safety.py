@@ -97,6 +97,7 @@ from deap_driver.hv_settings import (
     AMPLIFIER_MODEL,
     DISARM_HINT,
     FIXED_WHILE_ARMED,
+    HV_COLLAPSE_OUTPUT_SETTLE_S,
     HV_SAFETY_PARAMS,
     LOWER_IS_SAFER,
     MONITOR_CURRENT_TOLERANCE_A,
@@ -135,6 +136,10 @@ class HvSafety:
         self._step = self._step_detector(self._settings)
         self._oscillation = self._oscillation_detector(self._settings)
         self._last_monitor: tuple[float, float, float] | None = None  # (now_s, hv_v, output_v)
+        # the output's own falls, for the HV collapse: its peak since the last fall by more
+        # than hv_collapse_fraction, and when that fall was (HV_COLLAPSE_OUTPUT_SETTLE_S)
+        self._output_peak_v = 0.0
+        self._output_fell_s: float | None = None
         self._zero_pending = False
         self._fault_time_s: float | None = None
         self._zero_time_s: float | None = None
@@ -246,6 +251,7 @@ class HvSafety:
         limit = settings.v_sig_limit_v
         self._target_v = min(self._target_v, limit)
         self._output_v = min(self._output_v, limit)
+        self._track_output_fall(self._last_update_s)
         if (settings.breakdown_window_s, settings.breakdown_reference_s) != (
                 old.breakdown_window_s, old.breakdown_reference_s):
             self._step = self._step_detector(settings)
@@ -271,6 +277,7 @@ class HvSafety:
             self._last_update_s = now_s
             self._zero_pending = False
             self._last_monitor = None
+            self._output_peak_v = self._output_v
             self._oscillation.hold()
         return True, 'armed'
 
@@ -358,7 +365,10 @@ class HvSafety:
         A monitored HV that falls by more than ``hv_collapse_fraction`` between two
         readings (from at least ``hv_collapse_min_v``, at most
         ``MONITOR_GAP_MAX_S`` apart) while the output was held -- it fell by less
-        than that fraction itself -- is a short across the film: ``BREAKDOWN``.
+        than that fraction itself, then and for ``HV_COLLAPSE_OUTPUT_SETTLE_S`` before
+        (a reading lags the output it shows: after the output's own fall, a late reading
+        from before it and a later one are no collapse, whatever the output is now) --
+        is a short across the film: ``BREAKDOWN``.
         """
         now_s = _check_time(now_s)
         s = self._settings
@@ -384,8 +394,11 @@ class HvSafety:
             return None
         last_s, last_hv_v, last_output_v = last
         kept = 1.0 - s.hv_collapse_fraction
+        settled = (self._output_fell_s is None
+                   or now_s - self._output_fell_s > HV_COLLAPSE_OUTPUT_SETTLE_S)
         if (now_s - last_s <= MONITOR_GAP_MAX_S and last_hv_v >= s.hv_collapse_min_v
-                and hv_v < kept * last_hv_v and self._output_v >= kept * last_output_v):
+                and hv_v < kept * last_hv_v and self._output_v >= kept * last_output_v
+                and settled):
             return self._latch(
                 FaultCode.BREAKDOWN,
                 f'monitored HV collapsed from {last_hv_v:.0f} V to {hv_v:.0f} V within '
@@ -417,6 +430,7 @@ class HvSafety:
         self._target_v = 0.0
         self._clamped = False
         self._output_v = 0.0
+        self._output_peak_v = 0.0
         self._last_command_s = None
         self._last_update_s = now_s
         self._step.clear()
@@ -458,6 +472,7 @@ class HvSafety:
             elif target < out:
                 out = max(target, out - step)
             self._output_v = min(out, s.v_sig_limit_v)
+            self._track_output_fall(now_s)
         if self._zero_pending and self._output_v == 0.0:
             self._zero_pending = False
             self._zero_time_s = now_s
@@ -490,6 +505,15 @@ class HvSafety:
     def _oscillation_detector(s: HvSafetySettings) -> OscillationDetector:
         return OscillationDetector(s.oscillation_rms_n, s.oscillation_window_s,
                                    s.oscillation_persist_s)
+
+    def _track_output_fall(self, now_s: float) -> None:
+        """Note when the output fell by more than ``hv_collapse_fraction`` from its peak."""
+        out = self._output_v
+        if out > self._output_peak_v:
+            self._output_peak_v = out
+        elif out < (1.0 - self._settings.hv_collapse_fraction) * self._output_peak_v:
+            self._output_fell_s = now_s
+            self._output_peak_v = out
 
     def _latch(self, code: FaultCode, reason: str, now_s: float) -> Fault | None:
         """Latch a fault: the output to 0 now, or (:data:`RAMPED_FAULTS`) down at the slew limit.
@@ -525,7 +549,8 @@ def _describe_ring(ring: Oscillation, s: HvSafetySettings) -> str:
 
 __all__ = [
     'AMPLIFIER_INPUT_RANGE_V', 'AMPLIFIER_MODEL', 'DISARM_HINT', 'FIXED_WHILE_ARMED', 'HV_SAFETY_PARAMS',
-    'LOWER_IS_SAFER', 'MONITOR_CURRENT_TOLERANCE_A', 'MONITOR_GAP_MAX_S', 'PAPER_C10_V_PER_V', 'PAPER_C11_V',
+    'HV_COLLAPSE_OUTPUT_SETTLE_S', 'LOWER_IS_SAFER', 'MONITOR_CURRENT_TOLERANCE_A', 'MONITOR_GAP_MAX_S',
+    'PAPER_C10_V_PER_V', 'PAPER_C11_V',
     'RAMPED_FAULTS', 'Fault', 'FaultCode', 'HvSafety', 'HvSafetySettings', 'HvState', 'changed_settings',
     'describe_change', 'limits_in_force', 'loosened',
 ]

@@ -21,6 +21,13 @@ PAPER_C11_V = 210.0
 MONITOR_CURRENT_TOLERANCE_A = 1.0e-6
 #: Two monitor readings further apart than this are not compared for an HV collapse [s].
 MONITOR_GAP_MAX_S = 0.1
+#: An HV collapse is not judged for this long after the output itself fell by more than
+#: ``hv_collapse_fraction`` [s]: a monitor reading shows what the amplifier was given some
+#: time before it is read (a plant or board that was not run, a backlog on the wire), so a
+#: pair of readings may straddle the output's own fall even when the output is low at both.
+#: Longer than the lag of a monitor behind the output that latches no other fault (the
+#: amplifier watchdog's 0.5 s), with the gap between two compared readings.
+HV_COLLAPSE_OUTPUT_SETTLE_S = 1.0
 
 AMPLIFIER_INPUT_RANGE_V = 10.0
 """Full scale of the amplifier input V_sig (0-10 V; about 0-10.9 kV through Eq. 12): a

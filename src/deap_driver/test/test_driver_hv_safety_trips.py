@@ -9,7 +9,7 @@ import re
 import pytest
 from hv_safety_helpers import armed_core, drive
 
-from deap_driver.hv_safety import FaultCode, HvSafety
+from deap_driver.hv_safety import HV_COLLAPSE_OUTPUT_SETTLE_S, FaultCode, HvSafety, HvSafetySettings
 
 
 def test_breakdown_force_step_latches_within_the_window():
@@ -217,3 +217,52 @@ def test_fault_codes_are_stable_integers():
     assert [c.value for c in FaultCode] == [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
     assert FaultCode.DRIVER_STALL == 8
     assert FaultCode.OSCILLATION == 9 and FaultCode.MONITOR_INVALID == 10
+
+
+def test_late_monitor_readings_after_the_outputs_own_fall_are_no_collapse():
+    """A starved plant: the load cell was silent for 0.16 s, the controller commanded 0 and
+    the output ramped to 0 at the slew limit while the plant sent no monitor reading; the
+    readings that came after lagged the output -- 1215 V (what the amplifier was given
+    during the ramp), then 216 V 61 ms later (its 210 V offset at 0 V) -- with the output 0
+    at both. The amplifier was following the driver's own fall: no BREAKDOWN."""
+    s = HvSafetySettings()                       # the defaults: 20 V/s
+    core = HvSafety(s, now_s=0.0)
+    core.force_sample(3.5, 0.0)
+    assert core.arm(0.0)[0]
+    t, v_hold = 0.0, 2.43                        # ~2810 V through Eq. 12
+    while t < 1.0:                               # ramp up and hold, monitors every 10 ms
+        t = round(t + 0.005, 9)
+        core.command(v_hold, t)
+        core.force_sample(3.5, t)
+        core.update(t)
+        if round(t * 1000) % 10 == 0:
+            assert core.monitor(t, hv_v=s.v_kv_of(core.output_v)) is None
+    while core.output_v > 0.0 or t < 1.3:        # the controller commands 0; no monitor reading
+        t = round(t + 0.005, 9)
+        core.command(0.0, t)
+        core.force_sample(3.5, t)
+        core.update(t)
+    assert core.output_v == 0.0
+    assert core.monitor(t, hv_v=1215.0) is None  # late: the first reading after a gap, not compared
+    t = round(t + 0.061, 9)
+    core.force_sample(3.5, t)
+    core.update(t)
+    assert core.monitor(t, hv_v=216.0) is None, core.fault.reason
+    assert core.fault is None
+
+
+def test_hv_collapse_after_the_output_settled_again_is_a_breakdown():
+    """The output fell and rose again: once HV_COLLAPSE_OUTPUT_SETTLE_S has passed, an HV
+    collapse with the output held latches BREAKDOWN again."""
+    core = armed_core()
+    t = 0.0
+    for target, until in ((5.0, 0.6), (1.0, 1.1), (5.0, 1.6)):   # 10 V/s: each reached
+        drive(core, t, until, 0.001, target)
+        t = until
+    assert core.output_v == pytest.approx(5.0)
+    t = 1.6 + HV_COLLAPSE_OUTPUT_SETTLE_S
+    drive(core, 1.6, t, 0.001, 5.0)
+    assert core.monitor(t, hv_v=5500.0) is None
+    assert core.monitor(t + 0.01, hv_v=5480.0) is None
+    fault = core.monitor(t + 0.02, hv_v=300.0)
+    assert fault is not None and fault.code is FaultCode.BREAKDOWN

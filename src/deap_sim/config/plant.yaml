@@ -50,7 +50,7 @@ plant:
     ogden_mu2_pa: 500.0
     # Ogden alpha2 of Eq. 20 [-]; chosen (strain stiffening, Fig. 6)
     ogden_alpha2: 4.0
-    # bulk modulus K over the small-strain shear modulus G0 [-]; DESIGN.md physics notes (VHB: K ~ 1e5 G)
+    # bulk modulus K over the small-strain shear modulus G0 [-]; docs/architecture.md physics notes (VHB: K ~ 1e5 G)
     bulk_to_shear_ratio: 100000.0
     # in-plane stiffness M_s against which the electroded strip spreads into the passive film: the Maxwell pressure thins it by a further P/M_s beyond Eq. 9 (0 = fully confined, Eq. 9 alone) [Pa]; chosen: off (the paper models the strip as fully confined, Eq. 9); see film.py
     electrode_spread_modulus_pa: 0.0

@@ -22,7 +22,11 @@ of this package, each in a module named for what it holds:
 * :mod:`.film_model`: the film model's thickness table and its inverse (Eqs. 1, 9, 13);
 * :mod:`.creep_compensation`: the Prony-series creep predictor and its voltage correction;
 * :mod:`.setpoint_shaping`: the feedforward law's set-point transition and reference;
-* :mod:`.filters`: the first-order low-pass.
+* :mod:`.filters`: the first-order low-pass;
+* :mod:`.law_parts`: the frame of every law's step, which each law holds as one
+  attribute (:class:`~.law_parts.PidParts`: the PID core, the sample clock, the
+  limits and the last command; :class:`~.law_parts.NonlinearParts`: those, the
+  factor of Eqs. 16–17 and the compensation of Eq. 18).
 
 Each law takes one load-cell sample per call, ``update(setpoint_n,
 measured_force_n, stamp_s)``, and returns a :class:`ControlOutput` holding

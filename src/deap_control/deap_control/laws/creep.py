@@ -30,17 +30,23 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from deap_common.checks import require_finite
 from deap_common.params import ParamSpec
 
 from .amplifier import HIGH_VOLTAGE_PER_V
 from .base import ControlLaw, ControlOutput, LawContext
 from .creep_compensation import CREEP_GAIN_SPEC, CreepCompensation, CreepPredictor, creep_kernel
 from .film_model import FilmInverse, ThicknessModel
-from .gain_schedule import NONLINEAR_PARAMS, GainSchedule, NonlinearSettings, nonlinear_settings
-from .limits import SATURATION_TOLERANCE_V, OutputLimits, checked_limits
-from .pid_core import PidCore, PidGains, gains_from_params, relabelled
-from .sample_clock import SampleClock
+from .gain_schedule import NONLINEAR_PARAMS, NonlinearSettings
+from .law_parts import (
+    NonlinearParts,
+    checked_film,
+    checked_predictor,
+    creep_arguments,
+    finite_sample,
+    nonlinear_arguments,
+)
+from .limits import OutputLimits
+from .pid_core import PidGains, relabelled
 
 __all__ = ['CREEP_COMPENSATED_PARAMS', 'CreepCompensatedController', 'CreepPredictor', 'creep_kernel']
 
@@ -54,6 +60,9 @@ CREEP_COMPENSATED_PARAMS: tuple[ParamSpec, ...] = (
 
 class CreepCompensatedController(ControlLaw):
     """The nonlinear law (Eqs. 16–19) with the creep feed-forward of the module docstring.
+
+    Its PID core, clock, limits, factor and amplifier compensation are a
+    :class:`~.law_parts.NonlinearParts`, as the nonlinear law's.
 
     Args:
         gains, settings, thickness, limits: as :class:`~.nonlinear.NonlinearController`.
@@ -70,9 +79,7 @@ class CreepCompensatedController(ControlLaw):
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], context: LawContext) -> CreepCompensatedController:
-        return cls(gains_from_params(params), nonlinear_settings(params, context), context.thickness,
-                   context.limits, film=FilmInverse(context.film, context.thickness),
-                   predictor=CreepPredictor(creep_kernel(context.film), params['creep_compensation_gain']))
+        return cls(*nonlinear_arguments(params, context), **creep_arguments(params, context))
 
     def configure(self, params: Mapping[str, Any], context: LawContext) -> None:
         """New creep gain (from the next step), gains, settings, thickness and limits, bumplessly.
@@ -81,45 +88,32 @@ class CreepCompensatedController(ControlLaw):
         (the node's ``film_params_file`` is read at start-up only).
         """
         self._predictor.gain = params['creep_compensation_gain']
-        self.set_limits(context.limits)
-        if self._schedule.reconfigure(nonlinear_settings(params, context), context.thickness):
-            self._rescheduled()
-        gains = gains_from_params(params)
-        if gains != self._pid.gains:
-            self.set_gains(gains)
+        self._parts.configure(params, context, self._pid_output_v)
 
     def __init__(self, gains: PidGains, settings: NonlinearSettings, thickness: ThicknessModel | float,
                  limits: OutputLimits | None = None, *, film: FilmInverse,
                  predictor: CreepPredictor) -> None:
-        if not isinstance(film, FilmInverse):
-            raise ValueError(f'film must be a FilmInverse, got {type(film).__name__}')
-        if not isinstance(predictor, CreepPredictor):
-            raise ValueError(f'predictor must be a CreepPredictor, got {type(predictor).__name__}')
-        self._film = film
-        self._predictor = predictor
+        self._film = checked_film(film)
+        self._predictor = checked_predictor(predictor)
         self._creep = CreepCompensation(film.electrostatic_coefficient)
-        self._schedule = GainSchedule(settings, thickness)
-        self._amplifier = settings.amplifier
-        self._pid = PidCore(gains)
-        self._limits = OutputLimits() if limits is None else checked_limits(limits)
-        self._clock = SampleClock()
+        self._parts = NonlinearParts(gains, settings, thickness, limits)
         self.reset()
 
     # ------------------------------------------------------------------ settings
     @property
     def gains(self) -> PidGains:
         """The gains in use."""
-        return self._pid.gains
+        return self._parts.pid.gains
 
     @property
     def settings(self) -> NonlinearSettings:
         """The factor's settings in use."""
-        return self._schedule.settings
+        return self._parts.schedule.settings
 
     @property
     def limits(self) -> OutputLimits:
         """The output limits in use."""
-        return self._limits
+        return self._parts.limits
 
     @property
     def predictor(self) -> CreepPredictor:
@@ -129,102 +123,62 @@ class CreepCompensatedController(ControlLaw):
     @property
     def last_output(self) -> ControlOutput | None:
         """The output of the last accepted step, None before the first one."""
-        return self._last_output
+        return self._parts.last_output
 
     def set_gains(self, gains: PidGains) -> None:
         """Change the gains live; the integral is re-initialised so that the command does not jump."""
-        self._pid.gains = gains
-        self._rebase()
+        self._parts.set_gains(gains, self._pid_output_v)
 
     def set_settings(self, settings: NonlinearSettings) -> None:
         """Change the factor's settings live; bumpless, as :meth:`set_gains`."""
-        self._schedule.settings = settings
-        self._rescheduled()
+        self._parts.set_settings(settings, self._pid_output_v)
 
     def set_thickness(self, thickness: ThicknessModel | float) -> None:
         """Change the factor's thickness model live; bumpless, as :meth:`set_gains`."""
-        self._schedule.thickness = thickness
-        self._rescheduled()
+        self._parts.set_thickness(thickness, self._pid_output_v)
 
     def set_limits(self, limits: OutputLimits) -> None:
         """Change the output limits; the next step respects them."""
-        self._limits = checked_limits(limits)
+        self._parts.set_limits(limits)
 
     def gain_factor(self, measured_force_n: float) -> tuple[float, float, float, float]:
         """The factor for a measured force, without the low-pass (as the nonlinear law's)."""
-        return self._schedule.factor_at(measured_force_n)
+        return self._parts.schedule.factor_at(measured_force_n)
 
     def reset(self, command_v: float | None = None) -> None:
         """Forget all state; the film is taken as relaxed at the given command (0 V_sig if None)."""
-        if command_v is not None:
-            command_v = require_finite('command_v', command_v)
-        self._last_command_v: float | None = command_v
-        self._last_output: ControlOutput | None = None
-        self._pid.reset()
-        self._clock.reset()
-        self._schedule.reset()
-        self._predictor.reset(self._applied_force_n(command_v if command_v is not None else 0.0))
+        self._parts.reset(command_v)
+        self._predictor.reset(self._parts.held_force_n(self._film))   # the film relaxed at that command
 
     # ---------------------------------------------------------------- the step
     def update(self, setpoint_n: float, measured_force_n: float, stamp_s: float) -> ControlOutput:
         """Run one control step on a load-cell sample and return its output (as ``pid``'s)."""
-        setpoint_n = require_finite('setpoint_n', setpoint_n)
-        measured_force_n = require_finite('measured_force_n', measured_force_n)
-        stamp_s = require_finite('stamp_s', stamp_s)
-        predictor, schedule = self._predictor, self._schedule
+        setpoint_n, measured_force_n, stamp_s = finite_sample(setpoint_n, measured_force_n, stamp_s)
+        parts, predictor, film = self._parts, self._predictor, self._film
+        schedule = parts.schedule
         predictor.advance(stamp_s)                                   # the creep up to this sample
         self._creep.update(predictor.history_drop_n, schedule.thickness_m)   # Δ z/c
         error_n = measured_force_n - setpoint_n                      # Eq. 10, reverse acting
-        limits = self._limits
-        dt_s = self._clock.period_s(stamp_s, limits.max_dt_s)
+        dt_s = parts.period_s(stamp_s)
         if dt_s is None:                                             # the stamp does not advance:
-            predictor.apply(self._applied_force_n(self._last_output.command_v))   # the last command
-            return self._last_output
+            predictor.apply(parts.applied_force_n(film, parts.last_output.command_v))   # the last command
+            return parts.last_output
 
         schedule.update(measured_force_n, dt_s)                      # g of Eqs. 16-17
-        pid = self._pid
-        p_v, d_v = pid.step(error_n, measured_force_n, dt_s)        # Eq. 11, D on the measurement
-        last_command_v = self._last_command_v
-        if dt_s == 0.0 and last_command_v is not None:              # no period: continue from the command
-            pid.hold(self._pid_output_v(limits.apply(last_command_v, None, 0.0)), p_v)
-        pid_output_v = p_v + pid.integral_v + d_v
-
+        # Eq. 11, D on the measurement; without a period, continuing from the last command
+        p_v, d_v, pid_output_v = parts.pid_terms(error_n, measured_force_n, dt_s, self._pid_output_v)
         requested_v = HIGH_VOLTAGE_PER_V * schedule.factor * pid_output_v      # V_q = 1000 g q
         high_voltage_v = self._creep.high_voltage_v(requested_v)               # less the creep
-        unlimited_v = self._amplifier.command_v(high_voltage_v)                # Eq. 18
-        command_v = limits.apply(unlimited_v, last_command_v, dt_s)
-        saturated = abs(command_v - unlimited_v) > SATURATION_TOLERANCE_V
-        if saturated:
-            pid.track(self._pid_output_v(command_v), pid_output_v, dt_s)        # anti-windup
-        output = ControlOutput(self.controller_type, stamp_s, setpoint_n, measured_force_n, error_n,
-                               p_v, pid.integral_v, d_v, schedule.factor, schedule.raw_factor,
-                               schedule.thickness_m, schedule.electrostatic_force_n,
-                               command_v, saturated)
-        self._clock.accept(stamp_s)
-        self._last_command_v = command_v
-        self._last_output = output
-        predictor.apply(self._applied_force_n(command_v))            # held until the next sample
+        unlimited_v = parts.amplifier.command_v(high_voltage_v)                # Eq. 18
+        command_v, saturated = parts.limit(unlimited_v, pid_output_v, dt_s, self._pid_output_v)
+        output = parts.accept(self.controller_type, stamp_s, setpoint_n, measured_force_n, error_n,
+                              p_v, d_v, command_v, saturated)
+        predictor.apply(parts.applied_force_n(film, command_v))     # held until the next sample
         return output
 
     # ---------------------------------------------------------------- internals
-    def _applied_force_n(self, command_v: float) -> float:
-        """x = c V_kv²/z of a command, through Eq. 12, at the present z [N]."""
-        return self._film.applied_force_n(self._amplifier.high_voltage_v(command_v),
-                                          self._schedule.thickness_m)
-
     def _pid_output_v(self, command_v: float) -> float:
         """The PID output q that gives ``command_v`` at the present factor and creep correction."""
-        requested_v = self._creep.requested_high_voltage_v(self._amplifier.high_voltage_v(command_v))
-        return requested_v / (HIGH_VOLTAGE_PER_V * self._schedule.factor)
-
-    def _rebase(self) -> None:
-        """Re-initialise the integral so that the present gains and maps reproduce the last command."""
-        if self._last_output is not None:
-            self._pid.rebase(self._pid_output_v(self._last_command_v))
-
-    def _rescheduled(self) -> None:
-        """After new settings or thickness: the factor at the last sample again, then :meth:`_rebase`."""
-        self._amplifier = self._schedule.settings.amplifier
-        if self._last_output is not None:
-            self._schedule.refresh()
-            self._rebase()
+        parts = self._parts
+        requested_v = self._creep.requested_high_voltage_v(parts.amplifier.high_voltage_v(command_v))
+        return requested_v / (HIGH_VOLTAGE_PER_V * parts.schedule.factor)

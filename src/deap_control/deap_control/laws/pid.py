@@ -34,17 +34,15 @@ one law to another, call ``new_law.reset(command_v=old_law.last_output.command_v
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
-from deap_common.checks import require_finite
 from deap_common.params import ParamSpec
 
 from .base import ControlLaw, ControlOutput, LawContext
-from .limits import SATURATION_TOLERANCE_V, OutputLimits, checked_limits
-from .pid_core import GAIN_NAMES, PidCore, PidGains, gain_specs, gains_from_params
-from .sample_clock import SampleClock
+from .law_parts import PidParts, finite_sample
+from .limits import OutputLimits
+from .pid_core import GAIN_NAMES, PidGains, gain_specs, gains_from_params
 
 __all__ = ['GAIN_NAMES', 'PID_PARAMS', 'ControlOutput', 'PidController', 'PidGains', 'gain_specs',
            'gains_from_params']
@@ -59,7 +57,8 @@ class PidController(ControlLaw):
 
     The ``pid`` entry of the law group ``deap_control.laws``; its parameters
     are :data:`PID_PARAMS` under ``pid.``. A lab's PID with its own defaults
-    subclasses it and overrides :meth:`param_specs` only.
+    subclasses it and overrides :meth:`param_specs` only. Its PID core, clock,
+    limits and last command are a :class:`~.law_parts.PidParts`.
 
     Args:
         gains: the gains of Eq. 11.
@@ -79,32 +78,27 @@ class PidController(ControlLaw):
 
     def configure(self, params: Mapping[str, Any], context: LawContext) -> None:
         """New gains and limits, bumplessly (:meth:`set_gains`)."""
-        gains = gains_from_params(params)
-        self.set_limits(context.limits)
-        if gains != self._pid.gains:
-            self.set_gains(gains)
+        self._parts.configure(params, context)
 
     def __init__(self, gains: PidGains, limits: OutputLimits | None = None) -> None:
-        self._pid = PidCore(gains)
-        self._limits = OutputLimits() if limits is None else checked_limits(limits)
-        self._clock = SampleClock()
+        self._parts = PidParts(gains, limits)
         self.reset()
 
     # ------------------------------------------------------------------ settings
     @property
     def gains(self) -> PidGains:
         """The gains in use."""
-        return self._pid.gains
+        return self._parts.pid.gains
 
     @property
     def limits(self) -> OutputLimits:
         """The output limits in use."""
-        return self._limits
+        return self._parts.limits
 
     @property
     def last_output(self) -> ControlOutput | None:
         """The output of the last accepted step, None before the first one."""
-        return self._last_output
+        return self._parts.last_output
 
     def set_gains(self, gains: PidGains) -> None:
         """Change the gains live, without a jump of the output (bumpless).
@@ -113,13 +107,11 @@ class PidController(ControlLaw):
         last error and the last filtered derivative, reproduce the last
         applied command.
         """
-        self._pid.gains = gains
-        if self._last_output is not None:
-            self._pid.rebase(self._last_command_v)
+        self._parts.set_gains(gains)
 
     def set_limits(self, limits: OutputLimits) -> None:
         """Change the output limits; the next step respects them."""
-        self._limits = checked_limits(limits)
+        self._parts.set_limits(limits)
 
     def reset(self, command_v: float | None = None) -> None:
         """Forget all state. The next :meth:`update` is a first step.
@@ -130,12 +122,7 @@ class PidController(ControlLaw):
                 limits), which makes a start or a law switch bumpless. If
                 None, the integral starts at zero.
         """
-        if command_v is not None:
-            command_v = require_finite('command_v', command_v)
-        self._last_command_v: float | None = command_v
-        self._last_output: ControlOutput | None = None
-        self._pid.reset()
-        self._clock.reset()
+        self._parts.reset(command_v)
 
     # ---------------------------------------------------------------- the step
     def update(self, setpoint_n: float, measured_force_n: float, stamp_s: float) -> ControlOutput:
@@ -150,30 +137,16 @@ class PidController(ControlLaw):
             ValueError: an argument is NaN or infinite (named in the message);
                 the state is left unchanged.
         """
-        setpoint_n = require_finite('setpoint_n', setpoint_n)
-        measured_force_n = require_finite('measured_force_n', measured_force_n)
-        stamp_s = require_finite('stamp_s', stamp_s)
+        setpoint_n, measured_force_n, stamp_s = finite_sample(setpoint_n, measured_force_n, stamp_s)
         error_n = measured_force_n - setpoint_n                      # Eq. 10, reverse acting
-        limits = self._limits
-        dt_s = self._clock.period_s(stamp_s, limits.max_dt_s)
+        parts = self._parts
+        dt_s = parts.period_s(stamp_s)
         if dt_s is None:                                             # the stamp does not advance
-            return self._last_output
+            return parts.last_output
 
-        pid = self._pid
-        p_v, d_v = pid.step(error_n, measured_force_n, dt_s)        # Eq. 11, D on the measurement
-        last_command_v = self._last_command_v
-        if dt_s == 0.0 and last_command_v is not None:              # no period: continue from the command
-            pid.hold(limits.apply(last_command_v, None, 0.0), p_v)
-        pid_output_v = p_v + pid.integral_v + d_v
-
-        command_v = limits.apply(pid_output_v, last_command_v, dt_s)
-        saturated = abs(command_v - pid_output_v) > SATURATION_TOLERANCE_V
-        if saturated:
-            pid.track(command_v, pid_output_v, dt_s)                 # anti-windup: V_sig is the PID output
-        output = ControlOutput(self.controller_type, stamp_s, setpoint_n, measured_force_n, error_n,
-                               p_v, pid.integral_v, d_v, 1.0, math.nan, math.nan, math.nan,
-                               command_v, saturated)
-        self._clock.accept(stamp_s)
-        self._last_command_v = command_v
-        self._last_output = output
-        return output
+        # Eq. 11, D on the measurement; without a period, continuing from the last command
+        p_v, d_v, pid_output_v = parts.pid_terms(error_n, measured_force_n, dt_s)
+        # V_sig is the PID output, limited; the integral tracks the applied command (anti-windup)
+        command_v, saturated = parts.limit(pid_output_v, pid_output_v, dt_s)
+        return parts.accept(self.controller_type, stamp_s, setpoint_n, measured_force_n, error_n,
+                            p_v, d_v, command_v, saturated)

@@ -42,7 +42,7 @@ import pytest
 from std_msgs.msg import Float64
 
 from deap_common import rosutil, scheduling
-from deap_common.machine_probe import MachineProbe, ProbeResult, permitted_priority
+from deap_common.machine_probe import MachineProbe, ProbeResult, covered_s, merge, permitted_priority
 from deap_control.settings import CONTROLLER_PARAMS
 from deap_driver.hv_safety import HvSafetySettings
 from deap_testing.benchgraph import start_sim_bench
@@ -196,10 +196,17 @@ def _observed(observer, path) -> list[tuple[float, float]]:
 
 
 def _stamp_gaps(rows, since_s: float, machine: ProbeResult | None) -> StampGaps:
-    """The gaps of the stamps received since ``since_s`` (monotonic); without a probe, no pause."""
+    """The gaps of the stamps received since ``since_s`` (monotonic); without a probe, no pause.
+
+    The part of a gap the machine took is what lay in a stall of any CPU: a ``SCHED_FIFO`` 99
+    probe that wakes late on a CPU means that CPU ran nothing else either (the hypervisor
+    stopped it), and a running thread of the bench on it cannot move to the other CPU until it
+    runs again. One 100 ms stall of one vCPU, every CPU's probe otherwise on time, gave a 103 ms
+    gap with the bench holding its force (no fault, 2.8 mN worst error) beside a busy process.
+    """
     stamps = [s for t, s in rows if t >= since_s]
-    paused_s = machine.pause_in_s if machine else (lambda _window: 0.0)
-    gaps = [(b - a, paused_s((a, b))) for a, b in zip(stamps, stamps[1:])]
+    stalled = merge([i for late in machine.late.values() for i in late]) if machine else []
+    gaps = [(b - a, covered_s((a, b), stalled)) for a, b in zip(stamps, stamps[1:])]
     largest = max(gaps)
     left = max(gaps, key=lambda g: g[0] - g[1])
     return StampGaps(len(stamps), largest[0], largest[1], left[0] - left[1], left[1])

@@ -85,7 +85,14 @@ def _judge_step(bench, states, target_n: float, rest_n: float, live_at: int, lab
 
 
 def _held(states, status, bench, reason_part: str, state_word: str, hint: str) -> None:
-    """While the amplifier is not live: command 0, integral 0, said so; the driver warns."""
+    """While the amplifier is not live: command 0, integral 0, said so; the driver warns.
+
+    The hold is judged from the controller's first state that says so: the states it
+    sent before the driver's status reached it may still arrive after the probe has seen
+    that status (another topic, another path).
+    """
+    states.wait_for(lambda m: m and not m[-1].actuator_live and reason_part in m[-1].actuator_reason,
+                    10.0, 'the controller saying the amplifier is not live')
     since = len(states)
     time.sleep(HOLD_S)   # the hold itself is what is tested: nothing may move in it
     held = states.snapshot()[0][since:]

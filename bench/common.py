@@ -291,12 +291,13 @@ def target_rows(results_dir: Path = RESULTS_DIR, since: float | None = None
     source = 'analysis.json'
     ana = load(source)
     row('analysis of a 10-minute bag (wall)', nested_get(ana, 'total_s'), '{:.1f} s', '(figure)', None)
-    source = 'live_view_cost.json'
-    live = load(source)
-    if live is None:
-        row('live view (Foxglove) beside the loop', None, '', '(every target)', None)
-    for t in (nested_get(live, 'targets') or {}).values():
-        row(f"live view: {t['figure']}", t.get('value'), t.get('fmt', '{}'), t.get('target', ''), t.get('met'))
+    for source, label, prefix in (('live_view_cost.json', 'live view (Foxglove) beside the loop', 'live view'),
+                                  ('study_speed.json', 'robustness studies on Dask', 'studies')):
+        result = load(source)   # its targets as written: {figure, value, fmt, target, met}
+        if result is None:
+            row(label, None, '', '(every target)', None)
+        for t in (nested_get(result, 'targets') or {}).values():
+            row(f"{prefix}: {t['figure']}", t.get('value'), t.get('fmt', '{}'), t.get('target', ''), t.get('met'))
     source = 'wakeup_latency.json'
     wake = load(source)
     latest = max((c['max_ms'] for c in (nested_get(wake, 'per_cpu') or {}).values()), default=None)

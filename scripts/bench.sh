@@ -51,6 +51,7 @@ run recorder_throughput bench/recorder_throughput.py
 run analysis_speed bench/analysis_speed.py
 run subscription_cost bench/subscription_cost.py
 run live_view_cost bench/live_view_cost.py
+run study_speed bench/study_speed.py
 run wakeup_latency bench/wakeup_latency.py --seconds 30
 run closed_loop_latency bench/closed_loop_latency.py --duration "$duration" --floor-duration "$floor_s" \
   --arrangement "$arrangement" "$@"

@@ -7,6 +7,7 @@
   <maintainer email="deap-bench@example.org">deap-bench maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>deap_study</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

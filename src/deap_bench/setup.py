@@ -34,6 +34,9 @@ setup(
             'demo = deap_bench.demo:main',
             'bench = deap_bench.composed:main',
             'live = deap_bench.live_node:main',
+            'sweep = deap_study.sweep_cli:main',
+            'tune = deap_study.tune:main',
+            'replay_case = deap_study.replay:main',
         ],
     },
 )

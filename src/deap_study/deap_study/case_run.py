@@ -111,6 +111,11 @@ def simulate_case(case: Case, spec: StudySpec) -> ClosedLoopRun:
 
 def run_case(case: Case, spec: StudySpec) -> dict[str, Any]:
     """The row of ``case`` (module docstring; :func:`row_columns` gives its keys in order)."""
+    return run_case_and_series(case, spec)[0]
+
+
+def run_case_and_series(case: Case, spec: StudySpec) -> tuple[dict[str, Any], ClosedLoopRun]:
+    """:func:`run_case`'s row and the run it was measured on (the replay plots it)."""
     start = time.perf_counter()
     try:
         run = simulate_case(case, spec)
@@ -133,7 +138,7 @@ def run_case(case: Case, spec: StudySpec) -> dict[str, Any]:
     row['stable'] = (fault == '' and summary['settled_steps'] == summary['steps']
                      and summary['stability'] not in ('growing', 'sustained'))
     row['sim_wall_s'] = time.perf_counter() - start
-    return row
+    return row, run
 
 
 # ---------------------------------------------------------------------- metrics

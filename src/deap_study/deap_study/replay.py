@@ -78,8 +78,6 @@ class Replay:
         row: the rerun's row.
         mismatches: ``(column, table value, rerun value)`` of every column that differs.
         wall_s: the rerun's wall time [s].
-        series_mismatches: the metric columns that the plotted time series does not give as the rerun
-            does (empty: the picture is the case's run).
     """
 
     case: Case
@@ -87,7 +85,6 @@ class Replay:
     row: dict[str, Any]
     mismatches: list[tuple[str, Any, Any]] = field(default_factory=list)
     wall_s: float = 0.0
-    series_mismatches: list[str] = field(default_factory=list)
 
 
 # ---------------------------------------------------------------------- reading
@@ -180,25 +177,21 @@ def compare(table_row: Mapping[str, Any], row: Mapping[str, Any]) -> list[tuple[
 def replay_offline(spec: StudySpec, case: Case, table_row: dict[str, Any] | None) -> tuple[Replay, Any]:
     """Run the case again; the :class:`Replay` and the run's time series (a ``ClosedLoopRun``).
 
-    The row comes from :func:`deap_study.case_run.run_case`, the study's own code; the time
-    series from the same simulation built the same way (:mod:`deap_study.cases`). Without a
+    The row and the time series come from one run of the study's own code
+    (:func:`deap_study.case_run.run_case_and_series`). Without a
     ``table_row`` there is nothing to compare.
 
     Raises:
         ReplayError: the case fails to run (the study's batch with it failed the same way).
     """
-    from .case_run import CaseError, profile_metrics, run_case, simulate_case, summarise
+    from .case_run import CaseError, run_case_and_series
     start = time.perf_counter()
     try:
-        row = run_case(case, spec)
+        row, run = run_case_and_series(case, spec)
     except CaseError as exc:
         raise ReplayError(str(exc)) from None
     wall_s = time.perf_counter() - start
-    run = simulate_case(case, spec)
-    result = Replay(case, table_row, row, compare(table_row, row) if table_row is not None else [], wall_s)
-    series = summarise(profile_metrics(run, spec.profile))
-    result.series_mismatches = [name for name, value in series.items() if not same(value, row.get(name))]
-    return result, run
+    return Replay(case, table_row, row, compare(table_row, row) if table_row is not None else [], wall_s), run
 
 
 def write_time_series(run: Any, spec: StudySpec, replay: Replay, path: Path) -> Path:
@@ -402,10 +395,6 @@ def report_lines(folder: Path, spec: StudySpec, replay: Replay, where: str = '')
     else:
         lines.append(f'the replay matches the table ({Path(where).name or "results"}): all {compared} columns '
                      'but sim_wall_s')
-    if replay.series_mismatches:
-        lines.append('warning: the plotted time series does not give the rerun\'s '
-                     f'{", ".join(replay.series_mismatches)} (a second run of the same case differed: the '
-                     'simulation is not deterministic)')
     return lines
 
 

@@ -28,11 +28,37 @@ COLCON = shutil.which('colcon')
 pytestmark = pytest.mark.skipif(COLCON is None, reason='colcon is not on PATH (run through scripts/in-env)')
 
 
+OURS = tuple(sorted(p.name for p in SRC.iterdir() if (p / 'package.xml').is_file()))
+
+
+def _holds_ours(entry: str) -> bool:
+    """Whether a search-path entry belongs to a workspace of this project's packages.
+
+    That is this clone's ``ros2_ws`` and any other one sourced before it as an underlay
+    (another checkout's ``scripts/env.sh``): a prefix ``install/deap_x``, a site or build
+    folder holding ``deap_x`` or ``deap-x.egg-link``, a merged install indexing ``deap_x``.
+    """
+    path = Path(entry)
+    if any(part in OURS for part in path.parts):
+        return True
+    names = {n.replace('-', '_').split('.')[0] for n in _listing(path)}
+    index = _listing(path / 'share' / 'ament_index' / 'resource_index' / 'packages')
+    return bool(names.intersection(OURS) or index.intersection(OURS))
+
+
+def _listing(path: Path) -> set[str]:
+    try:
+        return {p.name for p in path.iterdir()}
+    except OSError:
+        return set()
+
+
 def _clean_env() -> dict[str, str]:
-    """This environment without the workspace: only the venv (the ROS prefix) stays."""
+    """This environment without any workspace of ours: only the ROS prefix (the venv,
+    or /opt/ros/jazzy) and the user's other paths stay."""
     env = dict(os.environ)
     for var in ('PYTHONPATH', 'AMENT_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'LD_LIBRARY_PATH'):
-        kept = [p for p in env.get(var, '').split(os.pathsep) if p and not p.startswith(str(REPO / 'ros2_ws'))]
+        kept = [p for p in env.get(var, '').split(os.pathsep) if p and not _holds_ours(p)]
         env[var] = os.pathsep.join(kept)
     return env
 

@@ -17,7 +17,8 @@ KEEP_ALL history. The publishers' offered profiles are stored with the topic.
 What counts as a drop. Per topic the recorder counts
 
 * ``received``: messages taken from the subscription and written to the bag;
-* ``lost``: the subscription's DDS SAMPLE_LOST total (the ``message_lost`` QoS event):
+* ``lost``: the subscription's DDS SAMPLE_LOST total (the ``message_lost`` QoS event,
+  polled with the graph by :class:`deap_bench.qos_counts.QosCounts`):
   samples the publisher's DDS writer sent -- it numbers every sample -- that this
   subscription will never receive. On a reliable topic that is a sample the publisher
   dropped from its history (a publisher keeping the last 1000 samples drops the oldest
@@ -28,7 +29,7 @@ What counts as a drop. Per topic the recorder counts
   and no event says so). ``received`` + ``lost`` is therefore what the publishers sent
   while matched; a gap in header stamps is not used (a publisher may skip a period);
 * ``incompatible``: publishers the subscription cannot match (the
-  ``incompatible_qos`` event, e.g. a best-effort publisher appearing later on a topic
+  ``incompatible_qos`` event, polled likewise, e.g. a best-effort publisher appearing later on a topic
   subscribed reliably); their messages are not recorded.
 
 The counts are logged at close and stored in the bag as the
@@ -76,6 +77,7 @@ from deap_bag.run_info import (
     stats_lines,
     stats_record,
 )
+from deap_bench.qos_counts import QosCounts
 from deap_bench.topic_qos import Policies, incompatible, message_class, subscription_policies
 from deap_common import rosutil
 from deap_common.params import ParamSpec
@@ -212,6 +214,7 @@ class RecorderNode(Node):
         self._start_ns = time.monotonic_ns()
         self._stats: dict[str, TopicStats] = {}
         self._recording_subs: dict[str, Any] = {}
+        self._qos_counts: dict[str, QosCounts] = {}
         self._unrecordable: set[str] = set()
         self._own_name = self.get_fully_qualified_name()
         self._config = RunConfig(
@@ -245,6 +248,7 @@ class RecorderNode(Node):
     def _discover(self) -> None:
         if self._closed:
             return
+        self._poll_qos_counts()
         now = time.monotonic_ns()
         for topic in self._topics:
             if topic in self._unrecordable:
@@ -287,12 +291,12 @@ class RecorderNode(Node):
             return
         stats = TopicStats(msgtype, policies.reliability, policies.durability, len(infos))
         self._stats[topic] = stats
-        events = SubscriptionEventCallbacks(
-            message_lost=lambda info, t=topic: self._on_lost(t, info),
-            incompatible_qos=lambda info, t=topic: self._on_incompatible(t, info))
-        self._recording_subs[topic] = self.create_subscription(
+        # no event callbacks: the counts are polled (deap_bench.qos_counts says why)
+        sub = self.create_subscription(
             msg_class, topic, self._callback(topic, stats), subscription_qos(policies),
-            raw=True, event_callbacks=events)
+            raw=True, event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        self._recording_subs[topic] = sub
+        self._qos_counts[topic] = QosCounts(sub)
         self.get_logger().info(f'recording {topic} [{msgtype}] {policies.reliability}, '
                                f'{policies.durability} ({len(infos)} publisher(s))')
 
@@ -332,17 +336,19 @@ class RecorderNode(Node):
             stats.received += 1
         return on_message
 
-    def _on_lost(self, topic: str, info: Any) -> None:
-        stats = self._stats[topic]
-        stats.lost = max(stats.lost, int(info.total_count))
-        self.get_logger().warning(f'{topic}: {stats.lost} message(s) lost so far',
-                                  throttle_duration_sec=1.0)
-
-    def _on_incompatible(self, topic: str, info: Any) -> None:
-        stats = self._stats[topic]
-        stats.incompatible = max(stats.incompatible, int(info.total_count))
-        self.get_logger().warning(f'{topic}: {stats.incompatible} publisher(s) with an '
-                                  'incompatible QoS are not recorded', throttle_duration_sec=5.0)
+    def _poll_qos_counts(self) -> None:
+        log = self.get_logger()
+        for topic, counts in self._qos_counts.items():
+            stats = self._stats[topic]
+            totals = counts.poll()
+            if totals.lost > stats.lost:
+                stats.lost = totals.lost
+                log.warning(f'{topic}: {stats.lost} message(s) lost so far',
+                            throttle_duration_sec=1.0)
+            if totals.incompatible > stats.incompatible:
+                stats.incompatible = totals.incompatible
+                log.warning(f'{topic}: {stats.incompatible} publisher(s) with an '
+                            'incompatible QoS are not recorded', throttle_duration_sec=5.0)
 
     # ------------------------------------------------------------ configuration
     def _record_change(self, changes: dict[str, Any], log_time_ns: int) -> None:
@@ -419,6 +425,10 @@ class RecorderNode(Node):
         """Write the configuration (if not yet), the counts and the bag's summary."""
         if self._closed:
             return
+        self._poll_qos_counts()
+        for counts in self._qos_counts.values():
+            counts.destroy()
+        self._qos_counts.clear()
         for sub in self._recording_subs.values():
             self.destroy_subscription(sub)
         self._recording_subs.clear()

@@ -10,9 +10,11 @@ the parts that need no ROS:
 * :func:`channel_schema`: the ``ros2msg`` schema Foxglove decodes a channel
   with, the concatenated definition a rosbag2 MCAP bag stores
   (:func:`deap_bag.schemas.message_definition`);
-* :class:`Decimator`: at most ``rate_hz`` messages per second of one topic, so
-  that a browser can draw 1 kHz streams; sparse topics (set point,
-  diagnostics) pass untouched.
+* :class:`Decimator`: at most ``rate_hz`` messages per second of one stream, so
+  that a browser can draw 1 kHz streams. Only the streams, each of one publisher, are
+  decimated (``LiveTopic.decimated``); the sparse topics pass untouched: the set point,
+  and ``/diagnostics``, where every node publishes and arrays of two nodes can arrive
+  within one period.
 """
 
 from __future__ import annotations
@@ -37,15 +39,20 @@ SCHEMA_ENCODING = 'ros2msg'
 
 
 class LiveTopic(NamedTuple):
-    """One served topic: its (default) name and its ROS 2 type."""
+    """One served topic: its (default) name, its ROS 2 type, and whether it is decimated."""
 
     topic: str
     msgtype: str
+    decimated: bool = True
+
+
+#: The sparse roles: never decimated.
+_SPARSE_ROLES = ('setpoint', 'diagnostics')
 
 
 #: The topics the live view serves, in the order they are advertised.
 LIVE_TOPICS: tuple[LiveTopic, ...] = tuple(
-    LiveTopic(BENCH_TOPICS[role].topic, BENCH_TOPICS[role].msgtype)
+    LiveTopic(BENCH_TOPICS[role].topic, BENCH_TOPICS[role].msgtype, role not in _SPARSE_ROLES)
     for role in ('wrench', 'setpoint', 'command', 'hv_voltage', 'controller_state',
                  'actuator_state', 'diagnostics'))
 

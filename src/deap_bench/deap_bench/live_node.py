@@ -13,9 +13,9 @@ unsubscribed when the last one leaves (or vanishes), checked every
 ``sync_period_s`` from the executor thread. Subscriptions are best effort and
 keep the last 10 samples: the publishers never wait or retransmit for the live
 view. Messages are taken raw and their CDR bytes forwarded as they are (no
-Python message objects), at most ``rate_hz`` per second and topic
-(:class:`deap_bench.live.Decimator`); the WebSocket traffic runs on the SDK's
-own threads. ``bench/live_view_cost.py`` measures what is left.
+Python message objects), at most ``rate_hz`` per second of each 1 kHz stream
+(:class:`deap_bench.live.Decimator`; the set point and ``/diagnostics`` pass whole);
+the WebSocket traffic runs on the SDK's own threads. ``bench/live_view_cost.py`` measures what is left.
 
 A port that is taken (another live view, a ``foxglove_bridge``) ends the node
 with exit code 1 and the reason.
@@ -51,8 +51,8 @@ NODE_PARAMS = (
               '(0.0.0.0: every interface; there is no authentication)', read_only=True),
     ParamSpec('port', DEFAULT_PORT, 'TCP port of the Foxglove WebSocket server (0: any free '
               'port, logged)', min=0, max=65535, read_only=True),
-    ParamSpec('rate_hz', DEFAULT_RATE_HZ, 'Most messages per second sent per topic (0: every '
-              'message)', 'Hz', min=0.0, max=1000.0),
+    ParamSpec('rate_hz', DEFAULT_RATE_HZ, 'Most messages per second sent of each 1 kHz stream; the '
+              'set point and /diagnostics pass whole (0: every message)', 'Hz', min=0.0, max=1000.0),
     ParamSpec('sync_period_s', 0.1, 'Period of the check that subscribes the topics clients '
               'watch and unsubscribes the others', 's', min=0.01, max=5.0, read_only=True),
 )
@@ -110,19 +110,21 @@ class LiveNode(Node):
                            schema=Schema(name=s.schema_name, encoding=s.schema_encoding,
                                          data=s.schema_text.encode()))
             for topic, s in schemas.items()}
-        self._decimators = {topic: Decimator(self.params['rate_hz']) for topic in self._live_channels}
+        decimated = {t.topic for t in LIVE_TOPICS if t.decimated}
+        self._decimators = {topic: Decimator(self.params['rate_hz'] if topic in decimated else 0.0)
+                            for topic in self._live_channels}
         self._live_subs: dict[str, Any] = {}
         self.create_timer(self.params['sync_period_s'], self._sync)
         self.port = self._server.port
         self.get_logger().info(
             f'serving {len(self._live_channels)} topics to Foxglove on ws://{host}:{self.port} '
-            f'(at most {self.params["rate_hz"]:g} Hz per topic); open it in Foxglove with '
+            f'(at most {self.params["rate_hz"]:g} Hz per stream); open it in Foxglove with '
             f'"Open connection", Foxglove WebSocket, ws://{host}:{self.port}')
 
     def _on_change(self, changed: dict[str, Any]) -> None:
         if 'rate_hz' in changed:
-            for decimator in self._decimators.values():
-                decimator.set_rate(changed['rate_hz'])
+            for topic in (t.topic for t in LIVE_TOPICS if t.decimated):
+                self._decimators[topic].set_rate(changed['rate_hz'])
 
     def _sync(self) -> None:
         """Subscribe what clients watch, unsubscribe what nobody does (executor thread)."""

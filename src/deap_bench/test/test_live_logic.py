@@ -76,6 +76,11 @@ def test_unknown_type_is_refused_with_the_type_named():
 
 
 # ---------------------------------------------------------------------------- decimation
+def test_only_the_streams_are_decimated():
+    # /diagnostics has a publisher per node: two arrays can arrive within one 10 ms period
+    assert {t.topic for t in LIVE_TOPICS if not t.decimated} == {'/force_setpoint', '/diagnostics'}
+
+
 def test_a_1khz_stream_is_cut_to_the_rate_even_with_jitter():
     decimator = Decimator(100.0)
     arrivals = [k * MS + (300_000 if k % 3 == 0 else -200_000) for k in range(1, 2001)]  # 2 s

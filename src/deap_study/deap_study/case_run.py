@@ -12,6 +12,9 @@ row (:data:`ROW_COLUMNS`, with the varied names after ``seed``: :func:`row_colum
   for every step of the profile (its times known, no detection), each with the step before
   it as ``previous_start_s``. A step the run did not finish (the film broke down) has no
   metrics and counts as not settled.
+* **Reach**: ``levels_out_of_reach`` counts the levels the steps go to that the case's film
+  cannot hold at all (:mod:`deap_study.reach`): a film far from the nominal cannot, whatever
+  the law, and the metrics of those steps are the bench's limit.
 * **Faults** are the HV driver's own (:class:`deap_driver.hv_safety.HvSafety` with its
   default settings), fed the raw force sample by sample as the driver receives it, armed
   from the first sample: its force-step detector (``BREAKDOWN``) and its oscillation
@@ -39,6 +42,7 @@ from deap_driver.hv_safety import HvSafety, HvSafetySettings
 from deap_sim.closed_loop import ClosedLoopRun, Staircase, simulate
 
 from .cases import Case, build_law, case_loop, case_plant, case_values
+from .reach import levels_out_of_reach
 from .spec import StudySpec
 
 
@@ -76,6 +80,8 @@ ROW_COLUMNS: dict[str, str] = {
     'fault_time_s': 'when it would have latched [s]; NaN without a fault',
     'fault_reason': 'the driver\'s reason, \'\' without a fault',
     'breakdown': 'the plant\'s film broke down',
+    'levels_out_of_reach': 'the levels the steps go to that the case\'s film cannot hold below the driver\'s '
+                           'clamp and breakdown, whatever the law (deap_study.reach); 0: none',
     'stable': 'no fault, every step settled, and no growing or sustained ring',
     # cost
     'sim_wall_s': 'wall time of the case: law, simulation, metrics, faults [s] (differs between reruns)',
@@ -135,6 +141,8 @@ def run_case_and_series(case: Case, spec: StudySpec) -> tuple[dict[str, Any], Cl
     row.update(summary)
     row['hv_peak_v'] = float(np.max(run.voltage_v)) if run.voltage_v.size else 0.0
     row.update(fault=fault, fault_time_s=float(fault_time_s), fault_reason=fault_reason, breakdown=breakdown)
+    limit_v = case_loop(case, case_values(case, spec)).driver_v_sig_limit_v
+    row['levels_out_of_reach'] = len(levels_out_of_reach(spec.profile.levels_n[1:], case_plant(case, spec), limit_v))
     row['stable'] = (fault == '' and summary['settled_steps'] == summary['steps']
                      and summary['stability'] not in ('growing', 'sustained'))
     row['sim_wall_s'] = time.perf_counter() - start

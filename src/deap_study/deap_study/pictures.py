@@ -69,6 +69,7 @@ class Cell:
         overshoot_pct_median: median of their ``overshoot_pct_max`` (NaN: none finite) [%].
         faulted: how many would latch a fault (or broke down).
         faults: the fault codes with their counts.
+        out_of_reach: how many have a film that cannot hold every level (``levels_out_of_reach``).
     """
 
     cases: int
@@ -76,6 +77,7 @@ class Cell:
     overshoot_pct_median: float
     faulted: int
     faults: dict[str, int]
+    out_of_reach: int = 0
 
 
 def cell_of(res: Results, rows: np.ndarray) -> Cell:
@@ -87,9 +89,11 @@ def cell_of(res: Results, rows: np.ndarray) -> Cell:
     finite = overshoot[np.isfinite(overshoot)]
     codes = [code if code else 'BREAKDOWN' for code, broke in zip(c['fault'][rows], _breakdown(res, rows))
              if code or broke]
+    out_of_reach = (int(np.sum(c['levels_out_of_reach'][rows].astype(float) > 0))
+                    if 'levels_out_of_reach' in c else 0)
     return Cell(cases=int(rows.size), stable_fraction=float(np.mean(c['stable'][rows].astype(bool))),
                 overshoot_pct_median=float(np.median(finite)) if finite.size else math.nan,
-                faulted=len(codes), faults=dict(Counter(codes)))
+                faulted=len(codes), faults=dict(Counter(codes)), out_of_reach=out_of_reach)
 
 
 def _breakdown(res: Results, rows: np.ndarray) -> np.ndarray:
@@ -201,6 +205,9 @@ def _draw_map(res: Results, law: str, axes_names: list[str], kind: _MapKind) -> 
     if image is not None:
         fig.colorbar(image, ax=axes, label=kind.colorbar, shrink=0.9, extend=extend)
     legend = [Patch(facecolor='none', edgecolor='black', hatch='///', label='a fault would latch in a case')]
+    if any(cell.out_of_reach for grid in cells for cell in grid.values()):
+        legend.append(Patch(facecolor='none', edgecolor='0.35', ls=':', lw=2,
+                            label='the film cannot hold every level (out of reach)'))
     if kind is _OVERSHOOT:
         legend.append(Patch(facecolor='none', edgecolor='red', lw=2,
                             label=f'median overshoot above {OVERSHOOT_LIMIT_PCT:g} %'))
@@ -219,11 +226,14 @@ def _mark_cell(ax: Any, i: int, j: int, cell: Cell, kind: _MapKind, vmin: float,
                                lw=0.0))
     if kind is _OVERSHOOT and cell.overshoot_pct_median > OVERSHOOT_LIMIT_PCT:
         ax.add_patch(Rectangle((i - 0.46, j - 0.46), 0.92, 0.92, fill=False, edgecolor='red', lw=2.0))
+    if cell.out_of_reach:
+        ax.add_patch(Rectangle((i - 0.40, j - 0.40), 0.80, 0.80, fill=False, edgecolor='0.35', ls=':', lw=2.0))
     if font:
         value = kind.value(cell)
         level = (value - vmin) / (vmax - vmin) if math.isfinite(value) and vmax > vmin else 0.5
         dark = level < 0.35 if kind is _OVERSHOOT else not 0.2 <= level <= 0.85   # white text on dark colours
         text = kind.text(cell) + (f'\n{cell.faulted}/{cell.cases} faulted' if cell.faulted else '')
+        text += f'\n{cell.out_of_reach}/{cell.cases} out of reach' if cell.out_of_reach else ''
         ax.text(i, j, text, ha='center', va='center', fontsize=font, color='white' if dark else 'black',
                 bbox={'boxstyle': 'round,pad=0.15', 'facecolor': 'white', 'alpha': 0.6, 'lw': 0}
                 if cell.faulted else None)

@@ -45,6 +45,15 @@ def same_row(a: dict, b: dict, ignore: tuple[str, ...] = ()) -> bool:
     return True
 
 
+def test_a_film_too_soft_for_the_levels_counts_them_out_of_reach():
+    assert only_row()['levels_out_of_reach'] == 0
+    # a film 20 % softer holds at most 3.87 N at 0 V: the step to 4.0 N cannot settle
+    soft = only_row(grid={'plant.ogden_mu1_pa': {'scale': [0.8]}})
+    assert soft['levels_out_of_reach'] == 1 and soft['settled_steps'] == 0
+    # a driver clamp of 3 V (about 3.4 kV) cannot pull the film down to 4.0 N
+    assert only_row(grid={'loop.driver_v_sig_limit_v': [3.0]})['levels_out_of_reach'] == 1
+
+
 def test_a_row_has_the_documented_columns_with_the_values_applied():
     spec = spec_of(laws=['pid', 'nonlinear'], grid={'loop.delay_samples': [2], 'controller.pid.kp': [2.0]},
                    monte_carlo={'draws': 1, 'vary': {'plant.amplifier_offset_c11_v': {'normal': [210.0, 5.0]}}})

@@ -130,6 +130,20 @@ def test_the_map_labels_its_axes_with_units_and_facets_the_third_grid_parameter(
     assert '4 draws' in fig.get_suptitle()
 
 
+def test_a_cell_whose_film_cannot_hold_the_levels_says_so_on_the_map():
+    table = synthetic_table()
+    thin = np.asarray(table.column('plant.film_thickness_m').to_pylist()) == 0.6e-3
+    table = table.append_column('levels_out_of_reach', pa.array(np.where(thin, 1, 0)))
+    res = load_results(table)
+    c = res.columns
+    assert pictures.cell_of(res, np.flatnonzero(thin & (c['law'] == 'pid'))).out_of_reach == int(
+        np.sum(thin & (c['law'] == 'pid')))
+    fig = pictures._draw_map(res, 'nonlinear', ['plant.film_thickness_m', 'loop.delay_samples'], pictures._OVERSHOOT)
+    (panel,) = [ax for ax in fig.axes if ax.get_xlabel()]
+    assert sum('4/4 out of reach' in t.get_text() for t in panel.texts) == 2   # 0.6 mm at both delays
+    assert 'the film cannot hold every level (out of reach)' in [t.get_text() for t in fig.legends[0].texts]
+
+
 def test_the_settling_legend_counts_the_unsettled_cases():
     res = load_results(synthetic_table())
     fig = pictures._draw_settling(res)

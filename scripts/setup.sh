@@ -5,7 +5,7 @@
 #   2. .venv with the pinned Python dependencies of requirements.txt
 #      (ROS 2 Jazzy from PyPI wheels among them),
 #   3. the wheels' rosidl Python exports pointed at this interpreter,
-#   4. colcon build of ros2_ws (all six packages).
+#   4. colcon build of ros2_ws (every package under src/).
 # A repeat run with nothing changed only checks stamps and lets colcon see
 # that nothing is to be done.
 #

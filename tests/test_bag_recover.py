@@ -67,7 +67,8 @@ def test_sigkill_loses_less_than_the_flush_interval(tmp_path, ticks):
     assert last_written == T0 + (ticks - 1) * MS + 2000
 
     info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    assert info['message_count'] == 0  # written at open, never rewritten: the writer was killed
+    # rewritten at most every 5 s after a flush, never at close: the writer was killed
+    assert info['message_count'] < 3 * ticks
     with pytest.raises(Exception):  # noqa: B017 - rosbags needs the footer a killed writer never wrote
         with RosbagsReader(bag) as rr:
             list(rr.messages())

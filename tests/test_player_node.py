@@ -157,3 +157,30 @@ def test_bad_arguments_exit_with_a_reason(ros_graph, tmp_path):
     for process, reason in processes:
         assert process.wait(30.0) == 1, process.output()
         assert reason in process.output(), process.output()
+
+
+def test_publishes_the_bag_time_on_clock_when_asked(ros_graph, tmp_path):
+    from rosgraph_msgs.msg import Clock
+    bag = tmp_path / 'timed'
+    with BagWriter(bag, fsync=False) as writer:
+        for i in range(50):   # 20 ms apart: 0.98 s of bag time
+            writer.write('/tick', float64_cdr(float(i)), T0 + i * 20 * MS, msgtype='std_msgs/msg/Float64')
+    probe = ros_graph.probe
+    clock = Inbox('/clock')
+    probe.node.create_subscription(Clock, '/clock', clock._add,
+                                   QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    ticks = raw_inbox(probe, Float64, '/tick', request(ReliabilityPolicy.RELIABLE))
+    player = ros_graph.launch('deap_bench', 'player', params={
+        'bag': str(bag), 'clock_rate_hz': 100.0, 'wait_for_subscribers_s': 15.0, 'drain_timeout_s': 0.5})
+    last_ns = T0 + 49 * 20 * MS
+
+    def ns(m: Clock) -> int:
+        return m.clock.sec * 1_000_000_000 + m.clock.nanosec
+
+    # the last message's time once it is played
+    clock.wait_for(lambda msgs: bool(msgs) and ns(msgs[-1]) == last_ns, 30.0, 'the last bag time on /clock')
+    assert player.wait(30.0) == 0, player.output()
+    assert len(ticks.wait_count(50, timeout=5.0)) == 50
+    stamps = [ns(m) for m in clock.snapshot()[0]]
+    assert stamps == sorted(stamps) and all(T0 <= t <= last_ns for t in stamps)
+    assert len({t for t in stamps if T0 < t < last_ns}) >= 10   # it advanced while playing (100 Hz, ~1 s)

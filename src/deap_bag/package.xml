@@ -11,6 +11,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>python3-pandas</exec_depend>
   <!-- rosbags and mcap have no rosdep key: they come from requirements.txt (pip) -->
 
   <test_depend>python3-pytest</test_depend>

@@ -37,6 +37,8 @@ setup(
             'sweep = deap_study.sweep_cli:main',
             'tune = deap_study.tune:main',
             'replay_case = deap_study.replay:main',
+            'export = deap_bag.export:main',
+            'info = deap_bag.info:main',
         ],
     },
 )

@@ -116,15 +116,16 @@ def serialized_metadata(data: Mapping[str, Any]) -> str:
     return dump_yaml(data)
 
 
-def write_metadata_file(bag_dir: Path, data: Mapping[str, Any]) -> Path:
-    """Write ``metadata.yaml`` atomically (temporary file, fsync, rename)."""
+def write_metadata_file(bag_dir: Path, data: Mapping[str, Any], *, fsync: bool = True) -> Path:
+    """Write ``metadata.yaml`` atomically (temporary file, ``fsync`` unless told not to, rename)."""
     path = Path(bag_dir) / METADATA_FILENAME
     tmp = path.with_name(METADATA_FILENAME + '.tmp')
     text = dump_yaml({'rosbag2_bagfile_information': dict(data)})
     with open(tmp, 'w', encoding='utf-8') as fh:
         fh.write(text)
         fh.flush()
-        os.fsync(fh.fileno())
+        if fsync:
+            os.fsync(fh.fileno())
     os.replace(tmp, path)
     return path
 

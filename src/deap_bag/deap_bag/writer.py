@@ -13,7 +13,11 @@ Foxglove and PlotJuggler open it. What is matched, record by record:
   (written at open and again at close, as rosbag2 does), plus the run's configuration
   (:mod:`.run_config`);
 * ``metadata.yaml`` version 9 (:mod:`.bag_metadata`), written at open so that an
-  unfinished bag is still a bag, rewritten when topics are added and at close.
+  unfinished bag is still a bag, rewritten when topics are added, with the counts of what
+  is in the file after a flush at most every ``metadata_interval_s`` (5 s), and at close:
+  a killed recording's ``metadata.yaml`` says what it holds, but for the last seconds.
+  The periodic rewrite replaces the file atomically without an ``fsync`` (the executor's
+  thread never waits on the disk for it); after a power cut it may be the one before.
 
 Crash safety. The open chunk lives in memory only; everything else is in the file. The
 chunk is closed and handed to the operating system (``write`` + ``flush``; then ``fsync``
@@ -57,6 +61,8 @@ from .schemas import bench_typestore, message_definition
 DEFAULT_FLUSH_INTERVAL_S = 0.050
 #: Default flush bound in bytes of the open chunk (128 KiB).
 DEFAULT_FLUSH_BYTES = 128 * 1024
+#: At most this often [s], after a flush, ``metadata.yaml`` is rewritten with the counts so far.
+DEFAULT_METADATA_INTERVAL_S = 5.0
 
 _COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
 _LIBRARY = 'deap_bag.writer'
@@ -132,6 +138,8 @@ class BagWriter:
         ros_distro: ``ros_distro`` of the metadata; default ``$ROS_DISTRO`` or ``jazzy``.
         custom_data: ``custom_data`` of ``metadata.yaml``; default the flattened ``config``.
         clock: Wall clock [s] for the wall-time flush bound (injectable for tests).
+        metadata_interval_s: Rewrite ``metadata.yaml`` with the counts of what the file holds
+            after a flush (or a :meth:`poll`), at most this often [s]; ``inf``: at close only.
 
     Raises:
         FileExistsError: ``path`` exists.
@@ -151,8 +159,12 @@ class BagWriter:
         ros_distro: str | None = None,
         custom_data: Mapping[str, str] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        metadata_interval_s: float = DEFAULT_METADATA_INTERVAL_S,
     ) -> None:
         _check_options(flush_interval_s, flush_bytes, compression, config)
+        if not (isinstance(metadata_interval_s, (int, float)) and metadata_interval_s > 0):
+            raise ValueError(f'metadata_interval_s must be a positive number (inf: at close only), '
+                             f'got {metadata_interval_s!r}')
         self.path = Path(path)
         if self.path.exists():
             raise FileExistsError(f'bag path {self.path} exists already; not overwriting')
@@ -180,6 +192,9 @@ class BagWriter:
         self._last_flush_stamp: int | None = None
         self._chunk_opened_wall = 0.0
         self._clock = clock
+        self.metadata_interval_s = float(metadata_interval_s)
+        self._metadata_wall = clock()
+        self._metadata_count = 0
         self._closed = False
         self._open(flush_interval_s, fsync, config)
 
@@ -383,6 +398,17 @@ class BagWriter:
             self.flushed_until_ns = self.end_ns
             self._pending_msgs = 0
             self._pending_bytes = 0
+        self._refresh_metadata()
+
+    def _refresh_metadata(self) -> None:
+        """Rewrite ``metadata.yaml`` (no fsync) when it lags what the file holds and the interval passed."""
+        if self._pending_msgs or self._metadata_count == self.message_count:
+            return
+        now = self._clock()
+        if now - self._metadata_wall >= self.metadata_interval_s:
+            write_metadata_file(self.path, self._bag_metadata(), fsync=False)
+            self._metadata_wall = now
+            self._metadata_count = self.message_count
 
     def poll(self) -> None:
         """Flush if the open chunk is older than the flush interval in wall time.
@@ -391,6 +417,8 @@ class BagWriter:
         """
         if self._pending_msgs and (self._clock() - self._chunk_opened_wall) * 1e9 >= self.flush_interval_ns:
             self.flush()
+        else:
+            self._refresh_metadata()
 
     def _bag_metadata(self) -> dict[str, Any]:
         topics = []

@@ -149,3 +149,38 @@ def test_register_schema_from_a_bag():
     assert not register_schema(store, 'my_msgs/msg/Other', 'jsonschema', '{}')
     assert register_schema(store, 'std_msgs/msg/Float64', 'ros2msg', '')  # known already
     assert 'my_msgs/msg/Labelled' not in bench_typestore().fielddefs  # the shared store is untouched
+
+
+def test_metadata_yaml_follows_what_the_file_holds_at_most_every_interval(tmp_path):
+    from deap_bag import BagWriter, bench_typestore
+    store = bench_typestore()
+    data = store.serialize_cdr(store.types['std_msgs/msg/Float64'](data=1.0), 'std_msgs/msg/Float64')
+    now = [0.0]
+    path = tmp_path / 'run'
+    w = BagWriter(path, fsync=False, clock=lambda: now[0], metadata_interval_s=5.0)
+
+    def said() -> int:
+        return read_metadata_file(path)['message_count']
+
+    def write(n: int) -> None:
+        for _ in range(n):
+            w.write('/x', data, 1_000 + w.message_count, msgtype='std_msgs/msg/Float64')
+
+    write(10)
+    w.flush()
+    assert said() == 0                  # within 5 s of the last write of metadata.yaml
+    now[0] = 5.0
+    w.poll()                            # nothing pending: the counts of the file
+    assert said() == 10
+    write(5)
+    now[0] = 6.0
+    w.flush()
+    assert said() == 10                 # 1 s later: not yet
+    write(1)
+    now[0] = 11.0
+    w.poll()                            # a chunk open 5 s: flushed, then metadata.yaml
+    assert said() == 16 and read_metadata_file(path)['topics_with_message_count'][0]['message_count'] == 16
+    w.close()
+    assert said() == 16
+    with pytest.raises(ValueError, match='metadata_interval_s'):
+        BagWriter(tmp_path / 'bad', metadata_interval_s=0.0)

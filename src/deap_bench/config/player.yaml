@@ -27,6 +27,9 @@ player:
     # best-effort message sent before the subscriber knows the publisher is dropped
     # [s]. With wait_for_subscribers_s > 0 only. Range 0 to 60. Start-up only.
     match_settle_s: 0.25
+    # Publish the bag time on /clock at this rate, for nodes started with use_sim_time;
+    # 0 = no /clock (ros2 bag play --clock uses 40 Hz) [Hz]. Range 0 to 1000. Start-up only.
+    clock_rate_hz: 0.0
     # Period of the timer that publishes the messages due [s]. Range 0.0001 to 0.1.
     # Start-up only.
     tick_s: 0.001

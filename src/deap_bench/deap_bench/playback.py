@@ -123,6 +123,15 @@ class Playback:
         if self.clock is not None:
             self.clock.set_rate(rate, now_ns)
 
+    def bag_time_ns(self, now_ns: int) -> int:
+        """The bag time the replay stands at, at player time ``now_ns``: the window's start before
+        :meth:`start`, the last message's receive time once finished (for ``/clock``)."""
+        if self.clock is None:
+            return self.window_start_ns
+        if self.finished:
+            return self._last_log_ns if self._last_log_ns is not None else self.window_start_ns
+        return self.clock.bag_time_ns(now_ns)
+
     def next_due_ns(self) -> int | None:
         """Player time of the next message, None when finished or not started."""
         if self.clock is None or self._next is None:

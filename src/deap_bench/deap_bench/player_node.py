@@ -29,6 +29,12 @@ it waits up to ``drain_timeout_s`` for reliable subscribers to acknowledge every
 (DDS acknowledges in answer to the writer's periodic heartbeat -- every 3 s with Fast
 DDS's defaults -- so this takes up to ~3 s after a busy topic's last message), logs what
 it played and exits by itself (unless looping).
+
+Simulated time: with ``clock_rate_hz`` above 0 the player publishes the bag time it stands
+at on ``/clock`` (``rosgraph_msgs/Clock``, best effort, depth 1, as ``ros2 bag play --clock``
+does) at that rate, from its start -- the window's first time while it waits, the last
+message's time once it has played them -- so that nodes started with
+``-p use_sim_time:=true`` run on the bag's time.
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 
 from deap_bag import BagReader
 from deap_bench.playback import Playback
@@ -70,6 +77,9 @@ NODE_PARAMS = (
               'wait this long before the first message, so that each subscriber has matched '
               'the publisher too (with wait_for_subscribers_s > 0 only)', 's', min=0.0, max=60.0,
               read_only=True),
+    ParamSpec('clock_rate_hz', 0.0, 'Publish the bag time on /clock at this rate, for nodes '
+              'started with use_sim_time (0: no /clock; ros2 bag play --clock uses 40 Hz)', 'Hz',
+              min=0.0, max=1000.0, read_only=True),
     ParamSpec('tick_s', 0.001, 'Period of the timer that publishes the messages due', 's',
               min=1e-4, max=0.1, read_only=True),
     ParamSpec('drain_timeout_s', 3.0, 'After the last message, wait up to this long for '
@@ -126,6 +136,13 @@ class PlayerNode(Node):
         self._settle_until_ns = 0
         self._started_ns = 0
         self._timer = self.create_timer(self.params['tick_s'], self._tick)
+        self._clock_pub = None
+        if self.params['clock_rate_hz'] > 0:
+            self._clock_pub = self.create_publisher(
+                Clock, '/clock', QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                            reliability=ReliabilityPolicy.BEST_EFFORT))
+            self._clock_timer = self.create_timer(1.0 / self.params['clock_rate_hz'], self._publish_clock)
+            self._publish_clock()
         self.get_logger().info(
             f'playing {len(self._topic_pubs)} topic(s) of {path} at rate {self.params["rate"]:g}')
 
@@ -162,6 +179,12 @@ class PlayerNode(Node):
         return publishers
 
     # ------------------------------------------------------------ the replay
+    def _publish_clock(self) -> None:
+        sec, nanosec = divmod(self._playback.bag_time_ns(self._now_ns()), 1_000_000_000)
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = int(sec), int(nanosec)
+        self._clock_pub.publish(msg)
+
     def _tick(self) -> None:
         now = self._now_ns()
         if self._state == 'waiting':
@@ -204,6 +227,8 @@ class PlayerNode(Node):
     def _finish(self, now_ns: int, acked: bool) -> None:
         self._state = 'done'
         self._timer.cancel()
+        if self._clock_pub is not None:
+            self._publish_clock()   # the last message's time, for the nodes on sim time
         self._log_summary(now_ns, '' if acked else '; not all acknowledged')
         self.context.try_shutdown()  # ends rosutil.spin; the process exits 0
 

@@ -82,6 +82,16 @@ def test_messages_come_out_when_due_in_bag_order(bag):
     assert playback.next_due_ns() is None
 
 
+def test_the_bag_time_for_clock_waits_at_the_start_runs_with_the_rate_and_holds_at_the_end(bag):
+    playback = Playback(bag, rate=2.0, start_offset_s=0.010)
+    assert playback.bag_time_ns(NOW - 7 * MS) == T0 + 10 * MS   # not started: the window's start
+    playback.start(NOW)
+    assert playback.bag_time_ns(NOW + 20 * MS) == T0 + 50 * MS  # twice as fast
+    playback.due(NOW + 45 * MS)
+    assert playback.finished
+    assert playback.bag_time_ns(NOW + 500 * MS) == T0 + 90 * MS  # the last message, held
+
+
 def test_rate_two_plays_in_half_the_time(bag):
     playback = Playback(bag, rate=2.0)
     playback.start(NOW)

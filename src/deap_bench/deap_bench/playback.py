@@ -124,13 +124,15 @@ class Playback:
             self.clock.set_rate(rate, now_ns)
 
     def bag_time_ns(self, now_ns: int) -> int:
-        """The bag time the replay stands at, at player time ``now_ns``: the window's start before
-        :meth:`start`, the last message's receive time once finished (for ``/clock``)."""
+        """The bag time the replay stands at, at player time ``now_ns`` (for ``/clock``): the
+        window's start before :meth:`start`, never past the next message not yet handed out
+        (so it does not run ahead and fall back), the last message's receive time once finished.
+        It only moves forward within a pass."""
         if self.clock is None:
             return self.window_start_ns
-        if self.finished:
+        if self.finished or self._next is None:
             return self._last_log_ns if self._last_log_ns is not None else self.window_start_ns
-        return self.clock.bag_time_ns(now_ns)
+        return min(self.clock.bag_time_ns(now_ns), self._next.log_time_ns)
 
     def next_due_ns(self) -> int | None:
         """Player time of the next message, None when finished or not started."""

@@ -180,6 +180,8 @@ class PlayerNode(Node):
 
     # ------------------------------------------------------------ the replay
     def _publish_clock(self) -> None:
+        if not self.context.ok():
+            return
         sec, nanosec = divmod(self._playback.bag_time_ns(self._now_ns()), 1_000_000_000)
         msg = Clock()
         msg.clock.sec, msg.clock.nanosec = int(sec), int(nanosec)
@@ -229,6 +231,7 @@ class PlayerNode(Node):
         self._timer.cancel()
         if self._clock_pub is not None:
             self._publish_clock()   # the last message's time, for the nodes on sim time
+            self._clock_timer.cancel()   # no /clock on the context shut down below
         self._log_summary(now_ns, '' if acked else '; not all acknowledged')
         self.context.try_shutdown()  # ends rosutil.spin; the process exits 0
 

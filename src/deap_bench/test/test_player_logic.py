@@ -86,9 +86,13 @@ def test_the_bag_time_for_clock_waits_at_the_start_runs_with_the_rate_and_holds_
     playback = Playback(bag, rate=2.0, start_offset_s=0.010)
     assert playback.bag_time_ns(NOW - 7 * MS) == T0 + 10 * MS   # not started: the window's start
     playback.start(NOW)
+    assert playback.bag_time_ns(NOW + 20 * MS) == T0 + 10 * MS  # /a10 not handed out yet: not past it
+    playback.due(NOW + 20 * MS)
     assert playback.bag_time_ns(NOW + 20 * MS) == T0 + 50 * MS  # twice as fast
-    playback.due(NOW + 45 * MS)
-    assert playback.finished
+    assert names(playback.due(NOW + 39 * MS))[-1] == '/a80'
+    # past /a90's due time (NOW + 40 ms) but before it is handed out: not ahead of it
+    assert playback.bag_time_ns(NOW + 44 * MS) == T0 + 90 * MS and not playback.finished
+    assert names(playback.due(NOW + 45 * MS)) == ['/a90'] and playback.finished
     assert playback.bag_time_ns(NOW + 500 * MS) == T0 + 90 * MS  # the last message, held
 
 

@@ -109,10 +109,17 @@ def run_cases(cases: Sequence[Case], spec: StudySpec) -> list[dict[str, Any]]:
 def simulate_case(case: Case, spec: StudySpec) -> ClosedLoopRun:
     """The offline closed loop of ``case``: its law (built on the spec's nominal film, tightened to
     the case's driver limits) against its plant and loop, with its load-cell noise seed."""
+    return _simulate(case, spec)[0]
+
+
+def _simulate(case: Case, spec: StudySpec) -> tuple[ClosedLoopRun, int]:
+    """:func:`simulate_case`'s run, and how many of the steps' levels its film cannot hold."""
     values = case_values(case, spec)
     elements = case_loop(case, values)
+    plant = case_plant(case, spec)
     law = build_law(values, elements, spec.nominal_plant)
-    return simulate(law, spec.profile, params=case_plant(case, spec), elements=elements, seed=case.seed)
+    run = simulate(law, spec.profile, params=plant, elements=elements, seed=case.seed)
+    return run, len(levels_out_of_reach(spec.profile.levels_n[1:], plant, elements.driver_v_sig_limit_v))
 
 
 def run_case(case: Case, spec: StudySpec) -> dict[str, Any]:
@@ -124,7 +131,7 @@ def run_case_and_series(case: Case, spec: StudySpec) -> tuple[dict[str, Any], Cl
     """:func:`run_case`'s row and the run it was measured on (the replay plots it)."""
     start = time.perf_counter()
     try:
-        run = simulate_case(case, spec)
+        run, unreachable = _simulate(case, spec)
         metrics = profile_metrics(run, spec.profile)
         fault, fault_time_s, fault_reason = driver_fault(run)
     except Exception as exc:   # the case is named, so that a failed batch says which case to replay
@@ -141,8 +148,7 @@ def run_case_and_series(case: Case, spec: StudySpec) -> tuple[dict[str, Any], Cl
     row.update(summary)
     row['hv_peak_v'] = float(np.max(run.voltage_v)) if run.voltage_v.size else 0.0
     row.update(fault=fault, fault_time_s=float(fault_time_s), fault_reason=fault_reason, breakdown=breakdown)
-    limit_v = case_loop(case, case_values(case, spec)).driver_v_sig_limit_v
-    row['levels_out_of_reach'] = len(levels_out_of_reach(spec.profile.levels_n[1:], case_plant(case, spec), limit_v))
+    row['levels_out_of_reach'] = unreachable
     row['stable'] = (fault == '' and summary['settled_steps'] == summary['steps']
                      and summary['stability'] not in ('growing', 'sustained'))
     row['sim_wall_s'] = time.perf_counter() - start

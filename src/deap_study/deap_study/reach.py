@@ -39,14 +39,23 @@ def film_reach_n(plant: Parameters, v_sig_limit_v: float,
     return static_force_n(hv_max_v, plant), static_force_n(max(plant.amplifier_offset_c11_v, 0.0), plant)
 
 
-def levels_out_of_reach(levels_n: Sequence[float], plant: Parameters, v_sig_limit_v: float) -> tuple[float, ...]:
-    """The levels of ``levels_n`` outside :func:`film_reach_n` (all of them when the model has no
-    equilibrium at the clamp)."""
+def out_of_reach(levels_n: Sequence[float], plant: Parameters, v_sig_limit_v: float) -> tuple[tuple[float, ...], str]:
+    """The levels of ``levels_n`` outside :func:`film_reach_n`, and why in words (``''`` when none
+    is); all of them when the model has no equilibrium at the clamp."""
     try:
         low, high = film_reach_n(plant, v_sig_limit_v)
-    except ValueError:
-        return tuple(levels_n)
-    return tuple(level for level in levels_n if not low <= level <= high)
+    except ValueError as exc:   # past pull-in, a plant the model refuses
+        return tuple(levels_n), f'out of reach: {exc}'
+    outside = tuple(level for level in levels_n if not low <= level <= high)
+    if not outside:
+        return (), ''
+    return outside, (f'out of reach: the film holds {low:.2f}–{high:.2f} N, not '
+                     + ', '.join(f'{level:g}' for level in outside) + ' N')
 
 
-__all__ = ['BREAKDOWN_MARGIN', 'film_reach_n', 'levels_out_of_reach']
+def levels_out_of_reach(levels_n: Sequence[float], plant: Parameters, v_sig_limit_v: float) -> tuple[float, ...]:
+    """The levels of ``levels_n`` outside :func:`film_reach_n` (:func:`out_of_reach`)."""
+    return out_of_reach(levels_n, plant, v_sig_limit_v)[0]
+
+
+__all__ = ['BREAKDOWN_MARGIN', 'film_reach_n', 'levels_out_of_reach', 'out_of_reach']

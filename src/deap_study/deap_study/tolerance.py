@@ -34,7 +34,7 @@ import numpy as np
 
 from deap_model import Parameters
 from deap_study.names import INTEGER_NAMES, NOMINAL_LOOP, split_name
-from deap_study.reach import film_reach_n
+from deap_study.reach import out_of_reach
 from deap_study.results import Results, ResultsError, load_results, unit_of
 from deap_study.spec import SpecError, load_spec
 
@@ -112,7 +112,7 @@ def point_failure(res: Results, rows: np.ndarray, criterion: Criterion = Criteri
 
 def reach_check(levels_n: Sequence[float], nominal_plant: Parameters, parameter: str) -> Callable[[float], str]:
     """A function of a grid value of ``parameter`` that says why the staircase ``levels_n`` is out
-    of reach of the film there (``''``: every level is within :func:`film_reach_n`)."""
+    of reach of the film there (``''``: every level is within :func:`deap_study.reach.film_reach_n`)."""
     kind, key = split_name(parameter)
 
     def reason(value: float) -> str:
@@ -121,15 +121,7 @@ def reach_check(levels_n: Sequence[float], nominal_plant: Parameters, parameter:
             plant = nominal_plant.replace(**{key: int(value) if parameter in INTEGER_NAMES else value})
         elif parameter == 'loop.driver_v_sig_limit_v':
             limit = value
-        try:
-            low, high = film_reach_n(plant, limit)
-        except (ArithmeticError, ValueError) as exc:   # past pull-in, a plant the model refuses
-            return f'out of reach: {exc}'
-        outside = [level for level in levels_n if not low <= level <= high]
-        if not outside:
-            return ''
-        return (f'out of reach: the film holds {low:.2f}–{high:.2f} N, not '
-                + ', '.join(f'{level:g}' for level in outside) + ' N')
+        return out_of_reach(levels_n, plant, limit)[1]
     return reason
 
 

@@ -8,11 +8,11 @@ import pytest
 import yaml
 
 from deap_study import tolerance
+from deap_study.reach import film_reach_n
 from deap_study.results import ResultsError, load_results
 from deap_study.tolerance import (
     Criterion,
     Tolerance,
-    film_reach_n,
     folder_tolerances,
     reach_check,
     table_lines,

@@ -35,6 +35,7 @@ import pytest
 
 from deap_bench.processes import NodeProcess, ProcessGroup
 from deap_study import runner, sweep_cli
+from deap_study.quiet_close import WhileRunning
 from deap_study.spec import load_spec
 
 SPEC_YAML = """\
@@ -208,6 +209,16 @@ def test_a_cluster_that_loses_a_worker_mid_study_still_gives_the_reference_table
         assert workers[0].wait(WAIT_S) == -signal.SIGKILL and workers[1].alive()
         assert result.batches_run == result.batches == CASES // BATCH
         assert results(out) == reference
+
+
+# ---------------------------------------------------------------- a quiet teardown
+def test_the_local_cluster_of_a_study_starts_its_workers_quiet_while_closing():
+    def filtered() -> bool:
+        import logging
+        return any(isinstance(f, WhileRunning) for h in logging.getLogger('distributed').handlers for f in h.filters)
+
+    with runner.connected(None, 1) as client:
+        assert list(client.run(filtered).values()) == [True]
 
 
 # ---------------------------------------------------------------- the CLI, Ctrl-C and resume

@@ -41,6 +41,7 @@ larger studies and longer profiles make larger tasks and a smaller share.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import logging
 import math
@@ -253,7 +254,8 @@ def connected(scheduler: str | None, n_workers: int | None, client: Any = None) 
     """A :class:`distributed.Client` of the cluster :func:`run_study` would use, closed (with the
     local cluster it started) when the block ends: ``client`` itself if given (left open), else
     one of the running ``scheduler``, else of a new local cluster of ``n_workers`` (default: the
-    usable cores) single-threaded worker processes, started with SIGINT ignored.
+    usable cores) single-threaded worker processes, started with SIGINT ignored. The client and
+    the cluster close without logging their teardown (:mod:`deap_study.quiet_close`).
 
     Raises:
         StudyError: ``scheduler`` is not an address, or cannot be reached; the local cluster
@@ -264,6 +266,8 @@ def connected(scheduler: str | None, n_workers: int | None, client: Any = None) 
         return
     import dask
     from distributed import Client, LocalCluster
+
+    from .quiet_close import QuietWhileClosing, closing_quietly
     if scheduler is not None:
         check_scheduler_address(scheduler)
         try:
@@ -273,7 +277,7 @@ def connected(scheduler: str | None, n_workers: int | None, client: Any = None) 
         try:
             yield own
         finally:
-            with _ignored(*_CLOSING):
+            with _ignored(*_CLOSING), closing_quietly():
                 own.close(timeout=CLOSE_TIMEOUT_S)
         return
     with warnings.catch_warnings(), dask.config.set({'distributed.scheduler.allowed-failures': ALLOWED_FAILURES}):
@@ -282,7 +286,8 @@ def connected(scheduler: str | None, n_workers: int | None, client: Any = None) 
         with _ignored(signal.SIGINT):
             try:
                 cluster = LocalCluster(n_workers=n_workers or usable_cores(), threads_per_worker=1, processes=True,
-                                       dashboard_address=DASHBOARD_ADDRESS, silence_logs=logging.ERROR)
+                                       dashboard_address=DASHBOARD_ADDRESS, silence_logs=logging.ERROR,
+                                       plugins=(QuietWhileClosing(),))
             except Exception as exc:  # "Nanny failed to start", a port or a resource the machine refuses
                 raise StudyError(f'cannot start a local Dask cluster: {_one_line(exc)}') from None
     try:
@@ -290,15 +295,11 @@ def connected(scheduler: str | None, n_workers: int | None, client: Any = None) 
         try:
             yield own
         finally:
-            with _ignored(*_CLOSING):
+            with _ignored(*_CLOSING), closing_quietly():
                 own.close(timeout=CLOSE_TIMEOUT_S)
     finally:
-        with _ignored(*_CLOSING):
+        with _ignored(*_CLOSING), closing_quietly():
             cluster.close(timeout=CLOSE_TIMEOUT_S)
-
-
-#: The name :func:`connected` had first (kept for callers that import it).
-_connected = connected
 
 
 def _one_line(exc: BaseException) -> str:
@@ -326,6 +327,10 @@ def _cluster_line(client: Any, where: str) -> str:
         return f'sweep: {where}: no workers yet; the tasks wait for one (dask worker {address})'
     threads = sum(int(w.get('nthreads', 0)) for w in workers.values())
     return f'sweep: {where}: {len(workers)} workers, {threads} threads'
+
+
+class _Cancelled(Exception):
+    """A batch's future that ended cancelled, not erred."""
 
 
 def _task_failure(exc: BaseException | None, index: int, cases: range) -> str:
@@ -435,12 +440,17 @@ def _run_batches(client: Any, folder: StudyFolder, cases: Sequence[Any], spec: A
     written = done
     failures: list[str] = []
     try:
-        for future, result in as_completed(futures, with_results=True, raise_errors=False, loop=client.loop):
+        # results are gathered here, not by as_completed(with_results=True): its gathers run on the
+        # client's loop, and one still running when Ctrl-C closes the client fails there with a
+        # logged traceback; a gather in this thread is cancelled with the KeyboardInterrupt
+        for future in as_completed(futures, loop=client.loop):
             index = index_of[future.key]
-            if future.status != 'finished':
-                # an erred future's result here is (type, exception, traceback); a cancelled one's the error
-                exc = result[1] if isinstance(result, tuple) and len(result) == 3 else result
-                failures.append(_task_failure(exc if isinstance(exc, BaseException) else None,
+            try:
+                if future.status != 'finished':
+                    raise future.exception() if future.status == 'error' else _Cancelled()
+                result = future.result()
+            except (Exception, asyncio.CancelledError) as exc:  # the task's error, or its result lost
+                failures.append(_task_failure(None if isinstance(exc, _Cancelled) else exc,
                                               index, folder.ranges[index]))
                 future.release()
                 continue

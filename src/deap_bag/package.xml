@@ -14,6 +14,11 @@
   <exec_depend>python3-pandas</exec_depend>
   <!-- rosbags and mcap have no rosdep key: they come from requirements.txt (pip) -->
 
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-pyarrow-pip</exec_depend>
+  <test_depend>ament_index_python</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -29,8 +29,9 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
-  <!-- rosbags and mcap have no rosdep key: they come from requirements.txt (pip) -->
 
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -17,6 +17,8 @@
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>deap_common</exec_depend>
 
+  <test_depend>python3-yaml</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

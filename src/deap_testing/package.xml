@@ -17,6 +17,9 @@
   <exec_depend>python3-pytest</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

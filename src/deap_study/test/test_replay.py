@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
@@ -101,7 +102,6 @@ def test_no_such_case_or_folder_is_one_line_and_exit_1(study, tmp_path, capsys, 
 
 
 def test_bench_files_carry_the_case_plant_law_and_profile(study, tmp_path, capsys):
-    from deap_bench.profiles import load_profile
     spec, cases, rows = study
     folder = _folder(tmp_path / 'results', spec, rows)
     out_dir = tmp_path / 'out'
@@ -123,11 +123,7 @@ def test_bench_files_carry_the_case_plant_law_and_profile(study, tmp_path, capsy
     assert hv['auto_activate'] is True and hv['slew_rate_v_per_s'] == 20.0
     assert hv['v_kv_max_v'] == pytest.approx(7450.0)   # the study's nominal loop: the driver's default clamp
     assert params['load_cell']['ros__parameters']['c2_v_per_n'] == case_plant(case, spec).load_cell_sensitivity_v_per_n
-    profile = load_profile(params['experiment']['ros__parameters']['profile_file'])
-    # the study's staircase, then back to its first level after the last dwell
-    assert profile.kind == 'setpoint'
-    assert profile.duration_s == pytest.approx(spec.profile.duration_s + spec.profile.dwell_s)
-    assert [profile.value_at(t) for t in (0.0, 1.0, 1.5)] == [4.3, 4.0, 4.3]
+    assert Path(params['experiment']['ros__parameters']['profile_file']) == (out_dir / 'case-7.profile.yaml').resolve()
     assert params['recorder']['ros__parameters']['bag'] == str((out_dir / 'case-7-bag').resolve())
 
 

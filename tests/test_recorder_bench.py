@@ -264,7 +264,8 @@ def _record_twice(graph: RosGraph, probe, tmp: Path, phase) -> dict:
     bag, bag_killed = tmp / 'run1', tmp / 'run2'
     recorder = graph.launch('deap_bench', 'recorder',
                             params={'bag': str(bag), 'config_timeout_s': 30.0})
-    killed = graph.launch('deap_bench', 'recorder', params={'bag': str(bag_killed)},
+    # the killed one splits its bag every 0.5 s of receive time
+    killed = graph.launch('deap_bench', 'recorder', params={'bag': str(bag_killed), 'max_bag_duration': 0.5},
                           name='recorder_killed')
     stream = _CommandStream(bench.command_publisher(), Float64)
     _change_while_recording(probe, bag, bag_killed, Float64, phase)
@@ -450,6 +451,12 @@ def test_killed_recording_is_recovered_up_to_the_flush_bound(run):
     bag = run['bag_killed']
     with BagReader(bag) as reader:
         assert not reader.complete  # no footer: the process died
+        files = reader.files
+    # split: every file but the one open at the kill is a finished MCAP file
+    assert len(files) >= 3 and [f.name for f in files] == [f'run2_{i}.mcap' for i in range(len(files))]
+    for path in files[:-1]:
+        with BagReader(path) as part:
+            assert part.complete and part.message_count > 0, path
     out = subprocess.run([sys.executable, '-m', 'deap_bag.recover', str(bag)],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr

@@ -31,6 +31,24 @@ METADATA_FILENAME = 'metadata.yaml'
 
 
 @dataclass
+class FileRecordInfo:
+    """One ``.mcap`` file of a (split) bag as ``files`` lists it: its path relative to the
+    bag folder, the receive times of its first and last messages [ns] and its message count."""
+
+    path: str
+    start_ns: int | None = None
+    end_ns: int | None = None
+    message_count: int = 0
+
+
+def _span(start_ns: int | None, end_ns: int | None, count: int) -> tuple[int, int]:
+    """(starting time, duration) [ns] as rosbag2 writes them; INT64_MAX and 0 without messages."""
+    if start_ns is None or end_ns is None or count == 0:
+        return EMPTY_STARTING_TIME_NS, 0
+    return int(start_ns), max(0, int(end_ns) - int(start_ns))
+
+
+@dataclass
 class TopicRecordInfo:
     """One topic of a bag as ``topics_with_message_count`` lists it."""
 
@@ -44,7 +62,8 @@ class TopicRecordInfo:
 
 def bag_metadata_dict(
     *,
-    relative_file: str,
+    relative_file: str | None = None,
+    files: Sequence[FileRecordInfo] | None = None,
     topics: Sequence[TopicRecordInfo],
     start_ns: int | None,
     end_ns: int | None,
@@ -57,14 +76,16 @@ def bag_metadata_dict(
 
     ``duration`` is ``end_ns - start_ns`` (rosbag2: last receive time minus the first);
     a bag without messages has ``starting_time`` INT64_MAX and duration 0, as rosbag2
-    writes it.
+    writes it. ``files`` are the files of a split bag, in order; ``relative_file`` names the
+    one file of a bag that is not split (one of the two is needed).
     """
     if message_count < 0:
         raise ValueError(f'message_count must be >= 0, got {message_count}')
-    if start_ns is None or end_ns is None or message_count == 0:
-        start, duration = EMPTY_STARTING_TIME_NS, 0
-    else:
-        start, duration = int(start_ns), max(0, int(end_ns) - int(start_ns))
+    if (files is None) == (relative_file is None):
+        raise ValueError('give either relative_file or files')
+    start, duration = _span(start_ns, end_ns, message_count)
+    if files is None:
+        files = [FileRecordInfo(str(relative_file), start_ns, end_ns, message_count)]
 
     def qos(profiles: list[QosProfile]) -> list[dict[str, Any]] | str:
         if version >= 9:
@@ -92,14 +113,15 @@ def bag_metadata_dict(
         ],
         'compression_format': '',
         'compression_mode': '',
-        'relative_file_paths': [relative_file],
+        'relative_file_paths': [f.path for f in files],
         'files': [
             {
-                'path': relative_file,
-                'starting_time': {'nanoseconds_since_epoch': start},
-                'duration': {'nanoseconds': duration},
-                'message_count': int(message_count),
+                'path': f.path,
+                'starting_time': {'nanoseconds_since_epoch': _span(f.start_ns, f.end_ns, f.message_count)[0]},
+                'duration': {'nanoseconds': _span(f.start_ns, f.end_ns, f.message_count)[1]},
+                'message_count': int(f.message_count),
             }
+            for f in files
         ],
         'custom_data': dict(custom_data) if custom_data else None,
         'ros_distro': ros_distro,

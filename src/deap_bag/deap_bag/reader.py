@@ -32,7 +32,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from rosbags.typesys.store import Typestore
 
-from .bag_metadata import METADATA_FILENAME, MetadataError, read_metadata_file
+from .bag_folder import BagError, resolve_bag
+from .bag_metadata import METADATA_FILENAME
 from .columnar import decode_columns
 from .mcap_scan import ChannelInfo, Damage, McapFile, McapFormatError, McapScan, SchemaInfo, Segment
 from .qos import QosProfile, parse_qos_profiles, qos_profiles_to_yaml
@@ -48,10 +49,6 @@ from .schemas import bench_typestore, message_definition, new_bench_typestore, r
 OUR_LIBRARY = 'deap_bag.writer'
 #: MCAP Metadata record :mod:`.recover` writes into a recovered bag: what the source lost.
 RECOVERY_RECORD = 'deap_bench.recovery'
-
-
-class BagError(ValueError):
-    """The path is not a readable rosbag2 MCAP bag."""
 
 
 class RawMessage(NamedTuple):
@@ -93,56 +90,6 @@ class TopicInfo:
     schema_text: str = ''
 
 
-def _resolve(path: Path) -> tuple[Path, list[Path], dict[str, Any] | None, list[str]]:
-    """Return (bag folder, .mcap files, metadata.yaml contents, warnings) for a folder or a file.
-
-    A ``metadata.yaml`` that cannot be used is ignored, with a warning, where the folder
-    holds ``.mcap`` files; without any it is a BagError.
-    """
-    if not path.exists():
-        raise FileNotFoundError(f'bag {path} does not exist')
-    if path.is_file():
-        if path.suffix != '.mcap':
-            raise BagError(f'{path} is neither a rosbag2 bag folder nor an .mcap file')
-        return path.parent, [path], None, []
-    warnings: list[str] = []
-    in_folder = sorted(p for p in path.glob('*.mcap') if p.is_file())
-    try:
-        meta = read_metadata_file(path)
-    except MetadataError as exc:
-        if not in_folder:
-            raise BagError(f'{exc}, and {path} holds no .mcap file to read instead') from None
-        warnings.append(f'{exc}; ignored, reading the .mcap file(s) in the folder instead '
-                        f'({", ".join(p.name for p in in_folder)})')
-        meta = None
-    files: list[Path] = []
-    if meta is not None:
-        storage = meta['storage_identifier']
-        if storage != 'mcap':
-            raise BagError(
-                f'{path} uses storage {storage!r}; only mcap is read here '
-                '(convert with: ros2 bag convert)'
-            )
-        if meta.get('compression_mode') == 'file':
-            raise BagError(f'{path} is compressed per file ({meta.get("compression_format")}); '
-                           'decompress it first (ros2 bag decompress)')
-        listed = meta.get('relative_file_paths') or []
-        files = [path / rel for rel in listed if (path / rel).is_file()]
-        absent = [rel for rel in listed if not (path / rel).is_file()]
-        if absent:
-            warnings.append(f'{path / METADATA_FILENAME} lists {", ".join(absent)}, which '
-                            f'{"is" if len(absent) == 1 else "are"} not in the folder')
-    if not files:
-        files = in_folder
-        if meta is not None and files:
-            warnings.append(f'{path / METADATA_FILENAME} lists no .mcap file of the folder; reading '
-                            f'{", ".join(p.name for p in files)}')
-    if not files:
-        raise BagError(f'{path} is not a rosbag2 MCAP bag (no {METADATA_FILENAME} '
-                       'listing an .mcap file, and no .mcap file in it)')
-    return path, files, meta, warnings
-
-
 class BagReader:
     """Read a rosbag2 MCAP bag.
 
@@ -159,7 +106,7 @@ class BagReader:
 
     def __init__(self, path: Path | str, *, typestore: Typestore | None = None) -> None:
         self.path = Path(path)
-        self.bag_dir, self.files, self.bag_metadata, self.warnings = _resolve(self.path)
+        self.bag_dir, self.files, self.bag_metadata, self.warnings = resolve_bag(self.path)
         self._mcaps: list[McapFile] = []
         self._indexed: list[bool] = []
         self._typestore = typestore

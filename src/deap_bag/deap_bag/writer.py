@@ -1,8 +1,8 @@
 """Write rosbag2 bags with MCAP storage, crash-safe, from serialized CDR messages.
 
-A bag is a folder ``NAME/`` holding ``metadata.yaml`` and ``NAME_0.mcap``, the layout
-``ros2 bag record -s mcap`` (Jazzy) produces, so ``ros2 bag info``, ``ros2 bag play``,
-Foxglove and PlotJuggler open it. What is matched, record by record:
+A bag is a folder ``NAME/`` holding ``metadata.yaml`` and ``NAME_0.mcap`` (``NAME_1.mcap``,
+... when it is split), the layout ``ros2 bag record -s mcap`` (Jazzy) produces, so ``ros2 bag
+info``, ``ros2 bag play``, Foxglove and PlotJuggler open it. What is matched, record by record:
 
 * MCAP Header profile ``ros2``; one Schema per type (name ``pkg/msg/Type``, encoding
   ``ros2msg``, the concatenated definition of :mod:`.schemas`); one Channel per topic
@@ -18,6 +18,14 @@ Foxglove and PlotJuggler open it. What is matched, record by record:
   a killed recording's ``metadata.yaml`` says what it holds, but for the last seconds.
   The periodic rewrite replaces the file atomically without an ``fsync`` (the executor's
   thread never waits on the disk for it); after a power cut it may be the one before.
+
+Splitting. With ``max_bag_size`` [bytes] and/or ``max_bag_duration_s`` (rosbag2's
+``--max-bag-size`` and ``--max-bag-duration``), the file is finished (summary and footer) at
+the first flush after it reaches either bound, and the next one opened: each file is a
+complete MCAP file of its own (header, schemas, channels, the ``rosbag2`` and recording
+records; the run's configuration is in the first). The finished file is synced to the disk
+and closed in a thread of its own; ``metadata.yaml`` lists every file with its span and count.
+A killed recorder's finished files are whole; it loses what the last one held unflushed.
 
 Crash safety. The open chunk lives in memory only; everything else is in the file. The
 chunk is closed and handed to the operating system (``write`` + ``flush``; then ``fsync``
@@ -44,7 +52,13 @@ from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 from rosbags.typesys.store import Typestore
 
-from .bag_metadata import TopicRecordInfo, bag_metadata_dict, serialized_metadata, write_metadata_file
+from .bag_metadata import (
+    FileRecordInfo,
+    TopicRecordInfo,
+    bag_metadata_dict,
+    serialized_metadata,
+    write_metadata_file,
+)
 from .qos import RELIABLE_QOS, QosProfile, qos_profiles_to_yaml
 from .run_config import (
     CONFIG_RECORD,
@@ -63,6 +77,8 @@ DEFAULT_FLUSH_INTERVAL_S = 0.050
 DEFAULT_FLUSH_BYTES = 128 * 1024
 #: At most this often [s], after a flush, ``metadata.yaml`` is rewritten with the counts so far.
 DEFAULT_METADATA_INTERVAL_S = 5.0
+#: rosbag2 refuses a split size below 86 KiB (``max_bagfile_size`` of the storage options).
+MIN_SPLIT_BYTES = 86 * 1024
 
 _COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
 _LIBRARY = 'deap_bag.writer'
@@ -108,6 +124,28 @@ class _Fsyncer(threading.Thread):
         self.join()
 
 
+def _retire(file: Any, fsyncer: _Fsyncer | None) -> None:
+    """``fsync`` and close a finished file (its fsync thread stopped first), off the writing thread."""
+    if fsyncer is not None:
+        fsyncer.stop()
+    try:
+        os.fsync(file.fileno())
+    except OSError:
+        pass
+    file.close()
+
+
+def _check_split(max_bag_size: int, max_bag_duration_s: float) -> None:
+    """ValueError if a split bound is not usable (0: that bound is off)."""
+    if isinstance(max_bag_size, bool) or not isinstance(max_bag_size, int) or max_bag_size < 0 \
+            or 0 < max_bag_size < MIN_SPLIT_BYTES:
+        raise ValueError(f'max_bag_size must be 0 (no split) or at least {MIN_SPLIT_BYTES} bytes, '
+                         f'got {max_bag_size!r}')
+    if not (isinstance(max_bag_duration_s, (int, float)) and 0 <= max_bag_duration_s < float('inf')):
+        raise ValueError(f'max_bag_duration_s must be 0 (no split) or a positive number of seconds, '
+                         f'got {max_bag_duration_s!r}')
+
+
 def _check_options(flush_interval_s: float, flush_bytes: int, compression: str,
                    config: Mapping[str, Any] | None) -> None:
     """ValueError if a flush bound, the compression name or the configuration is not usable."""
@@ -140,10 +178,13 @@ class BagWriter:
         clock: Wall clock [s] for the wall-time flush bound (injectable for tests).
         metadata_interval_s: Rewrite ``metadata.yaml`` with the counts of what the file holds
             after a flush (or a :meth:`poll`), at most this often [s]; ``inf``: at close only.
+        max_bag_size: Split to a new file once the file holds this many bytes; 0: no split.
+        max_bag_duration_s: Split to a new file once its messages span this much receive
+            time [s]; 0: no split.
 
     Raises:
         FileExistsError: ``path`` exists.
-        ValueError: A bad flush bound or compression name.
+        ValueError: A bad flush or split bound, or compression name.
     """
 
     def __init__(
@@ -160,8 +201,11 @@ class BagWriter:
         custom_data: Mapping[str, str] | None = None,
         clock: Callable[[], float] = time.monotonic,
         metadata_interval_s: float = DEFAULT_METADATA_INTERVAL_S,
+        max_bag_size: int = 0,
+        max_bag_duration_s: float = 0.0,
     ) -> None:
         _check_options(flush_interval_s, flush_bytes, compression, config)
+        _check_split(max_bag_size, max_bag_duration_s)
         if not (isinstance(metadata_interval_s, (int, float)) and metadata_interval_s > 0):
             raise ValueError(f'metadata_interval_s must be a positive number (inf: at close only), '
                              f'got {metadata_interval_s!r}')
@@ -180,6 +224,8 @@ class BagWriter:
 
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
+        #: Type -> (encoding, text) of its schema, registered again in every file of a split bag.
+        self._definitions: dict[str, tuple[str, str]] = {}
         self._counts: dict[str, int] = {}
         self.message_count = 0
         self.start_ns: int | None = None
@@ -196,13 +242,31 @@ class BagWriter:
         self._metadata_wall = clock()
         self._metadata_count = 0
         self._closed = False
-        self._open(flush_interval_s, fsync, config)
-
-    def _open(self, flush_interval_s: float, fsync: bool, config: Mapping[str, Any] | None) -> None:
-        """Create the folder and the MCAP file, write its header and metadata records, and
-        write ``metadata.yaml`` (zero counts until :meth:`close`)."""
+        self.max_bag_size = max_bag_size
+        self.max_bag_duration_ns = int(round(max_bag_duration_s * 1e9))
+        self._files: list[FileRecordInfo] = []
+        self._retiring: list[threading.Thread] = []
+        self._fsync = fsync
+        self._recording = {
+            **software_provenance(),
+            'writer': _LIBRARY,
+            'flush_interval_s': repr(flush_interval_s),
+            'flush_bytes': str(self.flush_bytes),
+            'fsync': str(bool(fsync)).lower(),
+            'compression': self.compression,
+            'max_bag_size': str(max_bag_size),
+            'max_bag_duration_s': repr(float(max_bag_duration_s)),
+            'created_unix_ns': str(time.time_ns()),
+        }
         self.path.mkdir(parents=True)
-        self.mcap_path = self.path / f'{self.path.name}_0.mcap'
+        self._open_file(config)
+        write_metadata_file(self.path, self._bag_metadata())
+
+    def _open_file(self, config: Mapping[str, Any] | None) -> None:
+        """Open the next MCAP file, write its header and metadata records (the configuration
+        only in the first) and the schemas and channels of the topics added so far."""
+        self.mcap_path = self.path / f'{self.path.name}_{len(self._files)}.mcap'
+        self._files.append(FileRecordInfo(self.mcap_path.name))
         self._file = open(self.mcap_path, 'xb', buffering=256 * 1024)
         self._mcap = McapWriter(
             self._file,
@@ -214,24 +278,55 @@ class BagWriter:
         )
         self._mcap.start(profile='ros2', library=_LIBRARY)
         self._mcap.add_metadata('rosbag2', {'serialized_metadata': serialized_metadata(self._bag_metadata())})
-        recording = {
-            **software_provenance(),
-            'writer': _LIBRARY,
-            'flush_interval_s': repr(flush_interval_s),
-            'flush_bytes': str(self.flush_bytes),
-            'fsync': str(bool(fsync)).lower(),
-            'compression': self.compression,
-            'created_unix_ns': str(time.time_ns()),
-        }
-        self._mcap.add_metadata(RECORDING_RECORD, recording)
+        self._mcap.add_metadata(RECORDING_RECORD, self._recording)
         if config:
             self._mcap.add_metadata(CONFIG_RECORD, config_record(config))
+        self._schemas = {}
+        for name, entry in self._topics.items():
+            entry.channel_id = self._register(name, entry.info)
         self._fsyncer: _Fsyncer | None = None
-        if fsync:
+        if self._fsync:
             self._fsyncer = _Fsyncer(self._file.fileno())
             self._fsyncer.start()
         self._flush_file()
-        write_metadata_file(self.path, self._bag_metadata())
+
+    def _register(self, topic: str, info: TopicRecordInfo, encoding: str = '', text: str = '') -> int:
+        """Register ``topic``'s schema (once per file) and channel in the open file; its channel id."""
+        schema_id = self._schemas.get(info.msgtype)
+        if schema_id is None:
+            if not text:
+                encoding, text = self._definitions[info.msgtype]
+            schema_id = self._mcap.register_schema(info.msgtype, encoding, text.encode('utf-8'))
+            self._schemas[info.msgtype] = schema_id
+            self._definitions[info.msgtype] = (encoding, text)
+        return self._mcap.register_channel(
+            topic,
+            info.serialization_format,
+            schema_id,
+            {'offered_qos_profiles': qos_profiles_to_yaml(info.offered_qos_profiles),
+             'topic_type_hash': info.type_description_hash},
+        )
+
+    def _split_due(self) -> bool:
+        """The open file has reached a split bound (checked after a flush)."""
+        current = self._files[-1]
+        if not current.message_count:
+            return False
+        if self.max_bag_size and self._file.tell() >= self.max_bag_size:
+            return True
+        return bool(self.max_bag_duration_ns and current.start_ns is not None and current.end_ns is not None
+                    and current.end_ns - current.start_ns >= self.max_bag_duration_ns)
+
+    def _split(self) -> None:
+        """Finish the open file (its fsync and close in a thread of its own) and open the next."""
+        self._mcap.add_metadata('rosbag2', {'serialized_metadata': serialized_metadata(self._bag_metadata())})
+        self._mcap.finish()
+        self._file.flush()
+        retire = threading.Thread(target=_retire, args=(self._file, self._fsyncer), name='bag-retire', daemon=True)
+        retire.start()
+        self._retiring = [t for t in self._retiring if t.is_alive()] + [retire]
+        self._open_file(None)
+        write_metadata_file(self.path, self._bag_metadata(), fsync=False)
 
     # -- topics ----------------------------------------------------------------------------
     def add_topic(
@@ -280,19 +375,10 @@ class BagWriter:
             rihs = type_hash or ''
         if type_hash is not None:
             rihs = type_hash
-        schema_id = self._schemas.get(msgtype)
-        if schema_id is None:
-            schema_id = self._mcap.register_schema(msgtype, encoding, text.encode('utf-8'))
-            self._schemas[msgtype] = schema_id
-        channel_id = self._mcap.register_channel(
-            topic,
-            serialization_format,
-            schema_id,
-            {'offered_qos_profiles': qos_profiles_to_yaml(profiles), 'topic_type_hash': rihs},
-        )
-        self._topics[topic] = _Topic(
-            TopicRecordInfo(topic, msgtype, profiles, rihs, serialization_format), channel_id
-        )
+        info = TopicRecordInfo(topic, msgtype, profiles, rihs, serialization_format)
+        if msgtype not in self._schemas:
+            self._definitions[msgtype] = (encoding, text)
+        self._topics[topic] = _Topic(info, self._register(topic, info))
         self._counts[topic] = 0
         write_metadata_file(self.path, self._bag_metadata())
 
@@ -345,6 +431,12 @@ class BagWriter:
             self.start_ns = log_time_ns
         if self.end_ns is None or log_time_ns > self.end_ns:
             self.end_ns = log_time_ns
+        current = self._files[-1]
+        current.message_count += 1
+        if current.start_ns is None or log_time_ns < current.start_ns:
+            current.start_ns = log_time_ns
+        if current.end_ns is None or log_time_ns > current.end_ns:
+            current.end_ns = log_time_ns
         if self._pending_msgs == 0:
             self._chunk_opened_wall = self._clock()
             if self._last_flush_stamp is None:
@@ -398,6 +490,8 @@ class BagWriter:
             self.flushed_until_ns = self.end_ns
             self._pending_msgs = 0
             self._pending_bytes = 0
+            if self._split_due():
+                self._split()
         self._refresh_metadata()
 
     def _refresh_metadata(self) -> None:
@@ -426,7 +520,7 @@ class BagWriter:
             entry.info.message_count = self._counts[name]
             topics.append(entry.info)
         return bag_metadata_dict(
-            relative_file=self.mcap_path.name,
+            files=self._files,
             topics=topics,
             start_ns=self.start_ns,
             end_ns=self.end_ns,
@@ -448,11 +542,18 @@ class BagWriter:
         self._file.flush()
         os.fsync(self._file.fileno())
         self._file.close()
+        for retire in self._retiring:
+            retire.join()
         write_metadata_file(self.path, self._bag_metadata())
 
     def _check_open(self) -> None:
         if self._closed:
             raise ValueError(f'bag {self.path} is closed')
+
+    @property
+    def mcap_paths(self) -> list[Path]:
+        """The bag's ``.mcap`` files so far, in order (more than one once it has split)."""
+        return [self.path / f.path for f in self._files]
 
     @property
     def fsync_count(self) -> int:

@@ -42,6 +42,12 @@ recorder:
     fsync: true
     # Chunk compression: none (rosbag2's default), zstd or lz4.
     compression: 'none'
+    # Split to a new .mcap file once the file holds this many bytes (as ros2 bag record
+    # --max-bag-size); 0 = no split, else at least 88064 [B].
+    max_bag_size: 0
+    # Split to a new .mcap file once its messages span this long (as ros2 bag record
+    # --max-bag-duration); 0 = no split [s]. Range 0 to 1e9.
+    max_bag_duration: 0.0
     # Recorded topic whose std_msgs/String YAML is stored as the set-point profile.
     profile_topic: '/experiment/profile'
     # SCHED_FIFO priority of the recorder's process (1-99; 0 = the normal scheduler); 40 on

@@ -6,7 +6,8 @@ serialized CDR, without deserialising, into a rosbag2 MCAP bag written by
 :class:`deap_bag.BagWriter` -- from the executor thread only, with a
 ``poll_period_s`` timer that flushes a chunk when messages stop. A SIGKILL loses at
 most the last ``flush_interval_s`` of messages (the writer's bound); SIGINT/SIGTERM
-close the bag properly.
+close the bag properly. ``max_bag_size`` and ``max_bag_duration`` split the bag into several
+``.mcap`` files, as ``ros2 bag record`` does.
 
 Subscriptions. The graph is polled every ``discovery_period_s``; a topic is subscribed
 as soon as it has a publisher (so a node started after the recorder is picked up), with
@@ -99,6 +100,11 @@ NODE_PARAMS = (
               read_only=True),
     ParamSpec('compression', 'none', 'Chunk compression', read_only=True,
               choices=('none', 'zstd', 'lz4')),
+    ParamSpec('max_bag_size', 0, "Split to a new .mcap file once the file holds this many bytes "
+              "(as ros2 bag record --max-bag-size); 0 = no split, else at least 88064", 'B', min=0,
+              read_only=True),
+    ParamSpec('max_bag_duration', 0.0, 'Split to a new .mcap file once its messages span this long '
+              '(as ros2 bag record --max-bag-duration); 0 = no split', 's', min=0.0, max=1e9, read_only=True),
     ParamSpec('profile_topic', PROFILE_TOPIC, 'Recorded topic whose std_msgs/String YAML is '
               'stored as the set-point profile', read_only=True),
     thread_priority_param(0, '40 on a lab PC whose loop runs at 50: the recorder keeps up with a '
@@ -209,7 +215,9 @@ class RecorderNode(Node):
             (lambda: clock.now().nanoseconds) if use_sim_time else time.time_ns)
         self._writer = BagWriter(path, flush_interval_s=self.params['flush_interval_s'],
                                  fsync=self.params['fsync'],
-                                 compression=self.params['compression'])
+                                 compression=self.params['compression'],
+                                 max_bag_size=self.params['max_bag_size'],
+                                 max_bag_duration_s=self.params['max_bag_duration'])
         self._closed = False
         self._start_ns = time.monotonic_ns()
         self._stats: dict[str, TopicStats] = {}

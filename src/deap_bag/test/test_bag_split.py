@@ -1,0 +1,174 @@
+"""Split bags (``BagWriter(max_bag_size=..., max_bag_duration_s=...)``): every file a finished
+MCAP file of its own, ``metadata.yaml`` listing them all, the reader giving the run back as one,
+and a writer killed mid-run losing less than 100 ms, of its last file only."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+import yaml
+from mcap.reader import make_reader
+
+from deap_bag import BagReader, BagWriter, bench_typestore
+
+STORE = bench_typestore()
+T = STORE.types
+T0 = 1_700_000_000_000_000_000  # ns
+FLOAT = 'std_msgs/msg/Float64'
+MAGIC = b'\x89MCAP0\r\n'
+
+
+def cdr(value: float) -> bytes:
+    return STORE.serialize_cdr(T[FLOAT](data=value), FLOAT)
+
+
+def metadata(bag) -> dict:
+    return yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+
+
+def finished(path) -> bool:
+    """The file ends with the MCAP magic after its footer, and has its summary (a whole file)."""
+    with open(path, 'rb') as fh:
+        fh.seek(-8, os.SEEK_END)
+        if fh.read() != MAGIC:
+            return False
+        fh.seek(0)
+        return make_reader(fh).get_summary() is not None
+
+
+def test_a_bag_split_by_duration_reads_back_as_one_run(tmp_path):
+    bag = tmp_path / 'run'
+    with BagWriter(bag, fsync=False, clock=lambda: 0.0, max_bag_duration_s=1.0,
+                   config={'force_controller': {'kp': 0.5}}) as w:
+        for i in range(3500):   # 3.5 s at 1 kHz, two topics
+            w.write('/x', cdr(i), T0 + i * 1_000_000, msgtype=FLOAT)
+            if i % 10 == 0:
+                w.write('/y', cdr(-i), T0 + i * 1_000_000 + 1, msgtype=FLOAT)
+            if i == 1700:
+                w.record_config_change({'force_controller.kp': 0.6}, T0 + i * 1_000_000)
+        paths = w.mcap_paths
+    assert [p.name for p in paths] == ['run_0.mcap', 'run_1.mcap', 'run_2.mcap', 'run_3.mcap']
+    assert all(finished(p) for p in paths)
+    info = metadata(bag)
+    assert info['relative_file_paths'] == [p.name for p in paths]
+    assert sum(f['message_count'] for f in info['files']) == info['message_count'] == 3500 + 350
+    # a file spans a second of receive time at most (it splits at the first flush after it)
+    spans = [f['duration']['nanoseconds'] for f in info['files']]
+    assert all(s <= 1_000_000_000 + 50_000_000 for s in spans) and spans[0] >= 1_000_000_000
+    starts = [f['starting_time']['nanoseconds_since_epoch'] for f in info['files']]
+    assert starts == sorted(starts) and starts[0] == T0
+    with BagReader(bag) as r:
+        assert r.complete and not r.problems and r.message_count == 3500 + 350
+        assert r.config == {'force_controller': {'kp': 0.5}}
+        assert [changes for _, changes in r.config_updates] == [{'force_controller.kp': 0.6}]
+        xs = [(m.log_time_ns, m.msg.data) for m in r.iter_messages(['/x'])]
+    assert [t for t, _ in xs] == [T0 + i * 1_000_000 for i in range(3500)]
+    assert [v for _, v in xs] == [float(i) for i in range(3500)]
+
+
+def test_a_bag_split_by_size_keeps_each_file_near_the_bound(tmp_path):
+    bag = tmp_path / 'run'
+    payload = STORE.serialize_cdr(T['std_msgs/msg/String'](data='x' * 900), 'std_msgs/msg/String')
+    with BagWriter(bag, fsync=True, max_bag_size=200 * 1024, flush_bytes=32 * 1024) as w:
+        for i in range(900):   # ~830 KB
+            w.write('/s', payload, T0 + i * 1_000_000, msgtype='std_msgs/msg/String')
+        paths = w.mcap_paths
+    sizes = [p.stat().st_size for p in paths]
+    assert len(paths) == 4 and all(finished(p) for p in paths), sizes
+    # each but the last reached the bound at a flush and holds at most one more chunk
+    assert all(200 * 1024 <= s <= 200 * 1024 + 40 * 1024 for s in sizes[:-1]), sizes
+    with BagReader(bag) as r:
+        assert r.message_count == 900 and r.complete
+
+
+@pytest.mark.parametrize('kwargs, message', [
+    ({'max_bag_size': 1000}, 'max_bag_size must be 0 (no split) or at least 88064 bytes'),
+    ({'max_bag_size': -1}, 'max_bag_size'),
+    ({'max_bag_duration_s': -1.0}, 'max_bag_duration_s'),
+    ({'max_bag_duration_s': float('inf')}, 'max_bag_duration_s'),
+])
+def test_a_bad_split_bound_is_refused_before_anything_is_written(tmp_path, kwargs, message):
+    with pytest.raises(ValueError, match=message.replace('(', r'\(').replace(')', r'\)')):
+        BagWriter(tmp_path / 'b', **kwargs)
+    assert not (tmp_path / 'b').exists()
+
+
+WRITER = textwrap.dedent('''
+    import sys, time
+    from deap_bag import BagWriter, bench_typestore
+    store = bench_typestore()
+    data = store.serialize_cdr(store.types['std_msgs/msg/Float64'](data=1.0), 'std_msgs/msg/Float64')
+    w = BagWriter(sys.argv[1], max_bag_duration_s=0.5)
+    print('open', flush=True)
+    next_s = time.monotonic()
+    while True:                      # 1 kHz, stamped with the wall clock
+        w.write('/x', data, time.time_ns(), msgtype='std_msgs/msg/Float64')
+        w.poll()
+        next_s += 0.001
+        time.sleep(max(0.0, next_s - time.monotonic()))
+''')
+
+
+def test_a_killed_writer_loses_under_100_ms_of_its_last_file_only(tmp_path):
+    bag = tmp_path / 'run'
+    child = subprocess.Popen([sys.executable, '-c', WRITER, str(bag)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == 'open'
+        deadline = time.monotonic() + 30.0
+        while not (bag / 'run_3.mcap').exists():   # three files finished: 1.5 s of messages
+            assert time.monotonic() < deadline and child.poll() is None
+            time.sleep(0.01)
+        time.sleep(0.2)
+        killed_ns = time.time_ns()
+        os.kill(child.pid, signal.SIGKILL)
+    finally:
+        child.kill()
+        child.wait(10)
+    files = sorted(bag.glob('run_*.mcap'), key=lambda p: int(p.stem.split('_')[1]))
+    assert len(files) >= 4
+    assert all(finished(p) for p in files[:-1]) and not finished(files[-1])
+    with BagReader(bag) as r:
+        last_ns = r.end_ns
+        counts = [sum(1 for _ in BagReader(p).iter_raw()) for p in files[:-1]]
+    assert killed_ns - last_ns < 100_000_000
+    assert all(c >= 400 for c in counts), counts   # ~500 messages in each finished file
+
+
+def test_without_metadata_yaml_the_files_are_read_in_the_order_they_were_written(tmp_path):
+    bag = tmp_path / 'run'
+    with BagWriter(bag, fsync=False, clock=lambda: 0.0, max_bag_duration_s=0.1) as w:
+        for i in range(2000):   # files of 150 ms: the first flush (every 50 ms) past 100 ms
+            w.write('/x', cdr(i), T0 + i * 1_000_000, msgtype=FLOAT)
+    (bag / 'metadata.yaml').unlink()
+    with BagReader(bag) as r:
+        assert len(r.files) >= 11   # run_10.mcap sorts before run_2.mcap by name
+        assert [p.name for p in r.files] == [f'run_{i}.mcap' for i in range(len(r.files))]
+        assert r.message_count == 2000
+
+
+def test_info_lists_every_file_and_export_gives_the_split_run_as_the_whole(tmp_path):
+    from deap_bag.export import to_dataframe
+    from deap_bag.info import disagreements, info_text
+
+    split, whole = tmp_path / 'split', tmp_path / 'whole'
+    writers = [BagWriter(split, fsync=False, clock=lambda: 0.0, max_bag_duration_s=0.5),
+               BagWriter(whole, fsync=False, clock=lambda: 0.0)]
+    for w in writers:
+        with w:
+            for i in range(2000):
+                w.write('/x', cdr(0.5 * i), T0 + i * 1_000_000, msgtype=FLOAT)
+    with BagReader(split) as r:
+        text = info_text(r)
+        assert not disagreements(r)
+        names = [p.name for p in r.files]
+    assert len(names) >= 3
+    files = text.split('Files:', 1)[1].split('Bag size:', 1)[0].split()
+    assert files == names and 'Messages:          2000' in text
+    a, b = to_dataframe(split, '/x'), to_dataframe(whole, '/x')
+    assert a.equals(b) and len(a) == 2000

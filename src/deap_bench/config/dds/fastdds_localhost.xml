@@ -16,7 +16,9 @@
   user has set FASTRTPS_DEFAULT_PROFILES_FILE already.
 
   Discovery: unicast only (no multicast is sent or listened to), to the
-  well-known ports of up to 32 participants per domain on 127.0.0.1.
+  well-known ports of up to 32 participants per domain on 127.0.0.1; every
+  participant announces itself every 1 s (docs/dds.md: a ros2 command
+  started after the nodes sees them within about 1.2 s instead of 3.3 s).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -36,6 +38,11 @@
         <transport_id>deap_udp_loopback</transport_id>
       </userTransports>
       <builtin>
+        <discovery_config>
+          <!-- a participant that joins late (a ros2 command, the daemon) learns of the
+               running ones at their next announcement: every 1 s, not Fast DDS's 3 s -->
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+        </discovery_config>
         <metatrafficUnicastLocatorList>
           <locator>
             <udpv4>

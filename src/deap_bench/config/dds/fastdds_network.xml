@@ -25,6 +25,13 @@
       <userTransports>
         <transport_id>deap_udp_network</transport_id>
       </userTransports>
+      <builtin>
+        <discovery_config>
+          <!-- a participant that joins late (a ros2 command, the daemon) learns of the
+               running ones at their next announcement: every 1 s, not Fast DDS's 3 s -->
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
     </rtps>
   </participant>
 </profiles>

@@ -18,7 +18,7 @@ from std_msgs.msg import Float64
 from deap_common import rosutil
 from deap_driver.fake_board import FakeAmplifier, FakeLoadCell
 from deap_driver.protocol import EnableCommand, VoltageCommand
-from deap_testing.benchgraph import HV_TEST_DEFAULTS, diagnostic_status
+from deap_testing.benchgraph import HV_TEST_DEFAULTS, command_until_held, diagnostic_status
 
 #: the fake board's threads share this process: no full collection may stop them (conftest)
 pytestmark = pytest.mark.usefixtures('frozen_heap')
@@ -98,11 +98,7 @@ def test_serial_amplifier_needs_explicit_activation_and_ramps_down(
         reply = probe.call(ChangeState, '/hv_amplifier/change_state',
                            ChangeState.Request(transition=Transition(id=transition)))
         assert reply.success
-    deadline = time.monotonic() + 10.0
-    while not (amplifier_board.state.enabled and amplifier_board.state.millivolts == 2000):
-        pub.publish(Float64(data=2.0))
-        amplifier_board.wait_for(lambda: amplifier_board.state.millivolts == 2000, 0.02)
-        assert time.monotonic() < deadline, amplifier_board.state
+    command_until_held(pub, amplifier_board, 2.0)
     # held for a while: the driver's keep-alive is V alone, the E 1 went once (arming)
     held = len(amplifier_board.commands())
     deadline = time.monotonic() + 0.5

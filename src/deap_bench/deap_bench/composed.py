@@ -1,8 +1,15 @@
-"""The simulated bench in one process: ``ros2 run deap_bench bench``.
+"""The bench in one process: ``ros2 run deap_bench bench`` (simulated) or ``bench --hardware``.
 
 Runs ``plant``, ``load_cell`` and ``hv_amplifier`` -- and, when asked,
 ``force_controller`` (``--controller``) and ``recorder`` (``--recorder``) --
-as separate rclpy nodes in one process, on one EventsExecutor. Each keeps its
+as separate rclpy nodes in one process, on one EventsExecutor.
+
+``--hardware --load-cell-port P --amplifier-port Q`` is the real bench: no plant, the two
+drivers on their serial backends (``backend:=serial``, ``serial.port``), the HV driver
+configured at start (its port open, output 0, disabled) and never activated by this command:
+the operator arms it with ``ros2 lifecycle set /hv_amplifier activate``. Its start-up lines
+say what it found: the board's banner (its firmware version), the load cell's calibration and
+the HV limit. Each keeps its
 own name, parameters, services, lifecycle and topics, so ``ros2 node list``,
 ``ros2 param``, ``ros2 lifecycle``, the recorder and the tests see the same
 graph as with one ``ros2 run`` per node; every node still runs on its own too.
@@ -46,19 +53,45 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--controller', action='store_true', help='also run force_controller')
     p.add_argument('--recorder', action='store_true',
                    help='also run recorder (its bag: -p bag:=FOLDER or a recorder: section)')
+    p.add_argument('--hardware', action='store_true',
+                   help='the real bench: no plant, the drivers on the serial backends (needs the two ports); '
+                        'the HV driver is configured, never activated')
+    p.add_argument('--load-cell-port', metavar='P', help="the load-cell board's serial port (with --hardware)")
+    p.add_argument('--amplifier-port', metavar='Q', help="the amplifier board's serial port (with --hardware)")
     return p
 
 
-def _factories(controller: bool, recorder: bool
+def _serial(port: str) -> dict:
+    from rclpy.parameter import Parameter
+    return {'parameter_overrides': [Parameter('backend', value='serial'), Parameter('serial.port', value=port)]}
+
+
+def _configured(node: Node) -> Node:
+    """The HV driver with its port open, output 0 and disabled; a failure stops the bench."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+        node.destroy_node()
+        raise RuntimeError('the HV driver could not be configured (its log line above says why)')
+    return node
+
+
+def _hv_shutdown(node: Node, spin_for: Callable[[float], None]) -> None:
+    node.shutdown_hook(spin_for)
+
+
+def _factories(controller: bool, recorder: bool, ports: tuple[str, str] | None = None
                ) -> list[tuple[Callable[[], Node], rosutil.ShutdownHook | None]]:
+    """The nodes to build, in order; ``ports`` (load cell, amplifier): the hardware bench."""
     from deap_driver.hv_amplifier_node import HvAmplifierNode
     from deap_driver.load_cell_node import LoadCellNode
-    from deap_sim.plant_node import PlantNode
-    out: list[tuple[Callable[[], Node], rosutil.ShutdownHook | None]] = [
-        (PlantNode, None),
-        (LoadCellNode, None),
-        (HvAmplifierNode, lambda node, spin_for: node.shutdown_hook(spin_for)),
-    ]
+    if ports is not None:
+        out: list[tuple[Callable[[], Node], rosutil.ShutdownHook | None]] = [
+            (lambda: LoadCellNode(**_serial(ports[0])), None),
+            (lambda: _configured(HvAmplifierNode(**_serial(ports[1]))), _hv_shutdown),
+        ]
+    else:
+        from deap_sim.plant_node import PlantNode
+        out = [(PlantNode, None), (LoadCellNode, None), (HvAmplifierNode, _hv_shutdown)]
     if controller:
         from deap_control.controller_node import ForceControllerNode
         out.append((ForceControllerNode, None))
@@ -77,7 +110,17 @@ def main(args: list[str] | None = None) -> int:
               '__node remapping is refused (run one node with `ros2 run` to rename it)',
               file=sys.stderr)
         return 2
-    return rosutil.run_nodes(_factories(options.controller, options.recorder), argv)
+    ports = None
+    if options.hardware:
+        if not options.load_cell_port or not options.amplifier_port:
+            print('error: --hardware needs --load-cell-port P and --amplifier-port Q (the serial ports '
+                  'of the load-cell and amplifier links, e.g. /dev/ttyACM0 and /dev/ttyACM1)', file=sys.stderr)
+            return 2
+        ports = (options.load_cell_port, options.amplifier_port)
+    elif options.load_cell_port or options.amplifier_port:
+        print('error: --load-cell-port and --amplifier-port go with --hardware', file=sys.stderr)
+        return 2
+    return rosutil.run_nodes(_factories(options.controller, options.recorder, ports), argv)
 
 
 if __name__ == '__main__':

@@ -68,7 +68,7 @@ class FakeAmplifier:
     def __init__(self, link_path: str | None = None, *, monitor_rate_hz: float = 100.0,
                  watchdog_s: float = 0.5, with_checksum: bool = False,
                  model: AmplifierModel | None = None,
-                 limits: BoardLimits | None = None) -> None:
+                 limits: BoardLimits | None = None, announce_on_open: bool = False) -> None:
         if not (math.isfinite(monitor_rate_hz) and monitor_rate_hz > 0.0):
             raise ValueError(f'monitor_rate_hz must be > 0, got {monitor_rate_hz}')
         self.port = FakePort(link_path)
@@ -92,6 +92,10 @@ class FakeAmplifier:
         self.line_filter: Callable[[bytes], bytes | None] | None = None
         self._t0 = time.monotonic()
         self._stop = threading.Event()
+        #: like a board that restarts when its port opens (an Arduino Mega's auto-reset), send the
+        #: banner again ahead of the first command from each host that opens the port
+        self.announce_on_open = announce_on_open
+        self._announced = False
         self._send([self.core.banner()])
         self._thread = threading.Thread(target=self._serve, name='fake-amplifier', daemon=True)
         self._thread.start()
@@ -164,6 +168,7 @@ class FakeAmplifier:
     def _serve(self) -> None:
         while not self._stop.is_set():
             if not self.port.plugged:
+                self._announced = False
                 self._stop.wait(0.01)
                 continue
             with self._cond:
@@ -173,6 +178,9 @@ class FakeAmplifier:
             tick = self._tick(now)
             with self._cond:
                 lines: list[bytes] = []
+                if data and self.announce_on_open and not self._announced:
+                    self._announced = True
+                    lines.append(self.core.banner())
                 for item in self._framer.feed(data) if data else []:
                     command = item if isinstance(item, Rejected) else parse_amplifier_command(
                         item, require_checksum=self.with_checksum)

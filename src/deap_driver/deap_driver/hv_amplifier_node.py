@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -78,6 +79,9 @@ STATUS_KEEPALIVE_S = 1.0
 """While not live, the status is sent again after this long without a change."""
 DROP_WARN_PERIOD_S = 1.0
 """At most one WARN about dropped commands per this period."""
+BANNER_WAIT_S = 3.0
+"""After configure on the serial backend, how long the driver waits for the board's banner
+before it says there was none (an Arduino Mega restarts when its port opens: ~1.5 s)."""
 
 
 def _serial_specs() -> tuple[ParamSpec, ...]:
@@ -88,8 +92,8 @@ def _serial_specs() -> tuple[ParamSpec, ...]:
 class HvAmplifierNode(LifecycleNode):
     """The only node that can put high voltage on the film."""
 
-    def __init__(self) -> None:
-        super().__init__('hv_amplifier')
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('hv_amplifier', **node_options)
         self.params = rosutil.ParameterBinding(
             self, NODE_PARAMS + HV_SAFETY_PARAMS + _serial_specs(),
             validator=self._validate, on_change=self._on_change)
@@ -119,6 +123,7 @@ class HvAmplifierNode(LifecycleNode):
         self._diag_timer = self.create_timer(self.params['diagnostics_period_s'], self._diagnose)
         self._status_timer = self.create_timer(1.0 / STATUS_RATE_HZ, self._publish_status)
         self._auto_timer = None
+        self._banner_due_s: float | None = None   # until when configure waits for the board's banner
         self._stream_since_s: float | None = None
         self._last_wrench_s: float | None = None
         if self.params['auto_activate']:
@@ -185,8 +190,14 @@ class HvAmplifierNode(LifecycleNode):
         self._backend.write(0.0)
         self._backend.set_enabled(False)
         self._update_timer = self.create_timer(1.0 / self.params['update_rate_hz'], self._update)
-        self.get_logger().info(f'configured with backend {self.params["backend"]}: output 0, '
-                               'amplifier disabled')
+        limits = self.safety.settings
+        where = f' on {self.params["serial.port"]}' if self.params['backend'] == 'serial' else ''
+        self.get_logger().info(
+            f'configured with backend {self.params["backend"]}{where}: output 0, amplifier disabled; '
+            f'HV limit {limits.v_kv_of(limits.v_sig_limit_v):.0f} V (V_sig {limits.v_sig_limit_v:.3f} V, '
+            f'v_kv_max_v {limits.v_kv_max_v:.0f} V), slew {limits.slew_rate_v_per_s:g} V/s; '
+            'arm with: ros2 lifecycle set /hv_amplifier activate')
+        self._banner_due_s = time.monotonic() + BANNER_WAIT_S
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -323,11 +334,26 @@ class HvAmplifierNode(LifecycleNode):
         return response
 
     # ------------------------------------------------------------ output
+    def _report_board(self, backend: AmplifierBackend, now: float) -> None:
+        """Once after configure: what the board said it is, or that it said nothing."""
+        banner = backend.board_banner
+        if banner is not None:
+            self.get_logger().info(f'board: {banner}')
+        elif now >= self._banner_due_s:
+            self.get_logger().info(
+                f'board: no banner within {BANNER_WAIT_S:g} s of opening the port (a board that '
+                'does not restart when its port opens announces itself only at power-up)')
+        else:
+            return
+        self._banner_due_s = None
+
     def _update(self) -> None:
         now = time.monotonic()
         backend = self._backend
         if backend is None:
             return
+        if self._banner_due_s is not None and self.params['backend'] == 'serial':
+            self._report_board(backend, now)
         monitor = backend.read_monitor()
         if monitor is not None and monitor.stamp_s != self._last_monitor_s:
             self._last_monitor_s = monitor.stamp_s

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -51,8 +52,8 @@ def _serial_specs() -> tuple[ParamSpec, ...]:
 class LoadCellNode(Node):
     """Publishes the calibrated force of one load cell."""
 
-    def __init__(self) -> None:
-        super().__init__('load_cell')
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__('load_cell', **node_options)
         self.params = rosutil.ParameterBinding(
             self, NODE_PARAMS + LOAD_CELL_PARAMS + _serial_specs(),
             validator=self._validate, on_change=self._on_change)
@@ -71,8 +72,12 @@ class LoadCellNode(Node):
         self._backend = self._make_backend()
         self._diag_timer = self.create_timer(self.params['diagnostics_period_s'], self._diagnose)
         self.create_timer(0.02, self._check_stale)
-        self.get_logger().info(f'load cell on backend {self.params["backend"]}, '
-                               f'publishing /load_cell/wrench (force.y, N)')
+        where = f' on {self.params["serial.port"]}' if self.params['backend'] == 'serial' else ''
+        self.get_logger().info(
+            f'load cell on backend {self.params["backend"]}{where}, publishing /load_cell/wrench '
+            f'(force.y, N); calibration C2 {self.params["c2_v_per_n"]:.6g} V/N (Eq. 14), '
+            f'offset {self.params["offset_v"]:.6g} V, range {self.params["force_min_n"]:g} to '
+            f'{self.params["force_max_n"]:g} N')
 
     # ------------------------------------------------------------ parameters
     @staticmethod

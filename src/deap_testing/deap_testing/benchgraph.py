@@ -205,3 +205,14 @@ def mean_force(inbox: Inbox, since_s: float) -> float:
     values = [m.wrench.force.y for m, t in zip(messages, times) if t >= since_s]
     assert values, 'no wrench received in the window'
     return math.fsum(values) / len(values)
+
+
+def command_until_held(publisher, board, v_sig_v: float, timeout: float = 10.0) -> None:
+    """Publish ``v_sig_v`` on the HV driver's command topic until the fake amplifier board
+    (:class:`deap_driver.fake_board.FakeAmplifier`) is enabled and holds it."""
+    millivolts = round(v_sig_v * 1000.0)
+    deadline = time.monotonic() + timeout
+    while not (board.state.enabled and board.state.millivolts == millivolts):
+        publisher.publish(Float64(data=v_sig_v))
+        board.wait_for(lambda: board.state.millivolts == millivolts, 0.02)
+        assert time.monotonic() < deadline, board.state

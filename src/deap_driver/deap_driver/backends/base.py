@@ -71,6 +71,12 @@ class LoadCellBackend(ABC):
         """Counters for diagnostics (backend specific); empty by default."""
         return {}
 
+    @property
+    def board_banner(self) -> str | None:
+        """What the board said it is (its ``I`` banner, e.g. ``deap-board firmware 1.1``), None
+        until it has said so (a board announces itself when it starts)."""
+        return None
+
     @abstractmethod
     def close(self) -> None:
         """Release the device. Idempotent."""
@@ -103,6 +109,12 @@ class AmplifierBackend(ABC):
     def stats(self) -> dict[str, int | float | str]:
         """Counters for diagnostics (backend specific); empty by default."""
         return {}
+
+    @property
+    def board_banner(self) -> str | None:
+        """What the board said it is (its ``I`` banner, e.g. ``deap-board firmware 1.1``), None
+        until it has said so (a board announces itself when it starts)."""
+        return None
 
     @abstractmethod
     def close(self) -> None:

@@ -43,6 +43,7 @@ from deap_driver.protocol import (
     BoardState,
     BoardStateCheck,
     FaultLine,
+    InfoLine,
     MonitorLine,
     format_enable_command,
     format_reset_command,
@@ -101,6 +102,7 @@ class SerialAmplifier(AmplifierBackend):
         self._last_v_sig_v = 0.0
         self._enabled = False
         self._closed = False
+        self._banner: str | None = None
         self._link = SerialLink(s.port, baudrate=s.baudrate, on_data=self._on_data,
                                 on_connect=self._send_safe_state,
                                 on_disconnect=self._on_disconnect,
@@ -194,6 +196,12 @@ class SerialAmplifier(AmplifierBackend):
             self._faults.clear()
         return out
 
+    @property
+    def board_banner(self) -> str | None:
+        """The first ``I`` line naming the firmware (``deap-board firmware X``), None before it."""
+        with self._lock:
+            return self._banner
+
     def wait_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
         """Block until ``predicate()`` holds (re-checked after each chunk) or timeout."""
         return self._link.wait_until(predicate, timeout_s)
@@ -260,6 +268,9 @@ class SerialAmplifier(AmplifierBackend):
                             self.state_mismatches += 1
                             self._mismatches.append(finding.text)
                             disable |= finding.kind == 'enabled'
+                elif isinstance(item, InfoLine):
+                    if self._banner is None and 'firmware' in item.text:
+                        self._banner = item.text
                 elif isinstance(item, FaultLine):
                     self.faults_received += 1
                     self._faults.append(BoardFault(received_s, item.code, item.text))

@@ -46,7 +46,7 @@ TEST_SUPPORT = {'deap_testing'}
 #: ROS packages imported by their own names (their rosdep keys).
 ROS = {'rclpy', 'std_msgs', 'geometry_msgs', 'diagnostic_msgs', 'rcl_interfaces', 'std_srvs', 'lifecycle_msgs',
        'builtin_interfaces', 'rosgraph_msgs', 'ament_index_python', 'ament_cmake', 'rosidl_default_generators',
-       'rosidl_default_runtime'}
+       'rosidl_default_runtime', 'launch', 'launch_ros'}
 
 
 def imported(folder: Path) -> set[str]:

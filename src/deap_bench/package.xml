@@ -31,6 +31,11 @@
   <exec_depend>python3-lz4</exec_depend>
 
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <!-- the launch files (launch/*.launch.py), for ros2 launch on a Jazzy install -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+
   <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>python3-pytest</test_depend>
 

@@ -245,6 +245,7 @@ class BagWriter:
         self.max_bag_size = max_bag_size
         self.max_bag_duration_ns = int(round(max_bag_duration_s * 1e9))
         self._files: list[FileRecordInfo] = []
+        self._closing = False
         self._retiring: list[threading.Thread] = []
         self._fsync = fsync
         self._recording = {
@@ -310,7 +311,7 @@ class BagWriter:
     def _split_due(self) -> bool:
         """The open file has reached a split bound (checked after a flush)."""
         current = self._files[-1]
-        if not current.message_count:
+        if self._closing or not current.message_count:
             return False
         if self.max_bag_size and self._file.tell() >= self.max_bag_size:
             return True
@@ -533,6 +534,7 @@ class BagWriter:
         """Write the last chunk, the summary and footer, and the final ``metadata.yaml``."""
         if self._closed:
             return
+        self._closing = True   # the last flush does not open a file of its own
         self.flush()
         self._mcap.add_metadata('rosbag2', {'serialized_metadata': serialized_metadata(self._bag_metadata())})
         self._mcap.finish()

@@ -58,6 +58,7 @@ def test_a_bag_split_by_duration_reads_back_as_one_run(tmp_path):
     info = metadata(bag)
     assert info['relative_file_paths'] == [p.name for p in paths]
     assert sum(f['message_count'] for f in info['files']) == info['message_count'] == 3500 + 350
+    assert all(f['message_count'] > 0 for f in info['files'])
     # a file spans a second of receive time at most (it splits at the first flush after it)
     spans = [f['duration']['nanoseconds'] for f in info['files']]
     assert all(s <= 1_000_000_000 + 50_000_000 for s in spans) and spans[0] >= 1_000_000_000
@@ -172,3 +173,13 @@ def test_info_lists_every_file_and_export_gives_the_split_run_as_the_whole(tmp_p
     assert files == names and 'Messages:          2000' in text
     a, b = to_dataframe(split, '/x'), to_dataframe(whole, '/x')
     assert a.equals(b) and len(a) == 2000
+
+
+def test_the_flush_at_close_opens_no_empty_file(tmp_path):
+    bag = tmp_path / 'run'
+    with BagWriter(bag, fsync=False, clock=lambda: 0.0, max_bag_duration_s=0.1, flush_interval_s=1.0) as w:
+        for i in range(150):   # 150 ms in the open chunk: the close's flush reaches the bound
+            w.write('/x', cdr(i), T0 + i * 1_000_000, msgtype=FLOAT)
+        assert w.flush_count == 0
+    assert [f['message_count'] for f in metadata(bag)['files']] == [150]
+    assert [p.name for p in bag.glob('*.mcap')] == ['run_0.mcap']

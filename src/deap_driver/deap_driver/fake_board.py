@@ -56,6 +56,8 @@ class FakeBoard:
     with_checksum: bool = False
     monitor_rate_hz: float = 100.0
     watchdog_s: float = 0.5
+    #: send the banner to each host that opens the amplifier port (as a board that restarts then)
+    announce_on_open: bool = False
     load_cell: FakeLoadCell = field(init=False)
     amplifier: FakeAmplifier = field(init=False)
 
@@ -68,7 +70,8 @@ class FakeBoard:
         self.load_cell = FakeLoadCell(lc_link, with_checksum=self.with_checksum)
         self.amplifier = FakeAmplifier(amp_link, monitor_rate_hz=self.monitor_rate_hz,
                                        watchdog_s=self.watchdog_s,
-                                       with_checksum=self.with_checksum)
+                                       with_checksum=self.with_checksum,
+                                       announce_on_open=self.announce_on_open)
 
     def close(self) -> None:
         self.load_cell.close()
@@ -112,6 +115,9 @@ def _parser() -> argparse.ArgumentParser:
                         help='rate of M lines on the amplifier link [Hz]')
     parser.add_argument('--watchdog-s', type=float, default=0.5,
                         help='board watchdog: no V line for this long zeroes the output')
+    parser.add_argument('--announce-on-open', action='store_true',
+                        help="send the banner to each host that opens the amplifier port, as an Arduino "
+                             "Mega does (it restarts when its port opens); default: at start only")
     return parser
 
 
@@ -126,7 +132,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with FakeBoard(link_dir=args.link_dir, with_checksum=args.checksum,
-                   monitor_rate_hz=args.monitor_rate_hz, watchdog_s=args.watchdog_s) as board:
+                   monitor_rate_hz=args.monitor_rate_hz, watchdog_s=args.watchdog_s,
+                   announce_on_open=args.announce_on_open) as board:
         fault_every = {kind: getattr(args, f'{kind}_every') for kind in FAULT_KINDS}
         board.load_cell.start_streaming(args.rate_hz, force_fn, noise_counts=args.noise_counts,
                                         fault_every=fault_every)

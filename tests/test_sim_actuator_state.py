@@ -16,11 +16,13 @@ def test_actuator_state_publishes_the_load_cell_force_beside_the_films(ros_graph
     # every tick published (up to 1 kHz), so the 40 Hz ring is sampled several times per period
     bench = start_sim_bench(ros_graph, plant_params={'state_decimation': 1},
                             hv_params={'v_kv_max_v': 10000.0, 'slew_rate_v_per_s': 100.0})
-    # at rest (no voltage: before the HV driver armed; enabling the amplifier puts its offset
-    # C11, 210 V, on the film, whose small force step rings the clamp by ~0.4 mN) the same force,
-    # within 0.1 mN: the film creeps slowly, the clamp follows
-    rest = [s for s in bench.actuator.wait_count(200, timeout=20.0) if s.voltage_v == 0.0][-100:]
-    assert len(rest) == 100
+    # at rest the same force, within 0.1 mN: the film creeps slowly, the clamp follows. Rest is
+    # 1 s after the bench is ready (armed): enabling the amplifier puts its offset C11 (210 V) on
+    # the film even at V_sig = 0, and that force step rings the clamp by up to ~0.4 mN, decaying
+    # by e in 0.2 s (40 Hz, zeta = 0.02)
+    rest = bench.actuator.wait_count(len(bench.actuator) + 1000, timeout=20.0)[-100:]
+    volts = [s.voltage_v for s in rest]
+    assert max(volts) - min(volts) < 1e-3   # a steady voltage: nothing commanded yet
     assert max(abs(s.load_cell_force_n - s.force_n) for s in rest) < 1e-4
     pub = bench.command_publisher()
     t0_s = time.time()  # the plant stamps on the system clock

@@ -19,6 +19,14 @@ def _file_order(path: Path) -> tuple[str, int, str]:
     return (stem, int(index), '') if index.isdigit() else (path.stem, -1, path.name)
 
 
+def _after_the_listed(path: Path, files: list[Path], folder: Path) -> bool:
+    """``path`` is ``FOLDER_<i>.mcap`` with ``i`` after every listed ``FOLDER_<j>.mcap``: the next
+    file of the same split recording."""
+    stem, index, _ = _file_order(path)
+    listed = [_file_order(p)[1] for p in files if _file_order(p)[0] == folder.name]
+    return stem == folder.name and bool(listed) and index > max(listed)
+
+
 def resolve_bag(path: Path) -> tuple[Path, list[Path], dict[str, Any] | None, list[str]]:
     """Return (bag folder, .mcap files, metadata.yaml contents, warnings) for a folder or a file.
 
@@ -58,6 +66,12 @@ def resolve_bag(path: Path) -> tuple[Path, list[Path], dict[str, Any] | None, li
         if absent:
             warnings.append(f'{path / METADATA_FILENAME} lists {", ".join(absent)}, which '
                             f'{"is" if len(absent) == 1 else "are"} not in the folder')
+        # a split recording killed as it opened its next file: that file is not listed yet
+        unlisted = [p for p in in_folder if p not in files and _after_the_listed(p, files, path)]
+        if files and unlisted:
+            warnings.append(f'{path} holds {", ".join(p.name for p in unlisted)}, which '
+                            f'{METADATA_FILENAME} does not list (a recording stopped as it split); read as well')
+            files += unlisted
     if not files:
         files = in_folder
         if meta is not None and files:

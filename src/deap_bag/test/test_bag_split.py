@@ -183,3 +183,21 @@ def test_the_flush_at_close_opens_no_empty_file(tmp_path):
         assert w.flush_count == 0
     assert [f['message_count'] for f in metadata(bag)['files']] == [150]
     assert [p.name for p in bag.glob('*.mcap')] == ['run_0.mcap']
+
+
+def test_a_file_opened_as_the_recording_was_killed_is_read_though_not_listed(tmp_path):
+    bag = tmp_path / 'run'
+    w = BagWriter(bag, fsync=False, clock=lambda: 0.0, max_bag_duration_s=0.1)
+    for i in range(250):
+        w.write('/x', cdr(i), T0 + i * 1_000_000, msgtype=FLOAT)
+    names = [p.name for p in w.mcap_paths]   # the last one open, unfinished
+    assert len(names) >= 2
+    # as if killed after the next file was opened and before metadata.yaml listed it
+    info = metadata(bag)
+    info['relative_file_paths'] = names[:-1]
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False))
+    w._file.flush()
+    with BagReader(bag) as r:
+        assert [p.name for p in r.files] == names
+        assert not r.complete and any('does not list' in x for x in r.warnings)
+    w.close()

@@ -35,11 +35,11 @@ from deap_driver.protocol import (
 )
 from deap_testing.board_vectors import CoreShell
 from deap_testing.firmware_build import build_firmware
+from deap_testing.sim_board import DAC_FULL_SCALE_MV
 
 LIMITS = BoardLimits()
 MAX_MV = 10000
 MAX_DAC = 4000
-DAC_FULL_SCALE_MV = 10240
 
 
 def dac_code(mv: int) -> int:

@@ -33,14 +33,10 @@ from deap_driver.fake_board import LoadCellCalibration
 from deap_testing.benchgraph import diagnostic_status
 from deap_testing.firmware_build import build_firmware
 from deap_testing.rosgraph import RosProcess
-from deap_testing.sim_board import SimBoard
+from deap_testing.sim_board import SimBoard, dac_code
 
 FORCE_N = 2.5
-DAC_FULL_SCALE_MV = 10240     # firmware/core/config.h: 4.096 V reference x 2.5
 
-
-def dac_code(v_sig_v: float) -> int:
-    return round(v_sig_v * 1000 * 4096 / DAC_FULL_SCALE_MV)
 
 
 @pytest.fixture

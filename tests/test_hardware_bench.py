@@ -24,14 +24,12 @@ from deap_driver.fake_board import FakeAmplifier, FakeLoadCell, LoadCellCalibrat
 from deap_driver.protocol import EnableCommand, VoltageCommand
 from deap_testing.benchgraph import command_until_held
 from deap_testing.firmware_build import build_firmware
-from deap_testing.sim_board import SimBoard
+from deap_testing.sim_board import SimBoard, dac_code
 
 #: the fake board's threads share this process: no full collection may stop them (conftest)
 pytestmark = pytest.mark.usefixtures('frozen_heap')
 
 FORCE_N = 3.25
-#: The DAC's full scale at the amplifier input (firmware/core/config.h: 4.096 V reference x 2.5) [mV].
-DAC_FULL_SCALE_MV = 10240
 
 
 @pytest.fixture(params=[True, False], ids=['restarts-on-open', 'no-restart'])
@@ -136,7 +134,7 @@ def test_the_hardware_bench_drives_the_firmware_in_simavr(ros_graph, tmp_path):
         assert reply.success, bench.output()[-2000:]
         pub = probe.publisher(Float64, '/hv_amplifier/command', rosutil.RELIABLE_QOS)
         probe.wait_for_subscribers(pub, 1, timeout=15.0)
-        code = str(round(2.0 * 1000 * 4096 / DAC_FULL_SCALE_MV))
+        code = str(dac_code(2.0))
         deadline = time.monotonic() + 20.0
         while not board.event_within(lambda e: e.kind == 'dac' and e.value == code, 0.05):
             pub.publish(Float64(data=2.0))

@@ -18,6 +18,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+#: The DAC's full scale at the amplifier input (firmware/core/config.h: 4.096 V reference x 2.5) [mV].
+DAC_FULL_SCALE_MV = 10240
+
+
+def dac_code(v_sig_v: float) -> int:
+    """The 12-bit MCP4921 code the firmware writes for V_sig [V]."""
+    return round(v_sig_v * 1000 * 4096 / DAC_FULL_SCALE_MV)
+
+
 _EVENT_RE = re.compile(r't=(\d+) (\S+) (.*)')
 
 

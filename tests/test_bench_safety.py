@@ -14,7 +14,7 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from deap_driver.hv_safety import HvSafetySettings
+from deap_driver.hv_safety import RISE_INTERVAL_MAX_S, HvSafetySettings
 from deap_testing.benchgraph import start_sim_bench
 
 HOLD_V = 2.0
@@ -111,14 +111,15 @@ def test_absolute_limit_and_slew_whatever_is_asked(ros_graph):
     live = [(t, m.data) for t, m in zip(times, values) if t >= start]
     assert max(v for _t, v in live) <= limit + 1e-9
     assert abs(live[-1][1] - limit) < 1e-9
-    # the slope of the DAC wire never exceeds the slew limit. The times are the probe's
-    # receive times, and a backlog the probe takes in at once (a busy machine) compresses
-    # them, so the slope is judged between any two samples, with the probe's delivery
-    # jitter (up to 0.15 s) as slack: a jump to the limit (2.6 V) is still 3.5x over it
+    # every write of the DAC wire rises by at most slew * RISE_INTERVAL_MAX_S (one update of
+    # the driver, even one after a stall of its process): judged write by write, so neither
+    # the driver's nor the probe's scheduling enters (the wire keeps 1000 samples, 5 s at
+    # 200 Hz, so none is lost); a jump to the limit (2.6 V) is 26x over it
+    step_max = slew * RISE_INTERVAL_MAX_S
+    for (t0, v0), (t1, v1) in zip(live, live[1:]):
+        assert v1 - v0 <= step_max + 1e-9, (t0, v0, t1, v1)
+    # and the rise as a whole takes limit / slew (~0.52 s), less the probe's delivery jitter
     slack_s = 0.15
-    for i, (t0, v0) in enumerate(live):
-        for t1, v1 in live[i + 1:]:
-            assert v1 - v0 <= slew * (t1 - t0 + slack_s) + 1e-9, (t0, v0, t1, v1)
     rising = [t for t, v in live if 0.0 < v < limit - 1e-9]
     assert rising and rising[-1] - rising[0] >= limit / slew - slack_s - 0.05   # a ramp, ~0.52 s
 

@@ -21,7 +21,10 @@ Rules
   ``(v_kv_max_v - C11) / C10``.
 * **Slew.** While no fault is latched the output moves towards the target
   by at most ``slew_rate_v_per_s * dt`` per :meth:`HvSafety.update`, up or
-  down, whatever is asked: between two updates ``|dV| <= slew * dt``.
+  down, whatever is asked: between two updates ``|dV| <= slew * dt``. A
+  rise counts at most :data:`RISE_INTERVAL_MAX_S` of ``dt``: after a stall
+  of the driver's process the output resumes its ramp where it was instead
+  of catching up in one write (the DAC would step, and the HV with it).
 * **Faults** (latched, each with a :class:`FaultCode` and a reason):
   a command that is NaN, infinite, negative or above the amplifier's input
   range ``AMPLIFIER_INPUT_RANGE_V`` -- no controller sends one, so it is a
@@ -110,6 +113,11 @@ from deap_driver.hv_settings import (
     limits_in_force,
     loosened,
 )
+
+#: The longest interval one update's rise is judged over [s] (four periods of the
+#: default 200 Hz update): a longer gap between updates (a stalled process)
+#: does not let the output step up by ``slew * gap`` in one write.
+RISE_INTERVAL_MAX_S = 0.02
 
 
 def _check_time(now_s: float) -> float:
@@ -465,12 +473,11 @@ class HvSafety:
                             f'(timeout {s.sensor_timeout_s} s)', now_s)
         if self._fault is None or self._fault.code in RAMPED_FAULTS:
             target = self.target_v
-            step = s.slew_rate_v_per_s * dt
             out = self._output_v
             if target > out:
-                out = min(target, out + step)
+                out = min(target, out + s.slew_rate_v_per_s * min(dt, RISE_INTERVAL_MAX_S))
             elif target < out:
-                out = max(target, out - step)
+                out = max(target, out - s.slew_rate_v_per_s * dt)
             self._output_v = min(out, s.v_sig_limit_v)
             self._track_output_fall(now_s)
         if self._zero_pending and self._output_v == 0.0:
@@ -550,7 +557,7 @@ def _describe_ring(ring: Oscillation, s: HvSafetySettings) -> str:
 __all__ = [
     'AMPLIFIER_INPUT_RANGE_V', 'AMPLIFIER_MODEL', 'DISARM_HINT', 'FIXED_WHILE_ARMED', 'HV_SAFETY_PARAMS',
     'HV_COLLAPSE_OUTPUT_SETTLE_S', 'LOWER_IS_SAFER', 'MONITOR_CURRENT_TOLERANCE_A', 'MONITOR_GAP_MAX_S',
-    'PAPER_C10_V_PER_V', 'PAPER_C11_V',
+    'PAPER_C10_V_PER_V', 'PAPER_C11_V', 'RISE_INTERVAL_MAX_S',
     'RAMPED_FAULTS', 'Fault', 'FaultCode', 'HvSafety', 'HvSafetySettings', 'HvState', 'changed_settings',
     'describe_change', 'limits_in_force', 'loosened',
 ]

@@ -94,9 +94,9 @@ def test_the_reference_window_is_fixed_while_armed():
 def test_a_tighter_slew_applies_from_the_next_update():
     core = armed_core(HvSafetySettings())
     core.command(5.0, 0.0)
-    core.update(0.1)                                    # 20 V/s: 2.0 V
+    drive(core, 0.0, 0.1, 0.01, 5.0)                    # 20 V/s: 2.0 V
     core.reconfigure(HvSafetySettings(slew_rate_v_per_s=5.0))
-    assert core.update(0.2) == pytest.approx(2.5)       # 5 V/s from here
+    assert drive(core, 0.1, 0.2, 0.01, 5.0) == pytest.approx(2.5)   # 5 V/s from here
 
 
 def test_a_shorter_timeout_applies_from_the_next_update():

@@ -26,9 +26,8 @@ def test_only_reset_clears_and_it_does_not_re_energise():
     core.force_sample(1.0, 1.1)
     assert core.update(1.1) == 0.0                    # the old 5 V target is gone
     core.command(5.0, 1.1)
-    core.force_sample(1.0, 1.2)
-    assert core.update(1.2) == pytest.approx(1.0)     # ramps from 0 at 10 V/s
-    assert core.update(1.3) == pytest.approx(2.0)
+    assert drive(core, 1.1, 1.2, 0.01, 5.0) == pytest.approx(1.0)   # ramps from 0 at 10 V/s
+    assert drive(core, 1.2, 1.3, 0.01, 5.0) == pytest.approx(2.0)
 
 
 def test_reset_restarts_the_command_watchdog():
@@ -105,5 +104,5 @@ def test_time_going_backwards_does_not_slew():
     core = armed_core(t=1.0)
     core.command(5.0, 1.0)
     assert core.update(0.5) == 0.0
-    core.force_sample(1.0, 1.1)
-    assert core.update(1.1) == pytest.approx(1.0)
+    # 0.1 s at 10 V/s from the latest time seen (1.0), not from 0.5
+    assert drive(core, 1.0, 1.1, 0.01, 5.0) == pytest.approx(1.0)

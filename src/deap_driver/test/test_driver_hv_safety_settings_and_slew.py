@@ -8,7 +8,7 @@ import random
 import pytest
 from hv_safety_helpers import LIMIT_V, armed_core, drive
 
-from deap_driver.hv_safety import HvSafety, HvSafetySettings, HvState
+from deap_driver.hv_safety import RISE_INTERVAL_MAX_S, HvSafety, HvSafetySettings, HvState
 
 
 # ----------------------------------------------------------------- settings
@@ -72,18 +72,26 @@ def test_command_before_arming_never_energises():
 def test_slew_limit_up_and_down():
     core = armed_core()
     core.command(5.0, 0.0)
-    assert core.update(0.1) == pytest.approx(1.0)       # 10 V/s * 0.1 s
-    core.force_sample(1.0, 0.3)
-    core.command(5.0, 0.3)
-    assert core.update(0.3) == pytest.approx(3.0)
-    core.force_sample(1.0, 0.45)
-    assert core.update(0.45) == pytest.approx(4.5)
-    core.force_sample(1.0, 0.6)
-    core.command(5.0, 0.6)
-    assert core.update(0.6) == pytest.approx(5.0)       # would be 6 V: target reached
-    core.command(1.0, 0.6)
-    core.force_sample(1.0, 0.7)
-    assert core.update(0.7) == pytest.approx(4.0)       # down, also slew-limited
+    assert drive(core, 0.0, 0.1, 0.01, 5.0) == pytest.approx(1.0)    # 10 V/s * 0.1 s
+    assert drive(core, 0.1, 0.3, 0.01, 5.0) == pytest.approx(3.0)
+    assert drive(core, 0.3, 0.45, 0.005, 5.0) == pytest.approx(4.5)
+    assert drive(core, 0.45, 0.6, 0.01, 5.0) == pytest.approx(5.0)   # would be 6 V: target reached
+    assert drive(core, 0.6, 0.7, 0.01, 1.0) == pytest.approx(4.0)    # down, also slew-limited
+
+
+def test_a_stalled_update_resumes_the_ramp_instead_of_stepping_up():
+    """A gap between updates (a stalled process) rises by at most slew * RISE_INTERVAL_MAX_S;
+    a fall (the safe direction) still covers the whole gap."""
+    core = armed_core()
+    core.command(5.0, 0.0)
+    assert drive(core, 0.0, 0.1, 0.01, 5.0) == pytest.approx(1.0)
+    core.force_sample(1.0, 0.25)
+    core.command(5.0, 0.25)
+    assert core.update(0.25) == pytest.approx(1.0 + 10.0 * RISE_INTERVAL_MAX_S)   # not 2.5 V
+    assert drive(core, 0.25, 0.35, 0.01, 5.0) == pytest.approx(2.2)               # the ramp goes on
+    core.force_sample(1.0, 0.5)
+    core.command(0.0, 0.5)
+    assert core.update(0.5) == pytest.approx(0.7)                                # 10 V/s * 0.15 s down
 
 
 def test_clamp_to_absolute_limit_in_vsig_and_kv():

@@ -288,10 +288,8 @@ def target_rows(results_dir: Path = RESULTS_DIR, since: float | None = None
         None if v is None else v >= 10)
     v = nested_get(rec, 'sigkill_loss', 'paced_1kHz', 'max_loss_ms')
     row('recorder bench time lost on SIGKILL (max)', v, '{:.0f} ms', '<= 100 ms', None if v is None else v <= 100)
-    source = 'analysis.json'
-    ana = load(source)
-    row('analysis of a 10-minute bag (wall)', nested_get(ana, 'total_s'), '{:.1f} s', '(figure)', None)
-    for source, label, prefix in (('live_view_cost.json', 'live view (Foxglove) beside the loop', 'live view'),
+    for source, label, prefix in (('analysis.json', 'analysis of 10-minute to 4-hour bags', 'analysis'),
+                                  ('live_view_cost.json', 'live view (Foxglove) beside the loop', 'live view'),
                                   ('study_speed.json', 'robustness studies on Dask', 'studies')):
         result = load(source)   # its targets as written: {figure, value, fmt, target, met}
         if result is None:

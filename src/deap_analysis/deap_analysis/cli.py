@@ -36,16 +36,11 @@ from typing import Any
 
 from deap_bag.reader import BagError
 
-from .loader import RunData, load_for_cli, load_run
+from .loader import RunData, load_for_cli
 from .open_loop import ForceModel, ramp_samples
 from .plots import figure_comparison, figure_force_vs_voltage, figure_run, save_png
-from .report import (
-    RunReport,
-    analyze_run,
-    comparison_table_markdown,
-    open_loop_markdown,
-    steps_table_markdown,
-)
+from .report import RunReport, comparison_table_markdown, open_loop_markdown, steps_table_markdown
+from .run_stream import analyze_bag
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -108,15 +103,14 @@ def _slug(text: str) -> str:
     return re.sub(r'[^A-Za-z0-9_.-]+', '_', text).strip('_') or 'run'
 
 
-def _load(path: Path) -> RunData:
-    run = load_run(path)
+def _check_bench_topics(run: RunData, path: Path) -> None:
+    """Raise :class:`~deap_bag.reader.BagError` when ``run`` has none of the bench topics."""
     if not (len(run.force) or len(run.setpoint) or len(run.hv_voltage)):
         if run.damage:
             raise BagError(f'no message of the bench topics in {path} can be read: {run.damage[0]}'
                            + (f' (and {len(run.damage) - 1} more damaged part(s))' if len(run.damage) > 1 else ''))
         raise BagError(f'{path} holds none of the bench topics (/load_cell/wrench, /force_setpoint, '
                        '/hv_amplifier/voltage)')
-    return run
 
 
 def _figures(run: RunData, report: RunReport, out: Path, model: ForceModel | None) -> list[Path]:
@@ -153,19 +147,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     paths = [args.bag] + ([args.compare] if args.compare else [])
     runs: list[RunData] = []
+    reports: list[RunReport] = []
+
+    def analysed(path: Path) -> RunData:   # one pass over the bag: the report, the figures' envelopes
+        report, run = analyze_bag(path, settling_band=args.band, band_basis=args.band_basis,
+                                  min_step_n=args.min_step, model=model, force=args.force,
+                                  machine_pauses=_machine_pauses(path))
+        _check_bench_topics(run, path)
+        reports.append(report)
+        return run
+
     for path in paths:
-        run = load_for_cli(path, 'analyze', err, load=_load)
+        try:
+            run = load_for_cli(path, 'analyze', err, load=analysed, passthrough=(ValueError,))
+        except ValueError as exc:
+            print(f'analyze: error: {exc}', file=err)
+            return 1
         if run is None:
             return 1
         runs.append(run)
-    try:
-        reports = [analyze_run(r, settling_band=args.band, band_basis=args.band_basis,
-                               min_step_n=args.min_step, model=model,
-                               force=args.force, machine_pauses=_machine_pauses(path))
-                   for r, path in zip(runs, paths)]
-    except ValueError as exc:
-        print(f'analyze: error: {exc}', file=err)
-        return 1
 
     for run, rep in zip(runs, reports):
         if not run.complete:

@@ -68,9 +68,14 @@ class RunData:
     damage: list[str] = field(default_factory=list)
     #: Other things to tell the user: an unusable metadata.yaml, topics rebuilt, a recovered bag's loss.
     warnings: list[str] = field(default_factory=list)
+    #: The last receive time of the run [s] where the signals do not all reach it (a run of
+    #: envelopes, :mod:`.run_stream`); None: the latest sample of the signals.
+    end_s: float | None = None
 
     @property
     def duration_s(self) -> float:
+        if self.end_s is not None:
+            return self.end_s
         ends = [s.t_s[-1] for s in self._signals() if len(s)]
         return float(max(ends)) if ends else 0.0
 
@@ -174,13 +179,16 @@ def sample_and_hold(t_query_s: np.ndarray, t_s: np.ndarray, values: np.ndarray) 
     return np.where(idx >= 0, out, np.nan)
 
 
-def load_for_cli(path: Path, prog: str, err: TextIO,
-                 load: Callable[[Path], RunData] = load_run) -> RunData | None:
+def load_for_cli(path: Path, prog: str, err: TextIO, load: Callable[[Path], RunData] = load_run,
+                 passthrough: tuple[type[Exception], ...] = ()) -> RunData | None:
     """``load(path)`` for a command-line tool: None after one ``<prog>: error:`` line on
     ``err`` when the bag cannot be read; else the run, after one ``<prog>: warning:`` line
-    on ``err`` per warning and damaged part (the part skipped and what it cost)."""
+    on ``err`` per warning and damaged part (the part skipped and what it cost). Exceptions
+    of the ``passthrough`` types are raised to the caller."""
     try:
         run = load(path)
+    except passthrough:
+        raise
     except FileNotFoundError:
         print(f'{prog}: error: {path} does not exist', file=err)
         return None

@@ -82,6 +82,9 @@ BAND_BASES = ('step', 'setpoint')
 MIN_STABILITY_HOLD_S = 20.0
 #: The ring is judged from this long after the response first reaches 90 % of the step [s].
 RING_START_AFTER_RISE_S = 0.5
+#: Length of the steady window before a step that gives the noise σ [s]: a step's metrics need
+#: the force from this long before the step to its end, nothing else.
+NOISE_WINDOW_S = 1.0
 #: A hold ends this long before the force leaves the set point by half the step (:func:`held_until_s`) [s].
 HOLD_MARGIN_S = 0.25
 #: A ring that is not decaying, larger than the band and with an envelope varying less than
@@ -318,7 +321,7 @@ def step_metrics(
     steady_state_fraction: float = 0.1,
     hysteresis_n: float | None = None,
     noise_sigmas: float = 3.0,
-    noise_window_s: float = 1.0,
+    noise_window_s: float = NOISE_WINDOW_S,
     smoothing_hz: float = 10.0,
     settling_smoothing_hz: float = 5.0,
     false_alarm: float = 1e-3,

@@ -19,9 +19,9 @@ from deap_common.machine_probe import covered_s
 from deap_driver.hv_safety import HV_SAFETY_PARAMS, HvSafetySettings, limits_in_force
 
 from .loader import RunData, Signal
-from .metrics import StepMetrics, largest_gap_window, step_metrics
+from .metrics import NOISE_WINDOW_S, StepMetrics, largest_gap_window, step_metrics
 from .open_loop import ForceModel, OpenLoopError, open_loop_error, ramp_samples
-from .steps import detect_steps
+from .steps import Step, detect_steps
 
 #: The forces a run can be analysed on: the load cell's (all a real bench has) or the simulator's truth.
 FORCE_SOURCES = {
@@ -172,6 +172,23 @@ def safety_limits_lines(config: Mapping[str, Any] | None,
     return lines
 
 
+def _window(t_s: np.ndarray, t_from_s: float, t_to_s: float) -> slice:
+    """The samples of sorted ``t_s`` in [t_from_s, t_to_s)."""
+    return slice(int(np.searchsorted(t_s, t_from_s, side='left')), int(np.searchsorted(t_s, t_to_s, side='left')))
+
+
+def with_loop_gap(metrics: StepMetrics, step: Step, loop_t_s: np.ndarray, loop_stamps_s: np.ndarray,
+                  start_ns: int, machine_pauses: Sequence[tuple[float, float]] | None) -> StepMetrics:
+    """``metrics`` with the step's largest gap between the controller's states
+    (``max_loop_gap_s``) and how much of it lay in the machine's pauses (``machine_pause_s``)."""
+    opens_s, gap_s = largest_gap_window(loop_t_s, loop_stamps_s, step.t_start_s, step.t_end_s)
+    metrics = dataclasses.replace(metrics, max_loop_gap_s=gap_s)
+    if machine_pauses is not None and math.isfinite(gap_s):
+        at_s = start_ns * 1e-9 + opens_s
+        metrics = dataclasses.replace(metrics, machine_pause_s=covered_s((at_s, at_s + gap_s), machine_pauses))
+    return metrics
+
+
 def analyze_run(
     run: RunData,
     *,
@@ -215,10 +232,13 @@ def analyze_run(
             min_hold_s=min_hold_s, t_end_s=max(run.duration_s, float(run.setpoint.t_s[-1])),
         )
     loop = run.controller if len(run.controller) and 'stamp_s' in run.controller.columns else None
+    force_n = run.force['force_n'] if len(run.force) else np.empty(0)
     for k, step in enumerate(steps):
+        # each step's samples alone (the force is sorted in time): linear in the run's length
+        sel = _window(run.force.t_s, step.t_start_s - NOISE_WINDOW_S, step.t_end_s)
         try:
             metrics = step_metrics(
-                run.force.t_s, run.force['force_n'] if len(run.force) else np.empty(0), step,
+                run.force.t_s[sel], force_n[sel], step,
                 settling_band=settling_band, band_basis=band_basis,
                 previous_start_s=steps[k - 1].t_start_s if k else None,
             )
@@ -226,11 +246,9 @@ def analyze_run(
             report.skipped_steps.append(str(exc))
             continue
         if loop is not None:
-            opens_s, gap_s = largest_gap_window(loop.t_s, loop['stamp_s'], step.t_start_s, step.t_end_s)
-            metrics = dataclasses.replace(metrics, max_loop_gap_s=gap_s)
-            if machine_pauses is not None and math.isfinite(gap_s):
-                at_s = run.start_ns * 1e-9 + opens_s
-                metrics = dataclasses.replace(metrics, machine_pause_s=covered_s((at_s, at_s + gap_s), machine_pauses))
+            sel = _window(loop.t_s, step.t_start_s, step.t_end_s)
+            metrics = with_loop_gap(metrics, step, loop.t_s[sel], loop['stamp_s'][sel], run.start_ns,
+                                    machine_pauses)
         report.steps.append(metrics)
     if not steps and model is not None and len(run.force) and len(run.hv_voltage):
         v, f = ramp_samples(run)

@@ -35,13 +35,17 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import butter, detrend, hilbert, sosfiltfilt, sosfreqz
+from scipy.signal import butter, detrend, hilbert, sosfiltfilt, sosfreqz, welch, zoom_fft
 from scipy.signal.windows import hann
+from scipy.stats import gamma
 
 _PAD = 16
 #: Local maxima of a long record whose noise floor is computed exactly (the rest are ranked on
 #: a subsampled floor first).
 _EXACT_CANDIDATES = 64
+#: Length of one segment of the Welch estimate [s]: its resolution (0.25 Hz) and its number of
+#: bins are the same for a record of 4 s and of 4 h.
+SEGMENT_S = 4.0
 
 
 @dataclass(frozen=True)
@@ -85,7 +89,7 @@ def _uniform(t_s: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, fl
 
 
 def dominant_peak(t_s: np.ndarray, x: np.ndarray, *, min_cycles: float = 2.0, max_hz: float | None = None,
-                  false_alarm: float = 1e-3) -> SpectralPeak:
+                  false_alarm: float = 1e-3, segment_s: float = SEGMENT_S) -> SpectralPeak:
     """The largest peak-to-floor peak of ``x(t)`` between ``min_cycles`` / duration and ``max_hz`` (module doc).
 
     Args:
@@ -94,6 +98,7 @@ def dominant_peak(t_s: np.ndarray, x: np.ndarray, *, min_cycles: float = 2.0, ma
         min_cycles: fewest periods of a searched frequency in the record.
         max_hz: highest searched frequency (default the Nyquist frequency).
         false_alarm: probability that noise alone gives a clear peak.
+        segment_s: length of one Welch segment [s] (a shorter record is one segment).
 
     Returns:
         :data:`NO_PEAK` for a record too short to hold ``min_cycles`` periods at 16 samples.
@@ -104,51 +109,81 @@ def dominant_peak(t_s: np.ndarray, x: np.ndarray, *, min_cycles: float = 2.0, ma
     grid, y, dt = _uniform(t_s, x)
     n = len(y)
     y = detrend(y, type='linear')
-    w = hann(n, sym=False)
-    power = np.abs(np.fft.rfft(y * w)) ** 2
-    freqs = np.fft.rfftfreq(n, dt)
-    duration = n * dt
-    k_lo = max(1, int(math.ceil(min_cycles / duration / freqs[1])))
+    nseg = min(n, max(16, int(round(segment_s / dt))))
+    freqs, power = welch(y, fs=1.0 / dt, window='hann', nperseg=nseg, noverlap=nseg // 2,
+                         detrend='constant', scaling='spectrum')
+    dof = _welch_dof(n, nseg)
+    k_lo = max(1, int(math.ceil(min_cycles / (n * dt) / freqs[1])))
     k_hi = len(freqs) - 2 if max_hz is None else min(len(freqs) - 2, int(max_hz / freqs[1]))
     if k_hi < k_lo:
         return NO_PEAK
-    ratios = np.zeros(k_hi - k_lo + 1)
+    ratios = _peak_ratios(power, k_lo, k_hi, dof)
+    if not np.any(np.isfinite(ratios) | np.isinf(ratios)):
+        return NO_PEAK
+    i = int(np.nanargmax(ratios))
+    f = _refined_frequency(y, dt, (k_lo + i) * freqs[1], freqs[1])
+    tau = grid - grid[0]
+    basis = np.column_stack([np.cos(2 * math.pi * f * tau), np.sin(2 * math.pi * f * tau)])
+    coef, *_ = np.linalg.lstsq(basis, y, rcond=None)
+    threshold = float(gamma.isf(false_alarm / (k_hi - k_lo + 1), dof / 2.0, scale=2.0 / dof))
+    return SpectralPeak(frequency_hz=float(f), peak_to_floor=float(ratios[i]), threshold=threshold,
+                        amplitude=float(math.hypot(*coef)))
+
+
+def _welch_dof(n: int, nseg: int) -> float:
+    """Equivalent degrees of freedom of a Welch estimate (Hann, 50 % overlap) of ``n`` samples in
+    segments of ``nseg``: 2 for one segment (a periodogram bin), about 1.9 per segment for many."""
+    step = nseg - nseg // 2
+    segments = 1 + (n - nseg) // step
+    if segments == 1:
+        return 2.0
+    w = hann(nseg, sym=False)
+    rho = float(np.dot(w[step:], w[:nseg - step]) / np.dot(w, w)) ** 2   # overlap correlation
+    return 2.0 * segments / (1.0 + 2.0 * (1.0 - 1.0 / segments) * rho)
+
+
+def _peak_ratios(power: np.ndarray, k_lo: int, k_hi: int, dof: float) -> np.ndarray:
+    """Each searched bin's power over its local noise density (0 where the bin is no local
+    maximum within two bins, or not among the exactly computed candidates)."""
+    median_over_mean = float(gamma.median(dof / 2.0, scale=2.0 / dof))   # ln 2 for a periodogram
 
     def floor_of(k: int, points: int | None = None) -> float:
         lo, hi = max(1, k // 2), min(len(power), max(2 * k, k + 8) + 1)
         neighbours = np.r_[power[lo:max(lo, k - 2)], power[k + 3:hi]]
         if points is not None and len(neighbours) > points:
             neighbours = neighbours[np.linspace(0, len(neighbours) - 1, points).astype(int)]
-        return float(np.median(neighbours)) / math.log(2.0) if len(neighbours) >= 4 else math.nan
+        return float(np.median(neighbours)) / median_over_mean if len(neighbours) >= 4 else math.nan
 
     ks = np.arange(k_lo, k_hi + 1)
-    local_max = np.array([power[k] >= np.max(power[max(1, k - 2):k + 3]) for k in ks], dtype=bool)
-    candidates = ks[local_max]  # a flank is not a peak
+    padded = np.r_[np.full(2, -np.inf), power, np.full(2, -np.inf)]
+    padded[2] = -np.inf   # bin 0 (the mean) is no neighbour
+    around = np.lib.stride_tricks.sliding_window_view(padded, 5)[ks]
+    candidates = ks[power[ks] >= around.max(axis=1)]  # a flank is not a peak
     if len(candidates) > _EXACT_CANDIDATES:
-        # a long record: the exact floor (a median over [k/2, 2k]) only for the candidates whose
+        # many bins: the exact floor (a median over [k/2, 2k]) only for the candidates whose
         # ratio to a floor from 256 evenly spaced bins of that range is among the largest
         rough = np.array([power[k] / f if (f := floor_of(int(k), 256)) > 0 else math.inf for k in candidates])
         candidates = candidates[np.argsort(-rough)[:_EXACT_CANDIDATES]]
+    ratios = np.zeros(k_hi - k_lo + 1)
     for k in candidates:
         floor = floor_of(int(k))
         ratios[k - k_lo] = power[k] / floor if floor > 0 else (math.inf if power[k] > 0 else 0.0)
-    if not np.any(np.isfinite(ratios) | np.isinf(ratios)):
-        return NO_PEAK
-    i = int(np.nanargmax(ratios))
-    k = k_lo + i
-    threshold = math.log((k_hi - k_lo + 1) / false_alarm)
-    # refine: the 16x zero-padded spectrum about bin k, parabolic interpolation
-    fine = np.abs(np.fft.rfft(y * w, n=_PAD * n)) ** 2
-    j0, j1 = max(1, _PAD * (k - 1)), min(len(fine) - 2, _PAD * (k + 1))
-    j = j0 + int(np.argmax(fine[j0:j1 + 1]))
+    return ratios
+
+
+def _refined_frequency(y: np.ndarray, dt: float, f_bin_hz: float, bin_hz: float) -> float:
+    """The peak of the whole record's Hann-windowed spectrum within a bin of ``f_bin_hz``, on a
+    grid 16x finer than the record's own bins (a chirp-z zoom), parabolically interpolated."""
+    n = len(y)
+    step = 1.0 / (_PAD * n * dt)
+    j0 = max(1, int(math.floor((f_bin_hz - bin_hz) / step)) - 1)
+    j1 = min(int(_PAD * n / 2) - 1, int(math.ceil((f_bin_hz + bin_hz) / step)) + 1)
+    fine = np.abs(zoom_fft(y * hann(n, sym=False), [j0 * step, j1 * step], m=j1 - j0 + 1,
+                           fs=1.0 / dt, endpoint=True)) ** 2
+    j = 1 + int(np.argmax(fine[1:-1]))
     a, b, c = fine[j - 1], fine[j], fine[j + 1]
     shift = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) != 0 else 0.0
-    f = (j + shift) / (_PAD * n * dt)
-    tau = grid - grid[0]
-    basis = np.column_stack([np.cos(2 * math.pi * f * tau), np.sin(2 * math.pi * f * tau)])
-    coef, *_ = np.linalg.lstsq(basis, y, rcond=None)
-    return SpectralPeak(frequency_hz=float(f), peak_to_floor=float(ratios[i]), threshold=threshold,
-                        amplitude=float(math.hypot(*coef)))
+    return (j0 + j + shift) * step
 
 
 # ---------------------------------------------------------------------- a ring's growth

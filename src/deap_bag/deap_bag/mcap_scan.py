@@ -86,6 +86,9 @@ from .mcap_records import (
 from .mcap_scanner import TopLevelScanner
 from .mcap_validator import RecordValidator
 
+#: Bytes :meth:`McapFile._crc_of` checks at a time.
+_CRC_BLOCK = 1 << 24
+
 
 class McapFile:
     """A memory-mapped MCAP file and the result of scanning it.
@@ -261,10 +264,27 @@ class McapFile:
             return
         self._data_crc_checked = True
         if not any(d.offset < scan.data_end_record for d in scan.damage) \
-                and zlib.crc32(self._buf[:scan.data_end_record]) != scan.data_crc:
+                and self._crc_of(scan.data_end_record) != scan.data_crc:
             scan.damage.append(Damage(8, 'the data section fails its CRC check while every chunk passes its '
                                          'own: a record outside the chunks (metadata such as the run\'s '
                                          'configuration, or a message index) is damaged; not located'))
+
+    def _crc_of(self, end: int) -> int:
+        """CRC-32 of the first ``end`` bytes, 16 MiB at a time (a slice of the map would copy it)."""
+        view, crc = memoryview(self._buf), 0
+        try:
+            for start in range(0, end, _CRC_BLOCK):
+                crc = zlib.crc32(view[start:min(end, start + _CRC_BLOCK)], crc)
+                self.release_pages()
+        finally:
+            view.release()
+        return crc
+
+    def release_pages(self) -> None:
+        """Let go of the file's pages this process has read (they stay in the page cache): the
+        memory of a reader is then that of what it decoded, not the size of the file."""
+        if hasattr(mmap, 'MADV_DONTNEED') and len(self._buf):
+            self._buf.madvise(mmap.MADV_DONTNEED)
 
     def fill_spans(self) -> None:
         """Give lost data without a time span of its own the gap between its readable neighbours."""

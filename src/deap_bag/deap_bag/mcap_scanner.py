@@ -9,6 +9,7 @@ region count the messages it held.
 
 from __future__ import annotations
 
+import mmap
 import zlib
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,9 @@ from .mcap_records import (
 )
 from .mcap_validator import RecordValidator
 
+#: Bytes the scan reads between two releases of the pages it read (64 MiB).
+_RELEASE_EVERY = 1 << 26
+
 
 class TopLevelScanner:
     """Walks the top-level records of a file once, from the Header to the Footer (or the damage
@@ -58,8 +62,12 @@ class TopLevelScanner:
     def run(self) -> McapScan:
         """Read every top-level record; the summary's schemas, channels and statistics are
         added when the footer confirms it."""
+        released = 0
         while self._step():
-            pass
+            if self.pos - released >= _RELEASE_EVERY and hasattr(self.buf, 'madvise'):
+                # the pages read so far go back to the page cache: the scan's memory is not the file's size
+                self.buf.madvise(mmap.MADV_DONTNEED)
+                released = self.pos
         summary, scan = self.summary, self.scan
         if summary is not None:
             if self.summary_start is None or not scan.complete:

@@ -22,9 +22,8 @@ Messages come out in receive-time (``log_time``) order, as ``ros2 bag play`` pla
 from __future__ import annotations
 
 import heapq
-from collections.abc import Collection, Iterable, Iterator
+from collections.abc import Collection, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
-from itertools import compress
 from operator import itemgetter
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -67,6 +66,11 @@ class DecodedMessage(NamedTuple):
     msgtype: str
     log_time_ns: int
     msg: Any
+
+
+#: Messages :meth:`BagReader.column_batches` gathers before it decodes them (about 10 MB of
+#: the bench's messages): few enough calls that decoding costs what one pass costs.
+BATCH_MESSAGES = 200_000
 
 
 class TopicColumns(NamedTuple):
@@ -127,6 +131,7 @@ class BagReader:
                     mc.settle_times()
                 self._indexed.append(indexed)
                 self._rebuild_topics(mc)
+                mc.release_pages()   # the scan read the file's summary (or all of it, to index it)
         except BaseException:
             self.close()
             raise
@@ -500,47 +505,79 @@ class BagReader:
         for topic, msgtype, t, data in self.iter_raw(topics, start_ns=start_ns, stop_ns=stop_ns):
             yield DecodedMessage(topic, msgtype, t, store.deserialize_cdr(data, msgtype))
 
-    def read_columns(self, topics: Iterable[str]) -> dict[str, TopicColumns]:
+    def read_columns(self, topics: Iterable[str],
+                     fields: Mapping[str, Collection[str]] | None = None) -> dict[str, TopicColumns]:
         """Read whole topics into numpy columns (one pass over the bag for all of them).
 
-        Topics absent from the bag are left out of the result. Types with sequences
-        raise :class:`~.columnar.UnsupportedLayout`.
+        Topics absent from the bag are left out of the result; ``fields`` keeps only the
+        named columns of a topic (:meth:`column_batches`). Types with sequences raise
+        :class:`~.columnar.UnsupportedLayout`.
+        """
+        pieces: dict[str, list[TopicColumns]] = {}
+        for batch in self.column_batches(topics, fields):
+            for name, cols in batch.items():
+                pieces.setdefault(name, []).append(cols)
+        out: dict[str, TopicColumns] = {}
+        for name, parts in pieces.items():
+            times = np.concatenate([b.log_time_ns for b in parts])
+            order = np.argsort(times, kind='stable')
+            cols = {k: np.concatenate([b.fields[k] for b in parts])[order] for k in parts[0].fields}
+            out[name] = TopicColumns(times[order], cols)
+        for name in dict.fromkeys(topics):   # in the bag, but no message could be read
+            if name in self.topics and name not in out:
+                keep = None if fields is None or name not in fields else set(fields[name])
+                cols = decode_columns(self.typestore, self.topics[name].msgtype, [])
+                out[name] = TopicColumns(np.empty(0, dtype=np.int64),
+                                         {k: v for k, v in cols.items() if keep is None or k in keep})
+        return out
+
+    def column_batches(self, topics: Iterable[str], fields: Mapping[str, Collection[str]] | None = None,
+                       batch_messages: int | None = None) -> Iterator[dict[str, TopicColumns]]:
+        """Yield {topic: its messages of a run of chunks as columns sorted by receive time},
+        the chunks in order of their first receive time, about ``batch_messages`` (default
+        :data:`BATCH_MESSAGES`) messages at a time: memory for one batch, whatever the
+        length of the bag.
+
+        ``fields`` maps a topic to the flattened fields to keep (an empty list keeps the
+        receive times alone and decodes nothing); topics it does not name keep every field.
+        Topics absent from the bag are skipped.
         """
         wanted = [t for t in dict.fromkeys(topics) if t in self.topics]
         if not wanted:
-            return {}
+            return
         keys = self._selected(wanted)
-        # Gather (channel, time, data) of every message in file order, then group by channel
-        # with numpy: no per-message Python beyond the scan itself.
+        ids = {name: [fi << 16 | cid for fi, cid in keys if self._channels[(fi, cid)].name == name]
+               for name in wanted}
         cids: list[int] = []
         times: list[int] = []
         datas: list[bytes] = []
-        for fi in sorted({fi for fi, _ in keys}):
-            mc = self._mcaps[fi]
-            ids = {cid for f, cid in keys if f == fi}
-            wanted_ids = np.array(sorted(ids), dtype=np.int64)
-            every = ids >= set(mc.scan.channels)
-            for seg in mc.scan.segments:
-                msgs = mc.segment_messages(seg, learn=False)
-                if not msgs:
-                    continue
+        segments = self._segments(keys)
+        batch_messages = BATCH_MESSAGES if batch_messages is None else batch_messages
+        for n, (fi, _k, seg) in enumerate(segments):
+            msgs = self._mcaps[fi].segment_messages(seg, learn=False)
+            if msgs:
                 c, _, t, _, d = zip(*msgs)
-                if not every:
-                    mask = np.isin(np.fromiter(c, dtype=np.int64, count=len(c)), wanted_ids)
-                    c, t, d = (tuple(compress(x, mask)) for x in (c, t, d))
                 cids.extend((fi << 16 | x for x in c) if fi else c)
                 times.extend(t)
                 datas.extend(d)
-        cid_arr = np.asarray(cids, dtype=np.int64)
-        time_arr = np.asarray(times, dtype=np.int64)
-        by_topic: dict[str, list[np.ndarray]] = {name: [] for name in wanted}
-        for fi, cid in keys:
-            by_topic[self._channels[(fi, cid)].name].append(np.flatnonzero(cid_arr == (fi << 16 | cid)))
-        store = self.typestore
-        out: dict[str, TopicColumns] = {}
+            if len(cids) >= batch_messages or (n == len(segments) - 1 and cids):
+                self._mcaps[fi].release_pages()
+                yield dict(self._decoded(wanted, ids, fields, np.asarray(cids, dtype=np.int64),
+                                         np.asarray(times, dtype=np.int64), datas))
+                cids, times, datas = [], [], []
+
+    def _decoded(self, wanted: list[str], ids: Mapping[str, list[int]],
+                 fields: Mapping[str, Collection[str]] | None, cid_arr: np.ndarray,
+                 time_arr: np.ndarray, datas: list[bytes]) -> Iterator[tuple[str, TopicColumns]]:
+        """One batch of :meth:`column_batches`: each topic's messages, sorted and decoded."""
         for name in wanted:
-            idx = np.concatenate(by_topic[name]) if by_topic[name] else np.empty(0, dtype=np.int64)
+            idx = np.flatnonzero(np.isin(cid_arr, ids[name]))
+            if not len(idx):
+                continue
             idx = idx[np.argsort(time_arr[idx], kind='stable')]
-            cols = decode_columns(store, self.topics[name].msgtype, [datas[i] for i in idx.tolist()])
-            out[name] = TopicColumns(time_arr[idx], cols)
-        return out
+            keep = None if fields is None or name not in fields else set(fields[name])
+            cols = {} if keep is not None and not keep else decode_columns(
+                self.typestore, self.topics[name].msgtype, [datas[i] for i in idx.tolist()])
+            if keep:
+                cols = {k: v for k, v in cols.items() if k in keep}
+            yield name, TopicColumns(time_arr[idx], cols)

@@ -55,6 +55,8 @@ else
   fi
 fi
 _deap_prepend PATH "$_deap_root/bin"
+# the ros2 stand-in (deap_bench.ros2_standin) only where no ros2 is found: a real one is never shadowed
+if ! command -v ros2 >/dev/null 2>&1; then _deap_prepend PATH "$_deap_root/bin/standin"; fi
 # DDS: the project's Fast DDS profile for the mode DEAP_DDS (default localhost:
 # UDP on 127.0.0.1 only, shared memory off; network: UDP on every interface for
 # a bench over several hosts; user: the user's own settings). A profile of the

@@ -5,7 +5,9 @@ ran). Every shell starts from an empty environment (``env -i``), as a new termin
 - The PyPI path: ``.venv`` made by setup (no system site packages) is the ROS prefix.
 - The apt path: no ``.venv``, or one made with ``--system-site-packages`` for what Debian lacks;
   ROS 2 is sourced from the prefix unless a shell has sourced one already.
-- Both: the project's DDS profile, and ``bin/`` (the ``ros2run`` stand-ins) on ``PATH``.
+- Both: the project's DDS profile, and ``bin/`` (the ``ros2run`` and ``ros2param`` aliases) on
+  ``PATH``; ``bin/standin`` (the ``ros2`` stand-in) only where no ``ros2`` is found, as on the
+  PyPI path (the stand-in prefix's ``setup.bash`` puts a ``ros2`` on ``PATH``, as Jazzy's does).
 """
 
 from __future__ import annotations
@@ -29,8 +31,11 @@ def scratch(tmp_path) -> tuple[Path, Path]:
     shutil.copy(REPO / 'scripts' / 'env.sh', repo / 'scripts' / 'env.sh')
     (repo / 'src' / 'deap_bench' / 'config' / 'dds').mkdir(parents=True)
     ros = tmp_path / 'ros'
-    ros.mkdir()
+    (ros / 'bin').mkdir(parents=True)
+    (ros / 'bin' / 'ros2').write_text('#!/bin/sh\n')
+    (ros / 'bin' / 'ros2').chmod(0o755)
     (ros / 'setup.bash').write_text(f'export ROS_DISTRO=jazzy\nexport AMENT_PREFIX_PATH={ros}\n'
+                                    f'export PATH={ros}/bin:$PATH\n'
                                     f'echo sourced >> {tmp_path}/ros-sourced\n')
     return repo, ros
 
@@ -91,6 +96,8 @@ def test_the_pypi_path_is_the_venv_and_sources_no_ros(scratch):
     assert code == 0, err
     assert values['ROS_DISTRO'] == '<unset>' and not (repo.parent / 'ros-sourced').exists()
     assert values['AMENT_PREFIX_PATH'] == str(env_dir) and values['VIRTUAL_ENV'] == str(env_dir)
+    # no ros2 on PATH: the stand-in goes first, then the aliases, then the venv
+    assert values['PATH'].split(':')[:3] == [f'{repo}/bin/standin', f'{repo}/bin', f'{env_dir}/bin']
 
 
 def test_neither_path_is_one_line_and_status_1(scratch, tmp_path):

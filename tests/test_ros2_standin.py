@@ -74,9 +74,10 @@ def _all_same(graph, entries: list[dict]) -> None:
 
 
 def test_every_command_on_a_node_prints_what_ros2cli_prints(ros_graph):
-    """node, param, lifecycle, service and topic verbs: those that change the node in the order
-    they were typed (its parameters set and loaded, then configured, as with the real CLI), those
-    that read it before and after them."""
+    """node, param, lifecycle, service and topic verbs on one node: those that change it in the
+    order they were typed (its parameters set and loaded, then configured, as with the real CLI),
+    those that read it before and after them; then, inactive, a refused activation, the other
+    types of ``param get``, a service call, and ``topic hz`` until Ctrl-C."""
     _node(ros_graph)
     entries = {e['name']: e for e in TRANSCRIPTS['hv_amplifier']}
     _all_same(ros_graph, [entries[name] for name in READ_FIRST])
@@ -84,14 +85,10 @@ def test_every_command_on_a_node_prints_what_ros2cli_prints(ros_graph):
         _same(ros_graph, entries[name])
     _all_same(ros_graph, [e for name, e in entries.items() if name not in CHANGES + READ_FIRST + ('topic_echo_once',)])
     _same(ros_graph, entries['topic_echo_once'])   # alone: its subscription would count in topic info
-
-
-def test_a_refused_activation_the_types_of_get_and_a_call_print_what_ros2cli_prints(ros_graph):
-    _node(ros_graph)
-    configure, refused, *reads = TRANSCRIPTS['hv_amplifier_inactive']
-    _same(ros_graph, configure)
-    _same(ros_graph, refused)
-    _all_same(ros_graph, reads)
+    inactive = {e['name']: e for e in TRANSCRIPTS['hv_amplifier_inactive']}
+    _same(ros_graph, inactive['activate_refused'])   # (its 'configure' is the lifecycle_set above)
+    _all_same(ros_graph, [e for name, e in inactive.items() if name not in ('configure', 'activate_refused')])
+    _hz_until_ctrl_c(ros_graph)
 
 
 def test_errors_without_a_node_print_what_ros2cli_prints(ros_graph):
@@ -111,8 +108,8 @@ def test_pub_once_reaches_echo_once(ros_graph):
     assert (out, err, echo.returncode) == (pair['echo']['stdout'], pair['echo']['stderr'], pair['echo']['rc'])
 
 
-def test_hz_prints_the_rate_each_second_and_ctrl_c_ends_it(ros_graph):
-    _node(ros_graph)
+def _hz_until_ctrl_c(ros_graph) -> None:
+    """``topic hz`` prints the rate once a second, as ros2topic, and Ctrl-C ends it."""
     hz = subprocess.Popen([str(STANDIN), *TRANSCRIPTS['topic_hz']['argv'][1:]], env=_env(ros_graph),
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []

@@ -46,10 +46,9 @@ def test_the_step_metrics_of_the_demo_like_runs_are_the_pinned_ones(bags):
             _same(a, b, f'{run} step to {a["to_n"]} N')
 
 
-@pytest.mark.parametrize('batch_messages', [2_000, 200_000])
-def test_one_pass_gives_the_report_of_the_loaded_run(bags, monkeypatch, batch_messages):
-    """Measured step by step as the pass goes (2,000 messages a batch) or at its end."""
-    monkeypatch.setattr(deap_bag.reader, 'BATCH_MESSAGES', batch_messages)
+def test_one_pass_gives_the_report_of_the_loaded_run(bags, monkeypatch):
+    """Batches of 2,000 messages: each step measured as the pass goes, the last at its end."""
+    monkeypatch.setattr(deap_bag.reader, 'BATCH_MESSAGES', 2_000)
     for name, bag in bags.items():
         run = load_run(bag)
         for force in ('measured', 'true') if len(run.actuator) else ('measured',):

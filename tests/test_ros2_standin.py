@@ -18,6 +18,8 @@ import subprocess
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 STANDIN = REPO / 'bin' / 'standin' / 'ros2'
 TRANSCRIPTS = json.loads((REPO / 'tests' / 'data' / 'ros2cli' / 'transcripts.json').read_text(encoding='utf-8'))
@@ -128,3 +130,16 @@ def _hz_until_ctrl_c(ros_graph) -> None:
     rate = float(lines[2].split(': ')[1])
     assert 0.8 < rate < 1.2, lines
     assert rc == 2   # ros2cli's status for Ctrl-C (signal.SIGINT), as the real CLI gave it here
+
+
+def test_what_the_stand_in_lacks_says_what_to_use_and_a_daemon_is_not_needed(capsys):
+    from deap_bench.ros2_standin.main import main
+    assert main(['daemon', 'start']) == 0   # a script that starts the daemon first goes on
+    assert 'no daemon' in capsys.readouterr().out
+    assert main(['daemon', 'status']) == 0 and capsys.readouterr().out == 'The daemon is not running\n'
+    assert main(['bag', 'record', '-a']) == 1
+    err = capsys.readouterr().err
+    assert err.startswith('ros2 bag: not in this ros2') and 'ros2 run deap_bench recorder' in err
+    with pytest.raises(SystemExit) as usage:   # anything else: argparse's usage error, status 2 as ros2cli
+        main(['nosuch'])
+    assert usage.value.code == 2 and "invalid choice: 'nosuch'" in capsys.readouterr().err

@@ -202,15 +202,23 @@ def _steps(state: _Pass, t_end_s: float) -> list[Step]:
 
 
 def _measure_settled(state: _Pass, machine_pauses: Sequence[tuple[float, float]] | None) -> None:
-    """Measure every step whose end is settled and whose samples have all been read."""
-    if state.setpoint.count < 2:
-        return
-    steps = _steps(state, t_end_s=state.head_s)
+    """Measure every step whose end is settled and whose samples have all been read; let go of
+    the samples no step to come can need."""
+    steps = _steps(state, t_end_s=state.head_s) if state.setpoint.count >= 2 else []
     for k in range(len(state.measured), len(steps) - 1):
         nxt = steps[k + 1]
         if state.head_s - nxt.t_start_s < state.options.min_hold_s + _SETTLE_MARGIN_S:
             break
         _measure(state, steps, steps[k], machine_pauses)
+    # a step to come starts at a change of the set point not yet measured (or one to come), and
+    # needs NOISE_WINDOW_S before it: a hold of hours keeps a second of samples, not the hours
+    t_changes, _ = state.setpoint.arrays()
+    measured_to = state.measured[-1][0].t_end_s if state.measured else -math.inf
+    starts = [s.t_start_s for s in steps[len(state.measured):]]
+    starts += [float(t) for t in t_changes[1:] if t >= measured_to]   # [0] is the first level
+    keep_from = min(starts, default=state.head_s) - NOISE_WINDOW_S
+    state.force.drop_before(min(keep_from, state.head_s - NOISE_WINDOW_S))
+    state.loop.drop_before(min(keep_from, state.head_s - NOISE_WINDOW_S))
 
 
 #: How far past the start of the next step the pass reads before it measures a step [s]: the

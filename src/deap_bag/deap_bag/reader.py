@@ -561,7 +561,8 @@ class BagReader:
                 times.extend(t)
                 datas.extend(d)
             if len(cids) >= batch_messages or (n == len(segments) - 1 and cids):
-                self._mcaps[fi].release_pages()
+                for mc in self._mcaps:   # a batch may span the files of a split bag
+                    mc.release_pages()
                 yield dict(self._decoded(wanted, ids, fields, np.asarray(cids, dtype=np.int64),
                                          np.asarray(times, dtype=np.int64), datas))
                 cids, times, datas = [], [], []

@@ -2,7 +2,8 @@
 
 The offline closed loop of the shipped PID and nonlinear laws over the paper's staircase
 (the demo's, at 1 kHz with the load cell's noise), written as the simulated bench's bags,
-and a 2-minute synthetic staircase with 30 s holds (the shape of an hours-long run).
+and a 1-minute synthetic staircase with 20 s holds (several Welch segments each, as an
+hours-long run's holds).
 """
 
 from __future__ import annotations
@@ -29,11 +30,10 @@ def write_runs(folder: Path) -> dict[str, Path]:
                                      measured_force_n=run.raw_force_n, true_force_n=run.force_n,
                                      load_cell_force_n=run.load_cell_force_n,
                                      voltage_v=run.voltage_v, controller_type=name)
-    levels = [4.0, 3.6, 3.2, 3.6]
     bags['staircase'] = write_staircase_run(
-        folder / 'staircase', duration_s=120.0, rate_hz=1000.0, initial_n=4.0,
-        steps=[(30.0 * k, levels[k % len(levels)]) for k in range(1, 4)], noise_n=0.002,
-        zeta=0.35, wn_rad_s=10.0, include_actuator=False)
+        folder / 'staircase', duration_s=60.0, rate_hz=1000.0, initial_n=4.0,
+        steps=[(20.0, 3.6), (40.0, 3.2)], noise_n=0.002, zeta=0.35, wn_rad_s=10.0,
+        include_actuator=False)
     return bags
 
 

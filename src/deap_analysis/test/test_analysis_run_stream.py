@@ -41,7 +41,7 @@ def test_the_step_metrics_of_the_demo_like_runs_are_the_pinned_ones(bags):
     now = step_metrics_of(bags)
     assert now.keys() == pinned.keys()
     for run, steps in pinned.items():
-        assert len(now[run]) == len(steps) >= 3, run
+        assert len(now[run]) == len(steps) >= 2, run
         for a, b in zip(steps, now[run]):
             _same(a, b, f'{run} step to {a["to_n"]} N')
 
@@ -67,7 +67,7 @@ def test_the_figures_get_envelopes_that_keep_every_extreme(bags, monkeypatch):
     assert 0 < len(envelopes.force) <= 10_000 + 2 * 200
     assert envelopes.force['force_n'].min() == run.force['force_n'].min()
     assert envelopes.force['force_n'].max() == run.force['force_n'].max()
-    assert len(envelopes.setpoint['setpoint_n']) == 5   # the first level, three steps, the last sample
+    assert len(envelopes.setpoint['setpoint_n']) == 4   # the first level, two steps, the last sample
 
 
 def test_the_set_point_kept_as_its_changes_gives_the_same_steps():

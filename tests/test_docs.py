@@ -85,9 +85,10 @@ def test_the_topic_table_names_every_topic_with_its_type():
             for name in re.findall(r'`(/[^`]+)`', cells[0]):
                 rows[name] = cells[1]
     expected = {spec.topic: spec.msgtype for role, spec in BENCH_TOPICS.items() if role != 'parameter_events'}
-    expected.update({topic: 'std_msgs/msg/Float64' for topic in (
+    # the wires are relative names: the table gives them in the root namespace
+    expected.update({'/' + topic: 'std_msgs/msg/Float64' for topic in (
         wires.AMPLIFIER_INPUT, wires.AMPLIFIER_ENABLE, wires.HV_MONITOR, wires.CURRENT_MONITOR)})
-    expected[wires.LOAD_CELL_BRIDGE] = 'deap_msgs/msg/WireSample'
+    expected['/' + wires.LOAD_CELL_BRIDGE] = 'deap_msgs/msg/WireSample'
     for topic, msgtype in expected.items():
         assert topic in rows, f'docs/topics-and-parameters.md does not list {topic}'
         assert rows[topic] == msgtype.replace('/msg/', '/'), (topic, rows[topic], msgtype)

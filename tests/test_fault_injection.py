@@ -101,7 +101,10 @@ def _environ(pid: int) -> dict[str, str]:
 
 
 def _node_names(probe) -> list[str]:
-    return sorted(ns.rstrip('/') + '/' + name for name, ns in probe.node.get_node_names_and_namespaces())
+    """The domain's nodes as ``ros2 node list`` shows them: hidden ones (a ``_`` name, such as a
+    ros2 daemon a user left on this domain id) left out."""
+    return sorted(ns.rstrip('/') + '/' + name for name, ns in probe.node.get_node_names_and_namespaces()
+                  if not name.startswith('_'))
 
 
 def test_two_benches_on_different_domains_do_not_see_each_other(ros_graph, tmp_path):

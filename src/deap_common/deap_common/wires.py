@@ -13,26 +13,30 @@ a backlog of samples at once; their stamps still say when each was taken, so
 a load cell stamping its forces from them does not compress a stall into a
 force jump (the plant puts its monotonic step time on its ROS clock, the
 ``sim`` load cell takes it back: :mod:`deap_common.clocks`).
+
+The names are relative: resolved in the namespace of the node that uses them,
+so a bench started in a namespace keeps its wires there (``/sim/...`` in the
+root namespace).
 """
 
 #: DAC output into the amplifier input, V_sig of Eq. 12 [V], 0-10 V.
-AMPLIFIER_INPUT = '/sim/amplifier_input_v'
+AMPLIFIER_INPUT = 'sim/amplifier_input_v'
 #: Amplifier enable line, a logic level [V]: above ENABLE_THRESHOLD_V is on. A level, not an
 #: event: written when it changes only, so it goes latched (``rosutil.LATCHED_QOS``) and a
 #: subscriber that joins later reads the line as it stands.
-AMPLIFIER_ENABLE = '/sim/amplifier_enable_v'
+AMPLIFIER_ENABLE = 'sim/amplifier_enable_v'
 #: Amplifier voltage monitor output [V]: HV_MONITOR_V_PER_V volts per volt of HV.
-HV_MONITOR = '/sim/hv_monitor_v'
+HV_MONITOR = 'sim/hv_monitor_v'
 #: Amplifier current monitor output [V]: CURRENT_MONITOR_V_PER_A volts per ampere.
-CURRENT_MONITOR = '/sim/hv_current_monitor_v'
+CURRENT_MONITOR = 'sim/hv_current_monitor_v'
 #: The amplifier watchdog's trip output, a logic level [V] (deap_sim.watchdog): written
 #: ENABLE_ON_V when the watchdog tripped (no input write for 0.5 s while enabled), 0 when
 #: the enable line is written on again; the ``sim`` backend reports it as the board's
 #: ``WD`` fault.
-AMPLIFIER_WATCHDOG = '/sim/amplifier_watchdog_v'
+AMPLIFIER_WATCHDOG = 'sim/amplifier_watchdog_v'
 #: Load-cell bridge output, V_f of Eq. 14 [V] (noise and ADC quantisation included), a
 #: deap_msgs/WireSample stamped with when the plant sampled it.
-LOAD_CELL_BRIDGE = '/sim/load_cell_bridge_v'
+LOAD_CELL_BRIDGE = 'sim/load_cell_bridge_v'
 
 ENABLE_ON_V = 5.0
 ENABLE_THRESHOLD_V = 2.5

@@ -105,17 +105,17 @@ class ForceControllerNode(Node):
         self._amp_status_s = -math.inf        # monotonic time of the last status
         self._actuator_was_live = False        # the law ran on the last sample
 
-        self._command_pub = self.create_publisher(Float64, '/hv_amplifier/command',
+        self._command_pub = self.create_publisher(Float64, 'hv_amplifier/command',
                                                   rosutil.RELIABLE_QOS)
-        self._state_pub = self.create_publisher(ControllerState, '/controller/state',
+        self._state_pub = self.create_publisher(ControllerState, 'controller/state',
                                                 rosutil.RELIABLE_QOS)
         self._command, self._state = Float64(), ControllerState()  # re-used by _publish
         self._clock_ns = rosutil.clock_ns(self)
-        rosutil.subscribe_decoded(self, WrenchStamped, '/load_cell/wrench', self._on_wrench,
+        rosutil.subscribe_decoded(self, WrenchStamped, 'load_cell/wrench', self._on_wrench,
                                   rosutil.SENSOR_SUB_QOS)  # 1 kHz: taken raw (deap_common.cdr)
-        self.create_subscription(Float64, '/force_setpoint', self._on_setpoint,
+        self.create_subscription(Float64, 'force_setpoint', self._on_setpoint,
                                  rosutil.RELIABLE_QOS)
-        self.create_subscription(AmplifierStatus, '/hv_amplifier/status', self._on_amplifier_status,
+        self.create_subscription(AmplifierStatus, 'hv_amplifier/status', self._on_amplifier_status,
                                  rosutil.LATCHED_QOS)
         self.create_timer(0.01, self._watch_sensor)
         low, high = self._reachable_n

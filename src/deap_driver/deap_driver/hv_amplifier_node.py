@@ -103,10 +103,10 @@ class HvAmplifierNode(LifecycleNode):
         self._writes = OutputSchedule()  # when V, E and R go to the backend (the host rules)
         self._reported_fault = None
         self._last_monitor_s = None
-        self._hv_pub = self.create_publisher(Float64, '/hv_amplifier/voltage',
+        self._hv_pub = self.create_publisher(Float64, 'hv_amplifier/voltage',
                                              rosutil.SENSOR_PUB_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._status_pub = self.create_publisher(AmplifierStatus, '/hv_amplifier/status',
+        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self._status_pub = self.create_publisher(AmplifierStatus, 'hv_amplifier/status',
                                                  rosutil.LATCHED_QOS)
         self._status = AmplifierStatus()   # re-used by _publish_status
         self._status_key: tuple | None = None   # what a change of status means
@@ -115,9 +115,9 @@ class HvAmplifierNode(LifecycleNode):
         self._drop_warned_s = -math.inf
         self._drops_since_warn = 0
         # the two 1 kHz streams are taken raw and decoded (deap_common.cdr)
-        rosutil.subscribe_decoded(self, Float64, '/hv_amplifier/command', self._on_command,
+        rosutil.subscribe_decoded(self, Float64, 'hv_amplifier/command', self._on_command,
                                   rosutil.RELIABLE_QOS)
-        rosutil.subscribe_decoded(self, WrenchStamped, '/load_cell/wrench', self._on_wrench,
+        rosutil.subscribe_decoded(self, WrenchStamped, 'load_cell/wrench', self._on_wrench,
                                   rosutil.SENSOR_SUB_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._diag_timer = self.create_timer(self.params['diagnostics_period_s'], self._diagnose)
@@ -130,7 +130,7 @@ class HvAmplifierNode(LifecycleNode):
             if self.params['backend'] == 'serial':
                 self.get_logger().error(
                     'auto_activate refused with the serial backend: real high voltage needs an '
-                    'explicit `ros2 lifecycle set /hv_amplifier activate`')
+                    f'explicit `ros2 lifecycle set {self.get_fully_qualified_name()} activate`')
             else:
                 self.trigger_configure()
                 self._auto_timer = self.create_timer(0.1, self._try_auto_activate)
@@ -196,7 +196,7 @@ class HvAmplifierNode(LifecycleNode):
             f'configured with backend {self.params["backend"]}{where}: output 0, amplifier disabled; '
             f'HV limit {limits.v_kv_of(limits.v_sig_limit_v):.0f} V (V_sig {limits.v_sig_limit_v:.3f} V, '
             f'v_kv_max_v {limits.v_kv_max_v:.0f} V), slew {limits.slew_rate_v_per_s:g} V/s; '
-            'arm with: ros2 lifecycle set /hv_amplifier activate')
+            f'arm with: ros2 lifecycle set {self.get_fully_qualified_name()} activate')
         self._banner_due_s = time.monotonic() + BANNER_WAIT_S
         return TransitionCallbackReturn.SUCCESS
 
@@ -207,7 +207,7 @@ class HvAmplifierNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self._apply_output(force=True)
         self.get_logger().warning(
-            f'ARMED: high voltage follows /hv_amplifier/command (limit '
+            f'ARMED: high voltage follows {self.resolve_topic_name("hv_amplifier/command")} (limit '
             f'{self.safety.settings.v_sig_limit_v:.3f} V = '
             f'{self.safety.settings.v_kv_of(self.safety.settings.v_sig_limit_v):.0f} V HV)')
         return super().on_activate(state)

@@ -58,9 +58,9 @@ class LoadCellNode(Node):
             self, NODE_PARAMS + LOAD_CELL_PARAMS + _serial_specs(),
             validator=self._validate, on_change=self._on_change)
         self.logic = LoadCellLogic(self._settings(self.params.values))
-        self._pub = self.create_publisher(WrenchStamped, '/load_cell/wrench',
+        self._pub = self.create_publisher(WrenchStamped, 'load_cell/wrench',
                                           rosutil.SENSOR_PUB_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_service(Trigger, '~/tare', self._on_tare)
         self._frame_id = self.params['frame_id']
         self._clock_ns = rosutil.clock_ns(self)
@@ -74,7 +74,7 @@ class LoadCellNode(Node):
         self.create_timer(0.02, self._check_stale)
         where = f' on {self.params["serial.port"]}' if self.params['backend'] == 'serial' else ''
         self.get_logger().info(
-            f'load cell on backend {self.params["backend"]}{where}, publishing /load_cell/wrench '
+            f'load cell on backend {self.params["backend"]}{where}, publishing {self._pub.topic_name} '
             f'(force.y, N); calibration C2 {self.params["c2_v_per_n"]:.6g} V/N (Eq. 14), '
             f'offset {self.params["offset_v"]:.6g} V, range {self.params["force_min_n"]:g} to '
             f'{self.params["force_max_n"]:g} N')

@@ -107,7 +107,7 @@ class PlantNode(Node):
         self._watchdog_pub = self.create_publisher(Float64, wires.AMPLIFIER_WATCHDOG,
                                                    rosutil.RELIABLE_QOS)
         self._watchdog_tripped = False
-        self._state_pub = self.create_publisher(ActuatorState, '/sim/actuator_state',
+        self._state_pub = self.create_publisher(ActuatorState, 'sim/actuator_state',
                                                 rosutil.RELIABLE_QOS)
         rosutil.subscribe_decoded(self, Float64, wires.AMPLIFIER_INPUT, self._on_input,
                                   rosutil.RELIABLE_QOS)  # 1 kHz: taken raw

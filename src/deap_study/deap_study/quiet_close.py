@@ -11,11 +11,17 @@ with tracebacks, although nothing is lost (dask/distributed#7192 upstream):
   (the sweep's process, which hosts the local scheduler).
 
 One Ctrl-C in 60 beside two busy processes printed one of them (and one fresh-clone suite in 8
-beside one). Two pieces keep the teardown quiet and leave everything before it as it was:
+beside one). A third comes before the teardown: Ctrl-C while the sweep's thread waits in
+``distributed.utils.sync`` (``Future.result``) within its first turn of the client's loop makes
+its ``cancel`` callback read a future it has not made yet, and tornado logs that ``NameError``
+with its traceback (distributed 2026.11.0; one fresh-clone suite in 7, nothing quiet about it
+but the line). Three pieces keep these quiet and leave everything else as it was:
 
 - :func:`closing_quietly`, around the sweep's own closing of its client and cluster;
 - :class:`QuietWhileClosing`, a worker plugin that drops the worker process's log records once
-  the worker's status is closing or closed (a running worker, or one that failed, still logs).
+  the worker's status is closing or closed (a running worker, or one that failed, still logs);
+- :class:`SyncCancelRace`, on the sweep's ``tornado.application`` logger: it drops that one
+  record (a ``NameError`` raised in distributed's ``sync.<locals>.cancel``) and no other.
 """
 
 from __future__ import annotations
@@ -73,3 +79,29 @@ class QuietWhileClosing(WorkerPlugin):
         for name in WORKER_LOGGERS:
             for handler in logging.getLogger(name).handlers:
                 handler.addFilter(quiet)
+
+
+class SyncCancelRace(logging.Filter):
+    """Drops the record of the ``NameError`` that ``distributed.utils.sync``'s ``cancel`` callback
+    raises when Ctrl-C comes before its coroutine made the future it cancels (module docstring)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if not isinstance(exc, NameError) or exc.__traceback__ is None:
+            return True
+        frame = exc.__traceback__
+        while frame.tb_next is not None:
+            frame = frame.tb_next
+        code = frame.tb_frame.f_code
+        return not (code.co_name == 'cancel' and code.co_filename.replace('\\', '/').endswith('distributed/utils.py'))
+
+
+def drop_sync_cancel_race() -> SyncCancelRace:
+    """Put :class:`SyncCancelRace` on ``tornado.application`` in this process (once); return it."""
+    logger = logging.getLogger('tornado.application')
+    for existing in logger.filters:
+        if isinstance(existing, SyncCancelRace):
+            return existing
+    race = SyncCancelRace()
+    logger.addFilter(race)
+    return race

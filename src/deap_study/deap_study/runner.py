@@ -267,7 +267,8 @@ def connected(scheduler: str | None, n_workers: int | None, client: Any = None) 
     import dask
     from distributed import Client, LocalCluster
 
-    from .quiet_close import QuietWhileClosing, closing_quietly
+    from .quiet_close import QuietWhileClosing, closing_quietly, drop_sync_cancel_race
+    drop_sync_cancel_race()
     if scheduler is not None:
         check_scheduler_address(scheduler)
         try:

@@ -10,11 +10,19 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import sys
 
 import pytest
 from distributed import Scheduler, Worker
 
-from deap_study.quiet_close import HEARTBEAT_LOGGER, WORKER_LOGGERS, QuietWhileClosing, closing_quietly
+from deap_study.quiet_close import (
+    HEARTBEAT_LOGGER,
+    WORKER_LOGGERS,
+    QuietWhileClosing,
+    SyncCancelRace,
+    closing_quietly,
+    drop_sync_cancel_race,
+)
 
 
 @pytest.fixture(autouse=True)
@@ -80,3 +88,31 @@ def test_closing_quietly_drops_errors_for_the_block_only():
     finally:
         logger.removeHandler(capture)
     assert [r.getMessage() for r in capture.records] == ['critical in the block', 'after the block']
+
+
+def _record_of(source: str, filename: str) -> logging.LogRecord:
+    """The record tornado logs for the exception ``cancel()`` raises, compiled from ``filename``."""
+    namespace: dict = {}
+    exec(compile(source, filename, 'exec'), namespace)
+    try:
+        namespace['cancel']()
+    except Exception:
+        exc_info = sys.exc_info()
+    return logging.LogRecord('tornado.application', logging.ERROR, filename, 1, 'Exception in callback %r',
+                             ('cancel',), exc_info)
+
+
+def test_only_distributed_sync_cancel_race_is_dropped():
+    race = SyncCancelRace()
+    unbound = 'def cancel():\n    if future is not None:\n        future.cancel()\n    future = None\n'
+    assert not race.filter(_record_of(unbound, '/venv/site-packages/distributed/utils.py'))
+    assert race.filter(_record_of(unbound, '/venv/site-packages/deap_study/runner.py'))   # not distributed's
+    other = 'def cancel():\n    raise ValueError("a real failure")\n'
+    assert race.filter(_record_of(other, '/venv/site-packages/distributed/utils.py'))     # not the race
+    assert race.filter(logging.LogRecord('tornado.application', logging.ERROR, 'x', 1, 'no exception', (), None))
+    logger = logging.getLogger('tornado.application')
+    installed = drop_sync_cancel_race()
+    try:
+        assert drop_sync_cancel_race() is installed and logger.filters.count(installed) == 1
+    finally:
+        logger.removeFilter(installed)

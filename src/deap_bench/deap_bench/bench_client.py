@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterator, Mapping
+import time
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -152,6 +153,25 @@ class BenchClient(Observer):
         if not response.success:
             raise BenchError(f'{service} refused: {response.message}')
         return response.message
+
+    def trigger_until(self, service: str, timeout_s: float, attempt_s: float, received: Callable[[], bool]) -> None:
+        """Call a std_srvs/Trigger service in attempts of ``attempt_s`` until one answers or
+        ``received()`` says the server got a request whose reply was lost (rclpy may fail to
+        send one on a loaded machine: "failed to send response (timeout)").
+
+        Raises:
+            BenchError: neither within ``timeout_s``, or the service refused.
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                self.call_trigger(service, timeout_s=attempt_s)
+                return
+            except BenchError:
+                if received():
+                    return
+                if time.monotonic() > deadline:
+                    raise
 
     def set_parameters(self, node: str, values: Mapping[str, Any], timeout_s: float = 10.0) -> list[Any]:
         """Set parameters on a running node, as ``ros2 param set`` does; the SetParametersResults.

@@ -85,6 +85,9 @@ LAW_PHASES = {'pid': ('(b)', 'standard PID'), 'nonlinear': ('(c)', 'nonlinear')}
 HV_LIMIT_V = 10000.0
 #: CPU niceness of the experiment node (it only publishes at 50 Hz).
 EXPERIMENT_NICE = 10
+#: Seconds one call of ``/experiment/start`` waits for its reply before the demo looks at the
+#: experiment's log and calls again (a reply can be lost on a loaded machine).
+START_ATTEMPT_S = 3.0
 #: CPU niceness of each run's recorder. It takes ~25 % of a core in bursts (its start-up,
 #: chunk flushes, closing the bag) of 10 ms and more; at the bench's own priority such a
 #: burst keeps the bench's timer thread waiting on that core for up to 23 ms (seen with
@@ -353,12 +356,12 @@ class Demo:
                 raise DemoError(f'the recorder exited ({recorder.returncode}):\n{recorder.tail(15)}')
             if time.monotonic() - start > limit_s:
                 raise DemoError(f'the experiment {name} did not end within {limit_s:.0f} s')
-        if experiment.alive():
+        if experiment.alive():   # a reply lost on a loaded machine is not waited out with the hold on
             try:
-                self.bench.call_trigger('/experiment/start', timeout_s=self.args.bench_timeout)
+                self.bench.trigger_until('/experiment/start', self.args.bench_timeout, START_ATTEMPT_S,
+                                         lambda: 'start requested' in experiment.output() or not experiment.alive())
             except BenchError as exc:
-                if experiment.alive():
-                    raise DemoError(f'the experiment {name} did not start: {exc}\n{experiment.tail(10)}') from None
+                raise DemoError(f'the experiment {name} did not start: {exc}\n{experiment.tail(10)}') from None
         while (code := experiment.wait(0.05)) is None and 'bench up after' not in experiment.output():
             check()
         self.bench.release_setpoint()  # the experiment publishes the set points now

@@ -99,8 +99,8 @@ def run_bench(bag: Path, duration_s: float, step_s: float, split_s: float, sampl
 
 def read_back(bag: Path) -> dict[str, Any]:
     """Samples lost per stamped topic and the largest loop gap per hour, from the split bag."""
+    from deap_bag.columnar import STAMP_FIELDS, header_stamp_ns
     from deap_bag.reader import BagReader
-    stamp_fields = ['header.stamp.sec', 'header.stamp.nanosec']
     lost = dict.fromkeys(STAMPED, 0)
     counts = dict.fromkeys(STAMPED, 0)
     previous: dict[str, int] = {}
@@ -108,10 +108,9 @@ def read_back(bag: Path) -> dict[str, Any]:
     first_ns: int | None = None
     with BagReader(bag) as reader:
         files = [f.name for f in reader.files]
-        for batch in reader.column_batches(STAMPED, dict.fromkeys(STAMPED, stamp_fields)):
+        for batch in reader.column_batches(STAMPED, dict.fromkeys(STAMPED, list(STAMP_FIELDS))):
             for topic, cols in batch.items():
-                ns = cols.fields['header.stamp.sec'].astype('int64') * 1_000_000_000 \
-                    + cols.fields['header.stamp.nanosec'].astype('int64')
+                ns = header_stamp_ns(cols.fields)
                 ns.sort()
                 if topic in previous:
                     ns_all = [previous[topic], *ns.tolist()]

@@ -28,6 +28,13 @@ that no software can ride through. Where SCHED_FIFO 99 is permitted the
 machine probe (``deap_common.machine_probe``, as the demo uses it) runs
 during the churn, and each gap is judged on what is left of it outside the
 machine's pauses; the no-fault assertions take nothing off.
+
+With one process per node on SCHED_FIFO 50 a second pair of probes runs at
+the bench's own priority: when both are late at once, no CPU was free at
+that priority (the bench's own threads and the host's steal took them), and
+the plant could not have run either. What the test is after -- a publisher
+blocked while a CPU was free, as Fast DDS's shared-memory stall was -- lies
+outside those intervals, and so does any gap that counts.
 """
 
 from __future__ import annotations
@@ -42,7 +49,7 @@ import pytest
 from std_msgs.msg import Float64
 
 from deap_common import rosutil, scheduling
-from deap_common.machine_probe import MachineProbe, ProbeResult, covered_s, merge, permitted_priority
+from deap_common.machine_probe import MachineProbe, ProbeResult, covered_s, machine_pauses, merge, permitted_priority
 from deap_control.settings import CONTROLLER_PARAMS
 from deap_driver.hv_safety import HvSafetySettings
 from deap_testing.benchgraph import start_sim_bench
@@ -177,6 +184,15 @@ class StampGaps(NamedTuple):
     largest_paused_s: float     #: how much of the largest gap the machine was paused
     left_s: float               #: the largest gap left outside machine pauses
     left_paused_s: float        #: the machine pause in that gap
+    rate_hz: float              #: samples received per second of stamps
+    left_arrival_s: float       #: how far apart the two samples of that gap arrived
+    left_lag_s: float           #: how late the second of them arrived, beyond the least lag of the run
+
+    def describe(self) -> str:
+        return (f'{self.samples} load-cell samples ({self.rate_hz:.0f}/s), largest stamp gap '
+                f'{self.largest_s * 1e3:.1f} ms (of it, machine paused {self.largest_paused_s * 1e3:.1f} ms), '
+                f'largest outside machine pauses {self.left_s * 1e3:.1f} ms (its samples arrived '
+                f'{self.left_arrival_s * 1e3:.1f} ms apart, the second {self.left_lag_s * 1e3:.1f} ms late)')
 
 
 def _observe_stamps(ros_graph, priority: int, path) -> object:
@@ -195,7 +211,8 @@ def _observed(observer, path) -> list[tuple[float, float]]:
                                               path.read_text().splitlines())]
 
 
-def _stamp_gaps(rows, since_s: float, machine: ProbeResult | None) -> StampGaps:
+def _stamp_gaps(rows, since_s: float, machine: ProbeResult | None,
+                bench_level: ProbeResult | None = None) -> StampGaps:
     """The gaps of the stamps received since ``since_s`` (monotonic); without a probe, no pause.
 
     The part of a gap the machine took is what lay in a stall of any CPU: a ``SCHED_FIFO`` 99
@@ -203,13 +220,21 @@ def _stamp_gaps(rows, since_s: float, machine: ProbeResult | None) -> StampGaps:
     stopped it), and a running thread of the bench on it cannot move to the other CPU until it
     runs again. One 100 ms stall of one vCPU, every CPU's probe otherwise on time, gave a 103 ms
     gap with the bench holding its force (no fault, 2.8 mN worst error) beside a busy process.
+
+    ``bench_level``, the probes at the bench's priority: where every CPU's was late at once, no
+    CPU was free at that priority, and that part of a gap is taken off as well.
     """
-    stamps = [s for t, s in rows if t >= since_s]
-    stalled = merge([i for late in machine.late.values() for i in late]) if machine else []
+    kept = [(t, s) for t, s in rows if t >= since_s]
+    stamps = [s for _, s in kept]
+    stalled = [i for late in machine.late.values() for i in late] if machine else []
+    stalled = merge(stalled + (machine_pauses(bench_level.late) if bench_level else []))
     gaps = [(b - a, covered_s((a, b), stalled)) for a, b in zip(stamps, stamps[1:])]
     largest = max(gaps)
-    left = max(gaps, key=lambda g: g[0] - g[1])
-    return StampGaps(len(stamps), largest[0], largest[1], left[0] - left[1], left[1])
+    k = max(range(len(gaps)), key=lambda i: gaps[i][0] - gaps[i][1])
+    least_lag = min(t - s for t, s in kept)
+    return StampGaps(len(stamps), largest[0], largest[1], gaps[k][0] - gaps[k][1], gaps[k][1],
+                     (len(stamps) - 1) / max(stamps[-1] - stamps[0], 1e-9), kept[k + 1][0] - kept[k][0],
+                     kept[k + 1][0] - kept[k + 1][1] - least_lag)
 
 
 #: One process per node needs ~1.3 of the machine's 2 cores (docs/performance.md). At the
@@ -242,7 +267,8 @@ def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
     priority = permitted_priority()
     start = time.monotonic()
     calls, first_fault = [], None
-    with MachineProbe(priority) if priority else contextlib.nullcontext() as probe:
+    with (MachineProbe(priority) if priority else contextlib.nullcontext()) as probe, \
+            (MachineProbe(bench_priority) if priority and bench_priority else contextlib.nullcontext()) as level:
         for k in range(CHURN_PROCESSES):
             calls.append(ros_graph.launch_python(CLI_CALL, name=f'cli-{k:02d}'))
             deadline = start + (k + 1) * CHURN_PERIOD_S
@@ -254,22 +280,23 @@ def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
             assert call.wait(30.0) == 0, call.output()
             assert 'sensor_timeout_s 0.2' in call.output()
     machine = probe.result if probe else None
-    gaps = _stamp_gaps(_observed(observer, stamps_path), start, machine)
+    bench_level = level.result if level else None
+    gaps = _stamp_gaps(_observed(observer, stamps_path), start, machine, bench_level)
     messages, times = bench.actuator.snapshot()
     forces = [m.force_n for m, t in zip(messages, times) if t >= start]
     worst_n = max(abs(f - SETPOINT_N) for f in forces)
     # one line per run, the figures docs/performance.md quotes (pytest -s shows it)
     print(f'\nloop robustness [{"composed" if composed else "processes"}, '
           f'{"normal priority" if composed or not PROCESSES_PRIORITY else f"SCHED_FIFO {PROCESSES_PRIORITY}"}, '
-          f'{os.environ.get("DEAP_DDS", "user")}]: {gaps.samples} load-cell samples, largest stamp gap '
-          f'{gaps.largest_s * 1e3:.1f} ms (of it, machine paused {gaps.largest_paused_s * 1e3:.1f} ms), largest '
-          f'outside machine pauses {gaps.left_s * 1e3:.1f} ms, worst force error {worst_n * 1e3:.1f} mN, '
+          f'{os.environ.get("DEAP_DDS", "user")}]: {gaps.describe()}, worst force error {worst_n * 1e3:.1f} mN, '
           f'HV fault: {first_fault}; machine probe: '
-          + (machine.summary() if machine else 'off (SCHED_FIFO 99 refused)'))
+          + (machine.summary() if machine else 'off (SCHED_FIFO 99 refused)')
+          + (f'; at the bench\'s priority: {bench_level.summary()}, no CPU free at it for '
+             f'{sum(b - a for a, b in machine_pauses(bench_level.late)):.3f} s' if bench_level else ''))
     assert first_fault is None and bench.hv_fault() is None, bench.hv.tail(5)
     assert 'FAULT' not in bench.hv.output()
     assert 'silent' not in controller.output()
-    assert gaps.left_s < MAX_STAMP_GAP_S, (gaps, machine.summary() if machine else 'machine probe off')
+    assert gaps.left_s < MAX_STAMP_GAP_S, gaps.describe()
     assert worst_n < FORCE_BAND_N
 
 

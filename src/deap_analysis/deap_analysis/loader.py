@@ -15,6 +15,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from deap_bag.columnar import header_stamp_ns
 from deap_bag.reader import BagError, BagReader, TopicColumns
 from deap_bag.schemas import BENCH_TOPICS
 
@@ -112,10 +113,8 @@ def _signal(cols: TopicColumns | None, start_ns: int, role: str) -> Signal:
     if role in _MAIN_COLUMN:
         src, dst = _MAIN_COLUMN[role]
         columns[dst] = columns[src]
-    if 'header.stamp.sec' in columns:
-        stamp_ns = columns['header.stamp.sec'].astype(np.int64) * 1_000_000_000 + columns[
-            'header.stamp.nanosec'
-        ].astype(np.int64)
+    stamp_ns = header_stamp_ns(columns)
+    if stamp_ns is not None:
         columns['stamp_s'] = (stamp_ns - start_ns) * 1e-9
     return Signal(t_s, columns)
 

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from deap_bag.columnar import STAMP_FIELDS, header_stamp_ns
 from deap_bag.reader import BagReader, TopicColumns
 from deap_bag.schemas import BENCH_TOPICS
 
@@ -40,7 +41,7 @@ from .stream_buffers import Envelope, OutOfOrder, SetpointChanges, Window
 
 #: Most samples per signal in the figures' envelopes (half least, half largest of a block).
 PLOT_POINTS = 200_000
-_STAMP = ('header.stamp.sec', 'header.stamp.nanosec')
+_STAMP = STAMP_FIELDS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,7 +155,9 @@ class _Pass:
 
 
 def _stamps(cols: dict[str, np.ndarray], start_ns: int) -> np.ndarray:
-    stamp_ns = cols['header.stamp.sec'].astype(np.int64) * 1_000_000_000 + cols['header.stamp.nanosec'].astype(np.int64)
+    stamp_ns = header_stamp_ns(cols)
+    if stamp_ns is None:
+        raise KeyError(f'no header stamp among the columns {sorted(cols)}')
     return (stamp_ns - start_ns) * 1e-9
 
 

@@ -21,6 +21,7 @@ from deap_common.machine_probe import (
     MachineProbe,
     ProbeResult,
     covered_s,
+    cpu_steal_s,
     intersect,
     machine_pauses,
     merge,
@@ -46,7 +47,8 @@ def test_a_machine_pause_is_every_cpu_late_at_once():
 
 def test_the_result_survives_its_file(tmp_path):
     result = ProbeResult(priority=99, threshold_s=0.002, duration_s=12.0,
-                         per_cpu={0: {'wakeups': 12000, 'max_ms': 30.0, 'over_ms': {'1': 3, '5': 2, '20': 1}},
+                         per_cpu={0: {'wakeups': 12000, 'max_ms': 30.0, 'over_ms': {'1': 3, '5': 2, '20': 1},
+                                      'steal_s': 0.25},
                                   1: {'wakeups': 12000, 'max_ms': 25.0, 'over_ms': {'1': 2, '5': 1, '20': 1}}},
                          late={0: [(100.0, 100.030)], 1: [(100.005, 100.025)]})
     result.write(tmp_path / 'probe.json')
@@ -57,6 +59,7 @@ def test_the_result_survives_its_file(tmp_path):
     assert back.latest_wakeup_s == pytest.approx(0.030)
     assert back.pause_in_s((100.0, 100.010)) == pytest.approx(0.005)
     assert 'SCHED_FIFO 99' in back.summary() and 'the longest 20.0 ms' in back.summary()
+    assert back.steal_s == pytest.approx(0.25) and 'steal 0.25 s' in back.summary()   # CPU 1: not known
     # a run folder: the file by its name, None where there is none or it is not a result
     result.write(tmp_path / RESULT_FILE)
     assert ProbeResult.read_run_folder(tmp_path) == result
@@ -64,6 +67,21 @@ def test_the_result_survives_its_file(tmp_path):
     (tmp_path / 'bad').mkdir()
     (tmp_path / 'bad' / RESULT_FILE).write_text('{"priority": 99}\n')
     assert ProbeResult.read_run_folder(tmp_path / 'bad') is None
+
+
+def test_steal_time_is_read_from_the_cpus_line(tmp_path):
+    stat = tmp_path / 'stat'
+    ticks = os.sysconf('SC_CLK_TCK')
+    stat.write_text('cpu  10 0 5 100 0 0 0 7 0 0\n'
+                    f'cpu0 5 0 2 50 0 0 0 {3 * ticks} 0 0\n'
+                    'cpu1 5 0 3 50 0 0 0 4 0 0\n')
+    assert cpu_steal_s(0, stat) == pytest.approx(3.0)
+    assert cpu_steal_s(1, stat) == pytest.approx(4 / ticks)
+    assert cpu_steal_s(2, stat) is None                              # no such CPU
+    stat.write_text('cpu0 5 0 2 50\n')
+    assert cpu_steal_s(0, stat) is None                              # a kernel without the figure
+    assert cpu_steal_s(0, tmp_path / 'absent') is None
+    assert cpu_steal_s(0) is None or cpu_steal_s(0) >= 0.0           # this machine's
 
 
 def test_the_probe_refuses_bad_settings():

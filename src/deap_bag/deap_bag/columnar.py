@@ -17,7 +17,7 @@ falls back to rosbags for those messages. Types holding sequences are not decode
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -41,6 +41,18 @@ _PRIMITIVES: dict[str, tuple[str, int]] = {
     'float64': ('<f8', 8),
 }
 _HEADER = 4  # CDR encapsulation header
+
+
+#: The columns of a ``std_msgs/Header`` stamp, as :func:`decode_columns` names them.
+STAMP_FIELDS = ('header.stamp.sec', 'header.stamp.nanosec')
+
+
+def header_stamp_ns(fields: Mapping[str, Any]) -> np.ndarray | None:
+    """The header stamps of decoded columns as int64 nanoseconds; None when they have no stamp."""
+    if not all(name in fields for name in STAMP_FIELDS):
+        return None
+    sec, nanosec = (np.asarray(fields[name], dtype=np.int64) for name in STAMP_FIELDS)
+    return sec * 1_000_000_000 + nanosec
 
 
 class _Prim(NamedTuple):

@@ -28,11 +28,10 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from .columnar import supports_columns
+from .columnar import header_stamp_ns, supports_columns
 from .reader import BagError, BagReader
 
 FORMATS = ('csv', 'parquet')
-STAMP_FIELDS = ('header.stamp.sec', 'header.stamp.nanosec')
 
 
 def file_name(topic: str, fmt: str) -> str:
@@ -62,10 +61,9 @@ def topic_table(reader: BagReader, topic: str) -> pa.Table:
         names = list(dict.fromkeys(name for row in rows for name in row))
         fields = {name: [row.get(name) for row in rows] for name in names}
     columns: dict[str, Any] = {'log_time_ns': pa.array(log_time_ns, type=pa.int64())}
-    if all(f in fields for f in STAMP_FIELDS):
-        sec = np.asarray(fields[STAMP_FIELDS[0]], dtype=np.int64)
-        nanosec = np.asarray(fields[STAMP_FIELDS[1]], dtype=np.int64)
-        columns['stamp_ns'] = pa.array(sec * 1_000_000_000 + nanosec, type=pa.int64())
+    stamp_ns = header_stamp_ns(fields)
+    if stamp_ns is not None:
+        columns['stamp_ns'] = pa.array(stamp_ns, type=pa.int64())
     for name, values in fields.items():
         columns[name] = pa.array(values)
     return pa.table(columns)

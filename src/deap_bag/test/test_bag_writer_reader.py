@@ -15,7 +15,7 @@ from mcap.writer import Writer as McapWriter
 from rosbags.rosbag2 import Reader as RosbagsReader
 
 from deap_bag import SENSOR_DATA_QOS, BagError, BagReader, BagWriter, QosProfile, bench_typestore
-from deap_bag.columnar import UnsupportedLayout, decode_columns, supports_columns
+from deap_bag.columnar import UnsupportedLayout, decode_columns, header_stamp_ns, supports_columns
 
 STORE = bench_typestore()
 T = STORE.types
@@ -495,3 +495,12 @@ def _rosidl_hash(name: str) -> str:
     from ament_index_python.packages import get_package_share_directory
     path = Path(get_package_share_directory('deap_msgs')) / 'msg' / f'{name}.json'
     return json.loads(path.read_text())['type_hashes'][0]['hash_string']
+
+
+def test_header_stamps_become_nanoseconds_without_losing_a_digit():
+    fields = {'header.stamp.sec': np.array([1_798_118_375, 1_798_118_376], dtype=np.int32),
+              'header.stamp.nanosec': np.array([999_999_999, 1], dtype=np.uint32), 'force.y': np.zeros(2)}
+    assert header_stamp_ns(fields).tolist() == [1_798_118_375_999_999_999, 1_798_118_376_000_000_001]
+    assert header_stamp_ns(fields).dtype == np.int64
+    assert header_stamp_ns({'data': np.zeros(2)}) is None
+    assert header_stamp_ns({'header.stamp.sec': [1]}) is None          # half a stamp is none

@@ -13,7 +13,11 @@ a thread for more than a context switch, so
   or, in a virtual machine, the host not running that virtual CPU);
 * a **machine pause** is an interval in which the probes of *every* CPU
   were late at once: no thread of the machine ran, the loop's included, and
-  nothing the project does can ride through it.
+  nothing the project does can ride through it;
+* the host's share: each probe also reads its CPU's *steal* time
+  (``/proc/stat``, the time a hypervisor ran something else while this
+  virtual CPU was ready) at its start and end. Steal in slices shorter than
+  the threshold is no late wake-up, yet it is CPU the guest did not get.
 
 At the normal priority the probes prove nothing (any busy thread delays
 them); :class:`MachineProbe` then still runs if asked, and says so in
@@ -112,7 +116,8 @@ class ProbeResult:
         priority: their SCHED_FIFO priority; 0 = the normal scheduler (the figures prove nothing).
         threshold_s: wake-ups later than this were recorded [s].
         duration_s: how long they ran [s].
-        per_cpu: per CPU, ``{'wakeups', 'max_ms', 'over_ms': {'1', '5', '20'}}``.
+        per_cpu: per CPU, ``{'wakeups', 'max_ms', 'over_ms': {'1', '5', '20'}, 'steal_s'}``
+            (``steal_s``: that CPU's steal time over the run, absent where ``/proc/stat`` has none).
         late: per CPU, the late wake-ups as ``(deadline, wake-up)`` in system time [s].
     """
 
@@ -138,6 +143,11 @@ class ProbeResult:
     def latest_wakeup_s(self) -> float:
         return max((c['max_ms'] for c in self.per_cpu.values()), default=0.0) * 1e-3
 
+    @property
+    def steal_s(self) -> float:
+        """The CPUs' steal time over the run, summed [s] (0 where not known)."""
+        return sum(c.get('steal_s', 0.0) for c in self.per_cpu.values())
+
     def pause_in_s(self, window: Interval) -> float:
         """How much of ``window`` (system time) lay in machine pauses [s]."""
         return covered_s(window, self.pauses)
@@ -148,7 +158,8 @@ class ProbeResult:
         pauses = self.pauses
         return (f'one probe per CPU ({len(self.per_cpu)}) at {how}, {self.duration_s:.0f} s: latest wake-up '
                 f'{self.latest_wakeup_s * 1e3:.1f} ms; {len(pauses)} pauses of every CPU at once over '
-                f'{self.threshold_s * 1e3:g} ms, the longest {self.longest_pause_s * 1e3:.1f} ms')
+                f'{self.threshold_s * 1e3:g} ms, the longest {self.longest_pause_s * 1e3:.1f} ms; '
+                f'steal {self.steal_s:.2f} s')
 
     def to_json(self) -> dict[str, Any]:
         return {'priority': self.priority, 'threshold_s': self.threshold_s, 'duration_s': self.duration_s,
@@ -250,6 +261,18 @@ class MachineProbe:
             self.stop()
 
 
+def cpu_steal_s(cpu: int, stat: Path = Path('/proc/stat')) -> float | None:
+    """The steal time of ``cpu`` since boot [s] (the 8th figure of its ``/proc/stat`` line); None if unknown."""
+    try:
+        for line in stat.read_text(encoding='ascii').splitlines():
+            fields = line.split()
+            if fields and fields[0] == f'cpu{cpu}':
+                return int(fields[8]) / os.sysconf('SC_CLK_TCK') if len(fields) > 8 else None
+    except (OSError, ValueError):
+        return None
+    return None
+
+
 def _probe_loop(cpu: int, priority: int, threshold_s: float, seconds: float) -> None:
     """The child: wake every 1 ms on ``cpu``; a JSON line per late wake-up, a summary at the end
     (on SIGTERM, after ``seconds``, or when its parent has gone)."""
@@ -271,6 +294,7 @@ def _probe_loop(cpu: int, priority: int, threshold_s: float, seconds: float) -> 
     worst, n = 0.0, 0
     t_end = time.monotonic() + seconds
     parent = os.getppid()
+    steal_from = cpu_steal_s(cpu)
     deadline = time.monotonic()     # before "ready": a pause from here on is counted
     out.write('{"ready": true}\n')
     out.flush()
@@ -294,8 +318,11 @@ def _probe_loop(cpu: int, priority: int, threshold_s: float, seconds: float) -> 
             deadline = now          # do not replay the periods that were missed
         if n % 250 == 0 and (stopped or now > t_end or os.getppid() != parent):
             break
-    out.write(json.dumps({'summary': {'wakeups': n, 'max_ms': worst * 1e3,
-                                      'over_ms': {str(k): v for k, v in over.items()}}}) + '\n')
+    summary: dict[str, Any] = {'wakeups': n, 'max_ms': worst * 1e3, 'over_ms': {str(k): v for k, v in over.items()}}
+    steal_to = cpu_steal_s(cpu)
+    if steal_from is not None and steal_to is not None:
+        summary['steal_s'] = steal_to - steal_from
+    out.write(json.dumps({'summary': summary}) + '\n')
     out.flush()
 
 
@@ -311,7 +338,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 __all__ = ['DEFAULT_THRESHOLD_S', 'MachineProbe', 'PROBE_PRIORITY', 'ProbeResult', 'RESULT_FILE', 'covered_s',
-           'intersect', 'machine_pauses', 'merge', 'permitted_priority']
+           'cpu_steal_s', 'intersect', 'machine_pauses', 'merge', 'permitted_priority']
 
 if __name__ == '__main__':
     sys.exit(main())

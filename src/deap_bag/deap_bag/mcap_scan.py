@@ -90,6 +90,14 @@ from .mcap_validator import RecordValidator
 _CRC_BLOCK = 1 << 24
 
 
+def holds_nothing(path: Path) -> bool:
+    """The file is shorter than the MCAP magic: its writer stopped before it wrote a byte of it."""
+    try:
+        return path.stat().st_size < len(MCAP_MAGIC)
+    except OSError:
+        return False
+
+
 class McapFile:
     """A memory-mapped MCAP file and the result of scanning it.
 
@@ -321,5 +329,5 @@ __all__ = [
     'OP_CHUNK', 'OP_CHUNK_INDEX', 'OP_DATA_END', 'OP_FOOTER', 'OP_HEADER', 'OP_MESSAGE', 'OP_MESSAGE_INDEX',
     'OP_METADATA', 'OP_METADATA_INDEX', 'OP_NAMES', 'OP_SCHEMA', 'OP_STATISTICS', 'OP_SUMMARY_OFFSET',
     'BadRecord', 'ChannelInfo', 'Damage', 'McapFile', 'McapFormatError', 'McapScan', 'Message', 'SchemaInfo',
-    'Segment', 'Statistics', 'decompress', 'op_name', 'parse_channel', 'parse_schema',
+    'Segment', 'Statistics', 'decompress', 'holds_nothing', 'op_name', 'parse_channel', 'parse_schema',
 ]

@@ -34,7 +34,7 @@ from rosbags.typesys.store import Typestore
 from .bag_folder import BagError, resolve_bag
 from .bag_metadata import METADATA_FILENAME
 from .columnar import decode_columns
-from .mcap_scan import ChannelInfo, Damage, McapFile, McapFormatError, McapScan, SchemaInfo, Segment
+from .mcap_scan import ChannelInfo, Damage, McapFile, McapFormatError, McapScan, SchemaInfo, Segment, holds_nothing
 from .qos import QosProfile, parse_qos_profiles, qos_profiles_to_yaml
 from .run_config import (
     CONFIG_RECORD,
@@ -110,19 +110,25 @@ class BagReader:
 
     def __init__(self, path: Path | str, *, typestore: Typestore | None = None) -> None:
         self.path = Path(path)
-        self.bag_dir, self.files, self.bag_metadata, self.warnings = resolve_bag(self.path)
+        self.bag_dir, files, self.bag_metadata, self.warnings = resolve_bag(self.path)
+        self.files = list(files)
         self._mcaps: list[McapFile] = []
         self._indexed: list[bool] = []
         self._typestore = typestore
         self._own_typestore = typestore is not None
         try:
-            for file in self.files:
+            for file in list(self.files):
                 try:
                     mc = McapFile(file)
                 except OSError as exc:
                     raise BagError(f'{file}: cannot be read: {exc.strerror or exc}') from None
                 except McapFormatError as exc:
-                    raise BagError(str(exc)) from None
+                    if not holds_nothing(file):
+                        raise BagError(str(exc)) from None
+                    self.files.remove(file)   # a writer killed as it opened the file: nothing is lost
+                    self.warnings.append(f'{file} is empty: the recording ended as it was opened; '
+                                         'it holds no message and is left out')
+                    continue
                 self._mcaps.append(mc)
                 indexed = mc.needs_index()
                 if indexed:
@@ -132,6 +138,8 @@ class BagReader:
                 self._indexed.append(indexed)
                 self._rebuild_topics(mc)
                 mc.release_pages()   # the scan read the file's summary (or all of it, to index it)
+            if not self.files:
+                raise BagError(f'{self.path}: no file of the bag holds anything ({"; ".join(self.warnings)})')
         except BaseException:
             self.close()
             raise

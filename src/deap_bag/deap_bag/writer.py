@@ -79,6 +79,8 @@ DEFAULT_FLUSH_BYTES = 128 * 1024
 DEFAULT_METADATA_INTERVAL_S = 5.0
 #: rosbag2 refuses a split size below 86 KiB (``max_bagfile_size`` of the storage options).
 MIN_SPLIT_BYTES = 86 * 1024
+#: A file of the bag while its header is written; it is renamed to its ``.mcap`` name then.
+OPENING_SUFFIX = '.opening'
 
 _COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
 _LIBRARY = 'deap_bag.writer'
@@ -265,10 +267,15 @@ class BagWriter:
 
     def _open_file(self, config: Mapping[str, Any] | None) -> None:
         """Open the next MCAP file, write its header and metadata records (the configuration
-        only in the first) and the schemas and channels of the topics added so far."""
+        only in the first) and the schemas and channels of the topics added so far.
+
+        The file is written as ``NAME_k.mcap.opening`` and takes its name once that much is
+        handed to the OS: a recording killed while it opens a file (at a split) leaves no
+        empty ``.mcap`` file, which no reader could open."""
         self.mcap_path = self.path / f'{self.path.name}_{len(self._files)}.mcap'
+        opening = self.mcap_path.with_name(self.mcap_path.name + OPENING_SUFFIX)
         self._files.append(FileRecordInfo(self.mcap_path.name))
-        self._file = open(self.mcap_path, 'xb', buffering=256 * 1024)
+        self._file = open(opening, 'xb', buffering=256 * 1024)
         self._mcap = McapWriter(
             self._file,
             chunk_size=1 << 62,  # chunks are closed by the flush policy, not by the library
@@ -290,6 +297,7 @@ class BagWriter:
             self._fsyncer = _Fsyncer(self._file.fileno())
             self._fsyncer.start()
         self._flush_file()
+        os.replace(opening, self.mcap_path)
 
     def _register(self, topic: str, info: TopicRecordInfo, encoding: str = '', text: str = '') -> int:
         """Register ``topic``'s schema (once per file) and channel in the open file; its channel id."""

@@ -201,3 +201,47 @@ def test_a_file_opened_as_the_recording_was_killed_is_read_though_not_listed(tmp
         assert [p.name for p in r.files] == names
         assert not r.complete and any('does not list' in x for x in r.warnings)
     w.close()
+
+
+class _Killed(BaseException):
+    """What the writer meets in these tests where a SIGKILL would stop it."""
+
+
+def test_a_writer_stopped_as_it_opens_a_split_file_leaves_no_empty_mcap(tmp_path, monkeypatch):
+    import deap_bag.writer as writer_module
+    bag = tmp_path / 'run'
+    w = BagWriter(bag, fsync=False, clock=lambda: 0.0, max_bag_duration_s=1.0)
+    real_replace = os.replace
+    opened: list[str] = []
+
+    def killed_at_the_split(src, dst):
+        if str(dst).endswith('.mcap'):       # (metadata.yaml is replaced too)
+            opened.append(os.path.basename(dst))
+            raise _Killed                     # run_0.mcap was opened before the patch
+        real_replace(src, dst)
+    monkeypatch.setattr(writer_module.os, 'replace', killed_at_the_split)
+    with pytest.raises(_Killed):
+        for i in range(1500):   # the split after 1 s opens run_1.mcap
+            w.write('/x', cdr(i), T0 + i * 1_000_000, msgtype=FLOAT)
+    assert opened == ['run_1.mcap']
+    assert sorted(p.name for p in bag.iterdir() if p.suffix == '.mcap') == ['run_0.mcap']
+    assert (bag / 'run_1.mcap.opening').stat().st_size > 0         # its header, under the other name
+    with BagReader(bag) as reader:
+        assert [m.log_time_ns for m in reader.iter_raw()][-1] >= T0 + 999_000_000
+        assert reader.message_count >= 1000
+
+
+def test_an_empty_mcap_file_of_a_killed_recording_is_left_out_with_a_warning(tmp_path):
+    bag = tmp_path / 'run'
+    with BagWriter(bag, fsync=False, clock=lambda: 0.0, max_bag_duration_s=1.0) as w:
+        for i in range(1500):
+            w.write('/x', cdr(i), T0 + i * 1_000_000, msgtype=FLOAT)
+    (bag / 'run_2.mcap').write_bytes(b'')   # as another writer (or an older one) killed at a split leaves it
+    (bag / 'run_3.mcap').write_bytes(MAGIC[:5])
+    with BagReader(bag) as reader:
+        assert [f.name for f in reader.files] == ['run_0.mcap', 'run_1.mcap']
+        assert reader.message_count == 1500
+        assert sum('is empty: the recording ended as it was opened' in w for w in reader.warnings) == 2
+    (bag / 'run_3.mcap').write_bytes(b'\x00' * 64)   # more than the magic, and not MCAP: damage, said so
+    with pytest.raises(Exception, match='not an MCAP file'):
+        BagReader(bag)

@@ -93,6 +93,7 @@ def test_live_serves_the_bench_with_schemas_and_the_published_values(ros_graph):
     assert not any(live_subscribes(ros_graph, t) for t in ALL_TOPICS)
 
     with FoxgloveClient('127.0.0.1', port, timeout_s=30.0) as client:
+        assert not client.server_info.get('capabilities'), client.server_info   # read-only by default
         channels = client.wait_channels(ALL_TOPICS)
         for topic, channel in channels.items():
             expected = channel_schema(next(t for t in LIVE_TOPICS if t.topic == topic))

@@ -2,9 +2,12 @@
 
 For the tests and the benchmark of the live view (:mod:`deap_bench.live_node`):
 it connects (RFC 6455 handshake, subprotocol ``foxglove.sdk.v1``), collects the
-``serverInfo`` and ``advertise`` operations, subscribes to channels and returns
-the binary ``messageData`` frames (subscription id, log time, payload). Not a
-viewer: Foxglove itself is the viewer.
+``serverInfo``, ``advertise`` and ``advertiseServices`` operations, subscribes to
+channels and returns the binary ``messageData`` frames (subscription id, log
+time, payload). For the operator panel it also advertises a client channel and
+publishes on it, gets and sets parameters, calls services (their responses are
+:class:`ServiceResponse`) and subscribes to the connection graph. Not a viewer:
+Foxglove itself is the viewer.
 
 Protocol reference: https://github.com/foxglove/foxglove-sdk, ``ws-protocol``.
 """
@@ -21,8 +24,11 @@ from typing import Any, NamedTuple
 
 #: The subprotocol the foxglove-sdk server speaks.
 SUBPROTOCOL = 'foxglove.sdk.v1'
-#: Opcode of a ``messageData`` binary frame.
+#: Opcode of a ``messageData`` binary frame (server) and of a client's message (client).
 MESSAGE_DATA_OPCODE = 0x01
+#: Opcodes of a service call (client) and of its response (server).
+SERVICE_CALL_OPCODE = 0x02
+SERVICE_RESPONSE_OPCODE = 0x03
 
 _TEXT, _BINARY, _CLOSE, _PING, _PONG = 0x1, 0x2, 0x8, 0x9, 0xA
 
@@ -32,6 +38,15 @@ class MessageData(NamedTuple):
 
     subscription_id: int
     log_time_ns: int
+    payload: bytes
+
+
+class ServiceResponse(NamedTuple):
+    """The server's response to a service call."""
+
+    service_id: int
+    call_id: int
+    encoding: str
     payload: bytes
 
 
@@ -61,7 +76,10 @@ class FoxgloveClient:
         self._sock: socket.socket | None = None
         self._buf = b''
         self._next_sub_id = 1
+        self._next_client_channel = 1
+        self._next_call_id = 1
         self.subscriptions: dict[int, str] = {}  #: subscription id -> topic
+        self.services: dict[str, dict[str, Any]] = {}  #: advertised services by name
 
     # ------------------------------------------------------------ connection
     def connect(self) -> FoxgloveClient:
@@ -131,6 +149,38 @@ class FoxgloveClient:
     def send_json(self, message: dict[str, Any]) -> None:
         self._send_frame(_TEXT, json.dumps(message).encode())
 
+    def advertise(self, topic: str, encoding: str, schema_name: str) -> int:
+        """Advertise a client channel (``clientPublish``); return its id."""
+        channel_id = self._next_client_channel
+        self._next_client_channel += 1
+        self.send_json({'op': 'advertise', 'channels': [
+            {'id': channel_id, 'topic': topic, 'encoding': encoding, 'schemaName': schema_name}]})
+        return channel_id
+
+    def publish(self, channel_id: int, payload: bytes) -> None:
+        """Send one message on a client channel."""
+        self._send_frame(_BINARY, struct.pack('<BI', MESSAGE_DATA_OPCODE, channel_id) + payload)
+
+    def call_service(self, name: str, payload: bytes, encoding: str = 'json') -> int:
+        """Call the advertised service ``name``; return the call id (its response carries it).
+
+        Raises:
+            KeyError: no such service is advertised (yet).
+        """
+        call_id = self._next_call_id
+        self._next_call_id += 1
+        enc = encoding.encode()
+        self._send_frame(_BINARY, struct.pack('<BIII', SERVICE_CALL_OPCODE, self.services[name]['id'], call_id,
+                                              len(enc)) + enc + payload)
+        return call_id
+
+    def wait_services(self, names: list[str], timeout_s: float | None = None) -> dict[str, dict[str, Any]]:
+        """Read until every service of ``names`` is advertised; return them."""
+        deadline = time.monotonic() + (self.timeout_s if timeout_s is None else timeout_s)
+        while not all(n in self.services for n in names):
+            self.receive(deadline)
+        return {n: self.services[n] for n in names}
+
     def wait_channels(self, topics: list[str], timeout_s: float | None = None) -> dict[str, Channel]:
         """Read until every topic of ``topics`` is advertised; return their channels."""
         deadline = time.monotonic() + (self.timeout_s if timeout_s is None else timeout_s)
@@ -146,7 +196,7 @@ class FoxgloveClient:
             if isinstance(item, dict) and item.get('op') == op:
                 return item
 
-    def receive(self, deadline: float | None = None) -> dict[str, Any] | MessageData:
+    def receive(self, deadline: float | None = None) -> dict[str, Any] | MessageData | ServiceResponse:
         """The next JSON operation or message (advertisements are also kept in :attr:`channels`).
 
         Raises:
@@ -165,12 +215,20 @@ class FoxgloveClient:
                 elif message.get('op') == 'unadvertise':
                     gone = set(message.get('channelIds', []))
                     self.channels = {t: c for t, c in self.channels.items() if c.id not in gone}
+                elif message.get('op') == 'advertiseServices':
+                    self.services.update({s['name']: s for s in message['services']})
+                elif message.get('op') == 'unadvertiseServices':
+                    gone = set(message.get('serviceIds', []))
+                    self.services = {n: s for n, s in self.services.items() if s['id'] not in gone}
                 return message
             if opcode == _BINARY:
                 if payload[:1] == bytes([MESSAGE_DATA_OPCODE]):
                     sub_id, log_time = struct.unpack_from('<IQ', payload, 1)
                     return MessageData(sub_id, log_time, payload[13:])
-                continue  # time, service responses, ...: not used here
+                if payload[:1] == bytes([SERVICE_RESPONSE_OPCODE]):
+                    service_id, call_id, n = struct.unpack_from('<III', payload, 1)
+                    return ServiceResponse(service_id, call_id, payload[13:13 + n].decode(), payload[13 + n:])
+                continue  # time, ...: not used here
             if opcode == _PING:
                 self._send_frame(_PONG, payload)
             elif opcode == _CLOSE:
@@ -233,4 +291,5 @@ class FoxgloveClient:
         sock.sendall(header + mask + masked)
 
 
-__all__ = ['Channel', 'FoxgloveClient', 'MESSAGE_DATA_OPCODE', 'MessageData', 'SUBPROTOCOL']
+__all__ = ['Channel', 'FoxgloveClient', 'MESSAGE_DATA_OPCODE', 'MessageData', 'SERVICE_CALL_OPCODE',
+           'SERVICE_RESPONSE_OPCODE', 'SUBPROTOCOL', 'ServiceResponse']

@@ -17,6 +17,11 @@ Python message objects), at most ``rate_hz`` per second of each 1 kHz stream
 (:class:`deap_bench.live.Decimator`; the set point and ``/diagnostics`` pass whole);
 the WebSocket traffic runs on the SDK's own threads. ``bench/live_view_cost.py`` measures what is left.
 
+Read-only by default: the server offers no capability. With ``operator:=true``
+it is an operator panel, as ``foxglove_bridge`` is (:mod:`deap_bench.live_panel`):
+the nodes' parameters, publishing the set point within the controller's bounds
+(no other topic), the bench's Trigger services, and the connection graph.
+
 A port that is taken (another live view, a ``foxglove_bridge``) ends the node
 with exit code 1 and the reason.
 """
@@ -42,6 +47,7 @@ from deap_bench.live import (
     channel_schemas,
     port_in_use_message,
 )
+from deap_bench.live_panel import CAPABILITIES, SUPPORTED_ENCODINGS, OperatorPanel
 from deap_bench.topic_qos import message_class
 from deap_common import rosutil
 from deap_common.params import ParamSpec
@@ -55,6 +61,11 @@ NODE_PARAMS = (
               'set point and /diagnostics pass whole (0: every message)', 'Hz', min=0.0, max=1000.0),
     ParamSpec('sync_period_s', 0.1, 'Period of the check that subscribes the topics clients '
               'watch and unsubscribes the others', 's', min=0.01, max=5.0, read_only=True),
+    ParamSpec('operator', False, 'Serve as an operator panel: the nodes\' parameters, the set point '
+              '(within the controller\'s bounds; no other topic), the bench\'s Trigger services and the '
+              'connection graph. Off: read-only, no capability', read_only=True),
+    ParamSpec('call_timeout_s', 2.0, 'Longest wait for a node to answer a request of the panel', 's',
+              min=0.1, max=30.0, read_only=True),
 )
 
 #: What the live view subscribes with: never a burden on a publisher.
@@ -87,6 +98,25 @@ class _Watchers:
             return {self._topics[channel] for _, channel in self._pairs}
 
 
+class _Listener:
+    """The server's listener: the watched channels, and (operator) the panel's requests."""
+
+    def __init__(self, watchers: _Watchers, panel: OperatorPanel | None) -> None:
+        self._watchers, self._panel = watchers, panel
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        self._watchers.on_subscribe(client, channel)
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        self._watchers.on_unsubscribe(client, channel)
+
+    def __getattr__(self, name: str) -> Any:
+        panel = self.__dict__.get('_panel')      # (not self._panel: no recursion before __init__)
+        if panel is not None and name.startswith('on_'):
+            return getattr(panel, name)
+        raise AttributeError(name)
+
+
 class LiveNode(Node):
     """Serves the bench's topics over Foxglove's WebSocket protocol."""
 
@@ -99,12 +129,16 @@ class LiveNode(Node):
         self._watchers = _Watchers()
         self._fox_context = Context()
         host, port = self.params['host'], self.params['port']
+        self.panel = OperatorPanel(self, self.params['call_timeout_s']) if self.params['operator'] else None
+        operator = {'capabilities': CAPABILITIES, 'supported_encodings': SUPPORTED_ENCODINGS} if self.panel else {}
         try:
             self._server = foxglove.start_server(
                 name='deap_bench live', host=host, port=port, context=self._fox_context,
-                server_listener=self._watchers)
+                server_listener=_Listener(self._watchers, self.panel), **operator)
         except RuntimeError as exc:
             raise OSError(port_in_use_message(host, port, str(exc).removeprefix('FoxgloveError: '))) from None
+        if self.panel is not None:
+            self.panel.attach(self._server)
         self._live_channels: dict[str, Channel] = {
             topic: Channel(topic, message_encoding=s.message_encoding, context=self._fox_context,
                            schema=Schema(name=s.schema_name, encoding=s.schema_encoding,
@@ -119,7 +153,9 @@ class LiveNode(Node):
         self.get_logger().info(
             f'serving {len(self._live_channels)} topics to Foxglove on ws://{host}:{self.port} '
             f'(at most {self.params["rate_hz"]:g} Hz per stream); open it in Foxglove with '
-            f'"Open connection", Foxglove WebSocket, ws://{host}:{self.port}')
+            f'"Open connection", Foxglove WebSocket, ws://{host}:{self.port}'
+            + (f'; operator panel: parameters, {self.panel.setpoint_topic}, services, graph' if self.panel
+               else '; read-only (operator:=true makes it an operator panel)'))
 
     def _on_change(self, changed: dict[str, Any]) -> None:
         if 'rate_hz' in changed:
@@ -136,6 +172,8 @@ class LiveNode(Node):
         for topic in sorted(self._live_subs.keys() - wanted):
             self.destroy_subscription(self._live_subs.pop(topic))
             self.get_logger().info(f'{topic}: no client watches any more, unsubscribed')
+        if self.panel is not None:
+            self.panel.sync()
 
     def _forwarder(self, topic: str) -> Callable[[bytes], None]:
         decimator, channel, now_ns = self._decimators[topic], self._live_channels[topic], self._now_ns

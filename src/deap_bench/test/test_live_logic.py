@@ -123,6 +123,17 @@ def test_layout_is_installed_with_the_config_files():
     assert "'live = deap_bench.live_node:main'" in setup
 
 
+def test_layout_has_the_operator_s_panels_on_what_the_panel_allows():
+    from deap_bench.live_operator import OPERATOR_SERVICES, SETPOINT_TOPIC, SETPOINT_TYPE
+    configs = json.loads(LAYOUT.read_text())['configById']
+    publish = [c for k, c in configs.items() if k.startswith('Publish!')]
+    assert [(c['topicName'], c['datatype']) for c in publish] == [(f'/{SETPOINT_TOPIC}', SETPOINT_TYPE)]
+    assert json.loads(publish[0]['value'])['data'] == 3.5
+    calls = [c['serviceName'] for k, c in configs.items() if k.startswith('CallService!')]
+    assert calls == ['/hv_amplifier/reset'] and all(c.lstrip('/') in OPERATOR_SERVICES for c in calls)
+    assert any(k.startswith('Parameters!') for k in configs)
+
+
 def test_layout_has_the_paper_s_views_on_served_topics():
     layout = json.loads(LAYOUT.read_text())
     configs = layout['configById']

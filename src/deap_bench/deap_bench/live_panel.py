@@ -189,10 +189,19 @@ class OperatorPanel:
         return future.result()
 
     def _client_of(self, full_node: str) -> AsyncParameterClient:
-        client = self._params.get(full_node)
-        if client is None or not client.services_are_ready():
-            raise LookupError(f'{full_node}: no such node with parameter services on the graph')
-        return client
+        """The parameter client of ``full_node``, once its services are matched (at most ``call_timeout_s``).
+
+        A node the panel has not met yet (just started, or the live view just started) is
+        looked for at once: the executor's next :meth:`sync` follows the graph."""
+        deadline = time.monotonic() + self._timeout_s
+        while True:
+            client = self._params.get(full_node)
+            if client is not None and client.services_are_ready():
+                return client
+            if time.monotonic() >= deadline:
+                raise LookupError(f'{full_node}: no such node with parameter services on the graph')
+            self._next_graph_s = 0.0
+            time.sleep(0.05)
 
     def _values(self, full_node: str, names: list[str]) -> list[Any]:
         client = self._client_of(full_node)

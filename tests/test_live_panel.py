@@ -148,8 +148,9 @@ def test_the_panel_calls_the_bench_services_and_shows_the_graph(ros_graph):
         services = client.wait_services(['/load_cell/tare', '/hv_amplifier/reset'], timeout_s=30.0)
         assert services['/load_cell/tare']['type'] == 'std_srvs/srv/Trigger'
         call = client.call_service('/load_cell/tare', b'{}')
-        response = _wait(client, lambda i: isinstance(i, ServiceResponse) and i.call_id == call, 30.0,
-                         'the tare response')
+        response = _wait(client, lambda i: isinstance(i, ServiceResponse) and i.call_id == call
+                         or _op('serviceCallFailure', callId=call)(i), 30.0, 'the tare response')
+        assert isinstance(response, ServiceResponse), response
         body = json.loads(response.payload)
         assert response.encoding == 'json' and body['success'] is True and 'offset' in body['message'], body
 

@@ -134,8 +134,11 @@ class OperatorPanel:
         for full in self._graph_nodes():
             if full not in self._params and full != me:
                 self._params[full] = AsyncParameterClient(self._node, full)
+        # on the graph, and matched by the panel's own client (the graph may know a service
+        # a little before the client can reach it)
         served = {name for name, _types in self._node.get_service_names_and_types()}
-        present = [name for name in self._service_names if name in served]
+        present = [name for name in self._service_names
+                   if name in served and self._triggers[name].service_is_ready()]
         added = [name for name in present if name not in self._services]
         gone = [name for name in self._services if name not in present]
         if gone and self._server is not None:
@@ -324,8 +327,12 @@ class OperatorPanel:
         ros_client = self._triggers[name]
 
         def handle(_request: Any) -> bytes:
-            if not ros_client.service_is_ready():
-                raise LookupError(f'{name} is not on the graph')
+            deadline = time.monotonic() + self._timeout_s
+            while not ros_client.service_is_ready():
+                if time.monotonic() >= deadline:
+                    self._error(f'{name} is not on the graph')
+                    raise LookupError(f'{name} is not on the graph')
+                time.sleep(0.05)
             response = self._wait(ros_client.call_async(Trigger.Request()), name)
             self._log.info(f'panel: {name} called: success {response.success}, {response.message!r}')
             return trigger_response_json(response.success, response.message)

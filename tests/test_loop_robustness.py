@@ -103,10 +103,12 @@ rclpy.shutdown()
 #: Prints 'observing' once the load cell is matched; at SIGINT it writes one line
 #: '<arrival, monotonic [s]> <stamp [s]>' per message to ``path``.
 STAMP_OBSERVER = '''
-import os, signal, struct, time
+import os, resource, signal, struct, time
+from deap_common.scheduling import lock_memory
 priority, path = {priority!r}, {path!r}
 if priority > 0:
     os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
+locked = lock_memory()   # none of its pages reclaimed: a major fault would stall it behind the disk
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -134,7 +136,8 @@ while not stop:
     executor.spin_until_future_complete(never, timeout_sec=0.1)
 with open(path, 'w') as out:
     out.writelines(f'{{a!r}} {{s!r}}\\n' for a, s in rows)
-print('written', len(rows), flush=True)
+print('written', len(rows), 'major faults', resource.getrusage(resource.RUSAGE_SELF).ru_majflt,
+      'memory', locked or 'locked', flush=True)
 '''
 
 
@@ -187,12 +190,14 @@ class StampGaps(NamedTuple):
     rate_hz: float              #: samples received per second of stamps
     left_arrival_s: float       #: how far apart the two samples of that gap arrived
     left_lag_s: float           #: how late the second of them arrived, beyond the least lag of the run
+    max_lag_s: float            #: the most any sample arrived late, beyond the least lag of the run
 
     def describe(self) -> str:
         return (f'{self.samples} load-cell samples ({self.rate_hz:.0f}/s), largest stamp gap '
                 f'{self.largest_s * 1e3:.1f} ms (of it, machine paused {self.largest_paused_s * 1e3:.1f} ms), '
                 f'largest outside machine pauses {self.left_s * 1e3:.1f} ms (its samples arrived '
-                f'{self.left_arrival_s * 1e3:.1f} ms apart, the second {self.left_lag_s * 1e3:.1f} ms late)')
+                f'{self.left_arrival_s * 1e3:.1f} ms apart, the second {self.left_lag_s * 1e3:.1f} ms late; '
+                f'the observer at most {self.max_lag_s * 1e3:.1f} ms behind)')
 
 
 def _observe_stamps(ros_graph, priority: int, path) -> object:
@@ -234,7 +239,7 @@ def _stamp_gaps(rows, since_s: float, machine: ProbeResult | None,
     least_lag = min(t - s for t, s in kept)
     return StampGaps(len(stamps), largest[0], largest[1], gaps[k][0] - gaps[k][1], gaps[k][1],
                      (len(stamps) - 1) / max(stamps[-1] - stamps[0], 1e-9), kept[k + 1][0] - kept[k][0],
-                     kept[k + 1][0] - kept[k + 1][1] - least_lag)
+                     kept[k + 1][0] - kept[k + 1][1] - least_lag, max(t - s for t, s in kept) - least_lag)
 
 
 #: One process per node needs ~1.3 of the machine's 2 cores (docs/performance.md). At the
@@ -282,6 +287,7 @@ def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
     machine = probe.result if probe else None
     bench_level = level.result if level else None
     gaps = _stamp_gaps(_observed(observer, stamps_path), start, machine, bench_level)
+    observer_says = next((line for line in observer.output().splitlines() if line.startswith('written')), '')
     messages, times = bench.actuator.snapshot()
     forces = [m.force_n for m, t in zip(messages, times) if t >= start]
     worst_n = max(abs(f - SETPOINT_N) for f in forces)
@@ -289,14 +295,14 @@ def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
     print(f'\nloop robustness [{"composed" if composed else "processes"}, '
           f'{"normal priority" if composed or not PROCESSES_PRIORITY else f"SCHED_FIFO {PROCESSES_PRIORITY}"}, '
           f'{os.environ.get("DEAP_DDS", "user")}]: {gaps.describe()}, worst force error {worst_n * 1e3:.1f} mN, '
-          f'HV fault: {first_fault}; machine probe: '
+          f'HV fault: {first_fault}; observer: {observer_says}; machine probe: '
           + (machine.summary() if machine else 'off (SCHED_FIFO 99 refused)')
           + (f'; at the bench\'s priority: {bench_level.summary()}, no CPU free at it for '
              f'{sum(b - a for a, b in machine_pauses(bench_level.late)):.3f} s' if bench_level else ''))
     assert first_fault is None and bench.hv_fault() is None, bench.hv.tail(5)
     assert 'FAULT' not in bench.hv.output()
     assert 'silent' not in controller.output()
-    assert gaps.left_s < MAX_STAMP_GAP_S, gaps.describe()
+    assert gaps.left_s < MAX_STAMP_GAP_S, f'{gaps.describe()}; observer: {observer_says}'
     assert worst_n < FORCE_BAND_N
 
 

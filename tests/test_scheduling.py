@@ -135,3 +135,17 @@ def test_auto_is_the_lab_priority_where_permitted_else_off(monkeypatch):
         with pytest.raises(ValueError, match='0-99 or auto'):
             scheduling.resolve_priority(bad)
     assert not scheduling.fifo_permitted(0) and not scheduling.fifo_permitted(100)
+
+
+def test_lock_memory_locks_the_pages_or_says_why_not():
+    import subprocess
+    import sys
+    code = ('from deap_common.scheduling import lock_memory; why = lock_memory(); '
+            'lck = [l for l in open("/proc/self/status") if l.startswith("VmLck")][0].split()[1]; '
+            'print(why, int(lck))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True).stdout.split()
+    why, locked_kb = ' '.join(out[:-1]), int(out[-1])
+    if why == 'None':
+        assert locked_kb > 1000          # the interpreter and its libraries, at least
+    else:
+        assert 'mlockall refused' in why and 'ulimit -l' in why and locked_kb == 0

@@ -31,7 +31,6 @@ Usage: ``with MachineProbe(99) as probe: ...`` then ``probe.result``; or
 from __future__ import annotations
 
 import argparse
-import ctypes
 import gc
 import json
 import os
@@ -46,6 +45,8 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
+from deap_common.scheduling import lock_memory
+
 #: The probes' SCHED_FIFO priority: above every thread of the bench (the loop runs at 50).
 PROBE_PRIORITY = 99
 PERIOD_S = 1e-3
@@ -53,7 +54,6 @@ PERIOD_S = 1e-3
 DEFAULT_THRESHOLD_S = 2e-3
 #: The name of the result the demo keeps in its run folder (beside the bags).
 RESULT_FILE = 'machine_probe.json'
-_MCL_CURRENT, _MCL_FUTURE = 1, 2
 _LATE_BINS_MS = (1, 5, 20)
 
 Interval = tuple[float, float]
@@ -284,10 +284,7 @@ def _probe_loop(cpu: int, priority: int, threshold_s: float, seconds: float) -> 
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         except OSError as exc:
             print(f'machine_probe: SCHED_FIFO {priority} refused ({exc}); at the normal priority', file=sys.stderr)
-    try:
-        ctypes.CDLL(None, use_errno=True).mlockall(_MCL_CURRENT | _MCL_FUTURE)
-    except (OSError, AttributeError):
-        pass
+    lock_memory()       # a probe that page-faults would report the disk, not the CPU
     gc.disable()
     out = sys.stdout
     over = dict.fromkeys(_LATE_BINS_MS, 0)

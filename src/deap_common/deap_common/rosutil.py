@@ -414,7 +414,9 @@ def _schedule_process(nodes: Sequence[Node]) -> None:
     if reason is not None:
         node.get_logger().warning(f'the process runs at the normal priority: {reason}')
     elif priority > 0:
-        node.get_logger().info(f'process on SCHED_FIFO priority {priority} (thread_priority)')
+        locked = scheduling.lock_memory()
+        node.get_logger().info(f'process on SCHED_FIFO priority {priority} (thread_priority), '
+                               + ('memory locked' if locked is None else f'memory not locked: {locked}'))
 
 
 def init(args: list[str] | None = None) -> None:

@@ -17,7 +17,10 @@ update loop (its ``thread_priority`` parameter, 50 there, realtime_tools'
   can take one core, never the machine: the kernel keeps 5 % of every
   second for the rest (``/proc/sys/kernel/sched_rt_runtime_us``);
 * where the user may not (no ``rtprio`` in ``/etc/security/limits.conf``,
-  ``ulimit -r`` 0), the node says so once and runs at the normal priority.
+  ``ulimit -r`` 0), the node says so once and runs at the normal priority;
+* with it, the process's memory is locked (:func:`lock_memory`, as ros2_control's
+  ``lock_memory``): a page reclaimed from a real-time process would stall it
+  behind the disk. Where ``ulimit -l`` refuses, the node says so and runs on.
 
 This module is pure (no rclpy): :func:`configure_sched_fifo` is called by
 :func:`deap_common.rosutil.spin` with the highest ``thread_priority`` of the
@@ -83,6 +86,27 @@ def configure_sched_fifo(priority: int, *, whole_process: bool = True,
                 + _HOW_TO_ALLOW)
     except OSError as exc:
         return f'SCHED_FIFO priority {priority} refused: {exc}'
+    return None
+
+
+_MCL_CURRENT, _MCL_FUTURE = 1, 2
+
+
+def lock_memory() -> str | None:
+    """Lock this process's pages in memory, now and later (``mlockall``); None, or why not.
+
+    As realtime_tools' ``lock_memory``: a page the kernel reclaims (file-backed code and
+    libraries, dropped under memory pressure or by a proactive reclaimer such as DAMON's
+    ``pageout``) costs a disk read when it is next touched, and a thread on ``SCHED_FIFO``
+    waits for that read like any other.
+    """
+    import ctypes
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
+            return f'mlockall refused: {os.strerror(ctypes.get_errno())} (ulimit -l)'
+    except (OSError, AttributeError) as exc:
+        return f'mlockall unavailable: {exc}'
     return None
 
 

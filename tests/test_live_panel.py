@@ -40,16 +40,7 @@ def _panel(ros_graph):
 
 def _wait(client: FoxgloveClient, accept, timeout_s: float, what: str):
     """The first item the server sends that ``accept`` takes; the others are skipped."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        if time.monotonic() > deadline:
-            raise AssertionError(f'timed out after {timeout_s:g} s waiting for {what}')
-        try:
-            item = client.receive(deadline=deadline)
-        except TimeoutError:
-            continue
-        if accept(item):
-            return item
+    return _wait_all(client, {what: accept}, timeout_s)[what]
 
 
 def _wait_all(client: FoxgloveClient, accepts: dict, timeout_s: float) -> dict:

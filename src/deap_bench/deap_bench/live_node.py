@@ -98,25 +98,6 @@ class _Watchers:
             return {self._topics[channel] for _, channel in self._pairs}
 
 
-class _Listener:
-    """The server's listener: the watched channels, and (operator) the panel's requests."""
-
-    def __init__(self, watchers: _Watchers, panel: OperatorPanel | None) -> None:
-        self._watchers, self._panel = watchers, panel
-
-    def on_subscribe(self, client: Any, channel: Any) -> None:
-        self._watchers.on_subscribe(client, channel)
-
-    def on_unsubscribe(self, client: Any, channel: Any) -> None:
-        self._watchers.on_unsubscribe(client, channel)
-
-    def __getattr__(self, name: str) -> Any:
-        panel = self.__dict__.get('_panel')      # (not self._panel: no recursion before __init__)
-        if panel is not None and name.startswith('on_'):
-            return getattr(panel, name)
-        raise AttributeError(name)
-
-
 class LiveNode(Node):
     """Serves the bench's topics over Foxglove's WebSocket protocol."""
 
@@ -129,12 +110,13 @@ class LiveNode(Node):
         self._watchers = _Watchers()
         self._fox_context = Context()
         host, port = self.params['host'], self.params['port']
-        self.panel = OperatorPanel(self, self.params['call_timeout_s']) if self.params['operator'] else None
+        self.panel = (OperatorPanel(self, self._watchers, self.params['call_timeout_s'])
+                      if self.params['operator'] else None)
         operator = {'capabilities': CAPABILITIES, 'supported_encodings': SUPPORTED_ENCODINGS} if self.panel else {}
         try:
             self._server = foxglove.start_server(
                 name='deap_bench live', host=host, port=port, context=self._fox_context,
-                server_listener=_Listener(self._watchers, self.panel), **operator)
+                server_listener=self.panel or self._watchers, **operator)
         except RuntimeError as exc:
             raise OSError(port_in_use_message(host, port, str(exc).removeprefix('FoxgloveError: '))) from None
         if self.panel is not None:

@@ -25,6 +25,8 @@ import json
 import math
 import struct
 
+from deap_common import cdr
+
 #: The one topic the panel may publish, relative to the live view's namespace, and its type.
 SETPOINT_TOPIC = 'force_setpoint'
 SETPOINT_TYPE = 'std_msgs/msg/Float64'
@@ -37,9 +39,6 @@ TRIGGER_TYPE = 'std_srvs/srv/Trigger'
 TRIGGER_REQUEST_SCHEMA = json.dumps({'type': 'object', 'properties': {}})
 TRIGGER_RESPONSE_SCHEMA = json.dumps({'type': 'object', 'properties': {
     'success': {'type': 'boolean'}, 'message': {'type': 'string'}}})
-
-_CDR_LE, _CDR_BE = b'\x00\x01', b'\x00\x00'
-
 
 def parameter_name(node: str, name: str) -> str:
     """The panel's name of parameter ``name`` of the node whose full name is ``node``."""
@@ -86,9 +85,10 @@ def decode_float64(encoding: str, data: bytes) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f'a {SETPOINT_TYPE} is {{"data": <number>}}, got {data[:80]!r}')
     elif encoding == 'cdr':
-        if len(data) < 12 or data[:2] not in (_CDR_LE, _CDR_BE):
-            raise ValueError(f'not a CDR {SETPOINT_TYPE} ({len(data)} bytes)')
-        value = struct.unpack_from('<d' if data[:2] == _CDR_LE else '>d', data, 4)[0]
+        try:
+            value = cdr.decode_float64(data)
+        except (ValueError, struct.error):
+            raise ValueError(f'not a CDR {SETPOINT_TYPE} ({len(data)} bytes)') from None
     else:
         raise ValueError(f'encoding {encoding!r} not understood')
     value = float(value)

@@ -89,10 +89,14 @@ def _node_ids(infos: list[Any]) -> list[str]:
 
 
 class OperatorPanel:
-    """The operator side of one live view; :meth:`attach` gives it the server."""
+    """The operator side of one live view, and the server's listener; :meth:`attach` gives it the server.
 
-    def __init__(self, node: Node, call_timeout_s: float = 2.0) -> None:
+    ``watchers`` takes the channel subscriptions (the live view's, as when it is read-only).
+    """
+
+    def __init__(self, node: Node, watchers: Any, call_timeout_s: float = 2.0) -> None:
         self._node = node
+        self._watchers = watchers
         self._timeout_s = call_timeout_s
         self._log = node.get_logger()
         self._lock = threading.Lock()
@@ -191,20 +195,26 @@ class OperatorPanel:
             raise TimeoutError(f'{what}: no answer within {self._timeout_s:g} s')
         return future.result()
 
+    def _await(self, ready: Callable[[], bool], what: str) -> None:
+        """Poll ``ready()`` until it holds, at most ``call_timeout_s``; LookupError(``what``) if not."""
+        deadline = time.monotonic() + self._timeout_s
+        while not ready():
+            if time.monotonic() >= deadline:
+                raise LookupError(what)
+            time.sleep(0.05)
+
     def _client_of(self, full_node: str) -> AsyncParameterClient:
         """The parameter client of ``full_node``, once its services are matched (at most ``call_timeout_s``).
 
         A node the panel has not met yet (just started, or the live view just started) is
         looked for at once: the executor's next :meth:`sync` follows the graph."""
-        deadline = time.monotonic() + self._timeout_s
-        while True:
+        def matched() -> bool:
             client = self._params.get(full_node)
-            if client is not None and client.services_are_ready():
-                return client
-            if time.monotonic() >= deadline:
-                raise LookupError(f'{full_node}: no such node with parameter services on the graph')
-            self._next_graph_s = 0.0
-            time.sleep(0.05)
+            if client is None:
+                self._next_graph_s = 0.0
+            return client is not None and client.services_are_ready()
+        self._await(matched, f'{full_node}: no such node with parameter services on the graph')
+        return self._params[full_node]
 
     def _values(self, full_node: str, names: list[str]) -> list[Any]:
         client = self._client_of(full_node)
@@ -275,6 +285,12 @@ class OperatorPanel:
             self._error(f'parameters not read back: {exc}')
             return []
 
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        self._watchers.on_subscribe(client, channel)
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        self._watchers.on_unsubscribe(client, channel)
+
     def on_parameters_subscribe(self, param_names: list[str]) -> None:
         with self._lock:
             self._watched_params.update(param_names)
@@ -327,12 +343,11 @@ class OperatorPanel:
         ros_client = self._triggers[name]
 
         def handle(_request: Any) -> bytes:
-            deadline = time.monotonic() + self._timeout_s
-            while not ros_client.service_is_ready():
-                if time.monotonic() >= deadline:
-                    self._error(f'{name} is not on the graph')
-                    raise LookupError(f'{name} is not on the graph')
-                time.sleep(0.05)
+            try:
+                self._await(ros_client.service_is_ready, f'{name} is not on the graph')
+            except LookupError as exc:
+                self._error(str(exc))
+                raise
             response = self._wait(ros_client.call_async(Trigger.Request()), name)
             self._log.info(f'panel: {name} called: success {response.success}, {response.message!r}')
             return trigger_response_json(response.success, response.message)

@@ -15,11 +15,14 @@ starts them, and the composed bench (``ros2 run deap_bench bench
 stamps seen by a reliable KEEP_ALL subscriber never jump by 50 ms or more,
 and the true force holds 3.5 N within 20 mN throughout.
 
-That subscriber is a process of its own (:data:`STAMP_OBSERVER`) at the
-priority just below the bench's: the test process, at the normal priority
-beside a busy process and a bench on SCHED_FIFO, fell up to 12 s behind the
-stream, and the samples DDS could no longer hold for it were stamp gaps of
-up to 0.6 s that the HV driver, fed all along, never had (docs/tests.md).
+That subscriber is a process of its own (:data:`STAMP_OBSERVER`), on
+SCHED_FIFO one priority above the bench's where the bench is on it: a
+subscriber that falls behind the stream by more than the publisher's 1 s
+of history loses samples, and their stamp gaps are its own. The test
+process, at the normal priority beside a busy process and a bench on
+SCHED_FIFO, fell up to 12 s behind, and an observer just below the bench
+3 s behind on a CI machine whose CPUs the bench's processes needed whole
+(docs/tests.md).
 
 The stamps are the plant's simulated time, which keeps the wall clock: a
 pause of the whole machine (every CPU stopped at once; in this VM up to
@@ -29,12 +32,14 @@ machine probe (``deap_common.machine_probe``, as the demo uses it) runs
 during the churn, and each gap is judged on what is left of it outside the
 machine's pauses; the no-fault assertions take nothing off.
 
-With one process per node on SCHED_FIFO 50 a second pair of probes runs at
-the bench's own priority: when both are late at once, no CPU was free at
-that priority (the bench's own threads and the host's steal took them), and
-the plant could not have run either. What the test is after -- a publisher
-blocked while a CPU was free, as Fast DDS's shared-memory stall was -- lies
-outside those intervals, and so does any gap that counts.
+With one process per node on SCHED_FIFO 50 a second pair of probes runs
+one priority *below* the bench: where both are late at once, the bench, its
+observer and the host had every CPU, and a bench thread that was due waited
+for one (the processes need ~1.3 of this VM's 2 CPUs; a machine with slower
+CPUs has none to spare). What the test is after -- a publisher blocked
+while a CPU was free, as Fast DDS's shared-memory stall was -- lies outside
+those intervals, and so does any gap that counts. The probes also read how
+long each CPU was idle, which says how close the machine came to that.
 """
 
 from __future__ import annotations
@@ -217,7 +222,7 @@ def _observed(observer, path) -> list[tuple[float, float]]:
 
 
 def _stamp_gaps(rows, since_s: float, machine: ProbeResult | None,
-                bench_level: ProbeResult | None = None) -> StampGaps:
+                below_bench: ProbeResult | None = None) -> StampGaps:
     """The gaps of the stamps received since ``since_s`` (monotonic); without a probe, no pause.
 
     The part of a gap the machine took is what lay in a stall of any CPU: a ``SCHED_FIFO`` 99
@@ -226,13 +231,14 @@ def _stamp_gaps(rows, since_s: float, machine: ProbeResult | None,
     runs again. One 100 ms stall of one vCPU, every CPU's probe otherwise on time, gave a 103 ms
     gap with the bench holding its force (no fault, 2.8 mN worst error) beside a busy process.
 
-    ``bench_level``, the probes at the bench's priority: where every CPU's was late at once, no
-    CPU was free at that priority, and that part of a gap is taken off as well.
+    ``below_bench``, the probes one priority below the bench: where every CPU's was late at
+    once, the bench's priorities and the host had every CPU, and that part of a gap is taken
+    off as well.
     """
     kept = [(t, s) for t, s in rows if t >= since_s]
     stamps = [s for _, s in kept]
     stalled = [i for late in machine.late.values() for i in late] if machine else []
-    stalled = merge(stalled + (machine_pauses(bench_level.late) if bench_level else []))
+    stalled = merge(stalled + (machine_pauses(below_bench.late) if below_bench else []))
     gaps = [(b - a, covered_s((a, b), stalled)) for a, b in zip(stamps, stamps[1:])]
     largest = max(gaps)
     k = max(range(len(gaps)), key=lambda i: gaps[i][0] - gaps[i][1])
@@ -267,13 +273,13 @@ def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
     bench_priority = 0 if composed else PROCESSES_PRIORITY
     bench, controller, setpoint = _start(ros_graph, composed, bench_priority)
     stamps_path = ros_graph.log_dir / 'load_cell_stamps.txt'
-    observer = _observe_stamps(ros_graph, max(bench_priority - 1, 0), stamps_path)
+    observer = _observe_stamps(ros_graph, bench_priority + 1 if bench_priority else 0, stamps_path)
     _hold(bench, setpoint)
     priority = permitted_priority()
     start = time.monotonic()
     calls, first_fault = [], None
     with (MachineProbe(priority) if priority else contextlib.nullcontext()) as probe, \
-            (MachineProbe(bench_priority) if priority and bench_priority else contextlib.nullcontext()) as level:
+            (MachineProbe(bench_priority - 1) if priority and bench_priority else contextlib.nullcontext()) as below:
         for k in range(CHURN_PROCESSES):
             calls.append(ros_graph.launch_python(CLI_CALL, name=f'cli-{k:02d}'))
             deadline = start + (k + 1) * CHURN_PERIOD_S
@@ -285,8 +291,8 @@ def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
             assert call.wait(30.0) == 0, call.output()
             assert 'sensor_timeout_s 0.2' in call.output()
     machine = probe.result if probe else None
-    bench_level = level.result if level else None
-    gaps = _stamp_gaps(_observed(observer, stamps_path), start, machine, bench_level)
+    below_bench = below.result if below else None
+    gaps = _stamp_gaps(_observed(observer, stamps_path), start, machine, below_bench)
     observer_says = next((line for line in observer.output().splitlines() if line.startswith('written')), '')
     messages, times = bench.actuator.snapshot()
     forces = [m.force_n for m, t in zip(messages, times) if t >= start]
@@ -297,8 +303,8 @@ def test_bench_rides_through_processes_coming_and_going(ros_graph, composed):
           f'{os.environ.get("DEAP_DDS", "user")}]: {gaps.describe()}, worst force error {worst_n * 1e3:.1f} mN, '
           f'HV fault: {first_fault}; observer: {observer_says}; machine probe: '
           + (machine.summary() if machine else 'off (SCHED_FIFO 99 refused)')
-          + (f'; at the bench\'s priority: {bench_level.summary()}, no CPU free at it for '
-             f'{sum(b - a for a, b in machine_pauses(bench_level.late)):.3f} s' if bench_level else ''))
+          + (f'; below the bench: {below_bench.summary()}, no CPU free below it for '
+             f'{sum(b - a for a, b in machine_pauses(below_bench.late)):.3f} s' if below_bench else ''))
     assert first_fault is None and bench.hv_fault() is None, bench.hv.tail(5)
     assert 'FAULT' not in bench.hv.output()
     assert 'silent' not in controller.output()

@@ -22,6 +22,7 @@ from deap_common.machine_probe import (
     ProbeResult,
     covered_s,
     cpu_steal_s,
+    cpu_times_s,
     intersect,
     machine_pauses,
     merge,
@@ -48,7 +49,7 @@ def test_a_machine_pause_is_every_cpu_late_at_once():
 def test_the_result_survives_its_file(tmp_path):
     result = ProbeResult(priority=99, threshold_s=0.002, duration_s=12.0,
                          per_cpu={0: {'wakeups': 12000, 'max_ms': 30.0, 'over_ms': {'1': 3, '5': 2, '20': 1},
-                                      'steal_s': 0.25},
+                                      'steal_s': 0.25, 'idle_s': 1.5},
                                   1: {'wakeups': 12000, 'max_ms': 25.0, 'over_ms': {'1': 2, '5': 1, '20': 1}}},
                          late={0: [(100.0, 100.030)], 1: [(100.005, 100.025)]})
     result.write(tmp_path / 'probe.json')
@@ -60,6 +61,8 @@ def test_the_result_survives_its_file(tmp_path):
     assert back.pause_in_s((100.0, 100.010)) == pytest.approx(0.005)
     assert 'SCHED_FIFO 99' in back.summary() and 'the longest 20.0 ms' in back.summary()
     assert back.steal_s == pytest.approx(0.25) and 'steal 0.25 s' in back.summary()   # CPU 1: not known
+    assert back.idle_s == pytest.approx(1.5) and 'idle 1.5 s' in back.summary()
+    assert ProbeResult(priority=99, threshold_s=0.002).idle_s is None
     # a run folder: the file by its name, None where there is none or it is not a result
     result.write(tmp_path / RESULT_FILE)
     assert ProbeResult.read_run_folder(tmp_path) == result
@@ -69,7 +72,7 @@ def test_the_result_survives_its_file(tmp_path):
     assert ProbeResult.read_run_folder(tmp_path / 'bad') is None
 
 
-def test_steal_time_is_read_from_the_cpus_line(tmp_path):
+def test_steal_and_idle_time_are_read_from_the_cpus_line(tmp_path):
     stat = tmp_path / 'stat'
     ticks = os.sysconf('SC_CLK_TCK')
     stat.write_text('cpu  10 0 5 100 0 0 0 7 0 0\n'
@@ -78,6 +81,10 @@ def test_steal_time_is_read_from_the_cpus_line(tmp_path):
     assert cpu_steal_s(0, stat) == pytest.approx(3.0)
     assert cpu_steal_s(1, stat) == pytest.approx(4 / ticks)
     assert cpu_steal_s(2, stat) is None                              # no such CPU
+    assert cpu_times_s(0, stat)['idle'] == pytest.approx(50 / ticks)   # idle and iowait
+    stat.write_text('cpu0 5 0 2 50 6 0 0\n')
+    assert cpu_times_s(0, stat) == {'idle': pytest.approx(56 / ticks)}  # no steal figure
+    assert cpu_times_s(2, stat) == {}
     stat.write_text('cpu0 5 0 2 50\n')
     assert cpu_steal_s(0, stat) is None                              # a kernel without the figure
     assert cpu_steal_s(0, tmp_path / 'absent') is None
@@ -115,6 +122,18 @@ def test_stopping_every_probe_at_once_is_seen_as_a_machine_pause():
     lo, hi = pauses[0]
     assert t_stop - 0.01 <= lo and hi <= t_cont + 0.05, (t_stop, lo, hi, t_cont)
     assert all(p.poll() is not None for p in procs)   # nothing left running
+
+
+def test_a_probe_that_is_late_at_every_wake_up_is_never_held_up_by_its_own_output():
+    """A threshold below any wake-up's lateness: a line every 1 ms, 3 s long (about 190 KB,
+    three pipes' worth). Written to a pipe nobody read before the stop, it blocked the probe
+    once the pipe was full, and the blocked write was a late wake-up of seconds."""
+    probe = MachineProbe(priority=0, threshold_s=1e-9, cpus=[min(os.sched_getaffinity(0))]).start()
+    time.sleep(3.0)                      # the run being measured, not a wait for anything
+    result = probe.stop()
+    late = result.late[probe.cpus[0]]
+    assert len(late) >= 1000 and result.per_cpu[probe.cpus[0]]['wakeups'] >= 1000
+    assert max(hi - lo for lo, hi in late) < 1.0, max(hi - lo for lo, hi in late)
 
 
 def test_a_step_says_how_much_of_its_largest_gap_the_machine_was_paused(tmp_path):

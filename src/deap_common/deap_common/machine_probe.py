@@ -17,7 +17,9 @@ a thread for more than a context switch, so
 * the host's share: each probe also reads its CPU's *steal* time
   (``/proc/stat``, the time a hypervisor ran something else while this
   virtual CPU was ready) at its start and end. Steal in slices shorter than
-  the threshold is no late wake-up, yet it is CPU the guest did not get.
+  the threshold is no late wake-up, yet it is CPU the guest did not get;
+* how busy the machine was: its CPU's *idle* time over the same span (near 0
+  when the machine's threads needed every CPU).
 
 At the normal priority the probes prove nothing (any busy thread delays
 them); :class:`MachineProbe` then still runs if asked, and says so in
@@ -34,16 +36,16 @@ import argparse
 import gc
 import json
 import os
-import select
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from deap_common.scheduling import lock_memory
 
@@ -116,8 +118,9 @@ class ProbeResult:
         priority: their SCHED_FIFO priority; 0 = the normal scheduler (the figures prove nothing).
         threshold_s: wake-ups later than this were recorded [s].
         duration_s: how long they ran [s].
-        per_cpu: per CPU, ``{'wakeups', 'max_ms', 'over_ms': {'1', '5', '20'}, 'steal_s'}``
-            (``steal_s``: that CPU's steal time over the run, absent where ``/proc/stat`` has none).
+        per_cpu: per CPU, ``{'wakeups', 'max_ms', 'over_ms': {'1', '5', '20'}, 'steal_s', 'idle_s'}``
+            (``steal_s``, ``idle_s``: that CPU's steal and idle time over the run, absent where
+            ``/proc/stat`` has none).
         late: per CPU, the late wake-ups as ``(deadline, wake-up)`` in system time [s].
     """
 
@@ -148,6 +151,14 @@ class ProbeResult:
         """The CPUs' steal time over the run, summed [s] (0 where not known)."""
         return sum(c.get('steal_s', 0.0) for c in self.per_cpu.values())
 
+    @property
+    def idle_s(self) -> float | None:
+        """The CPUs' idle time over the run, summed [s]; None where not known.
+
+        Near 0 on a machine whose threads needed every CPU all along."""
+        known = [c['idle_s'] for c in self.per_cpu.values() if 'idle_s' in c]
+        return sum(known) if known else None
+
     def pause_in_s(self, window: Interval) -> float:
         """How much of ``window`` (system time) lay in machine pauses [s]."""
         return covered_s(window, self.pauses)
@@ -159,7 +170,8 @@ class ProbeResult:
         return (f'one probe per CPU ({len(self.per_cpu)}) at {how}, {self.duration_s:.0f} s: latest wake-up '
                 f'{self.latest_wakeup_s * 1e3:.1f} ms; {len(pauses)} pauses of every CPU at once over '
                 f'{self.threshold_s * 1e3:g} ms, the longest {self.longest_pause_s * 1e3:.1f} ms; '
-                f'steal {self.steal_s:.2f} s')
+                f'steal {self.steal_s:.2f} s'
+                + ('' if self.idle_s is None else f', idle {self.idle_s:.1f} s'))
 
     def to_json(self) -> dict[str, Any]:
         return {'priority': self.priority, 'threshold_s': self.threshold_s, 'duration_s': self.duration_s,
@@ -205,21 +217,26 @@ class MachineProbe:
         self.cpus = sorted(os.sched_getaffinity(0)) if cpus is None else sorted(cpus)
         self.result: ProbeResult | None = None
         self._procs: list[subprocess.Popen[str]] = []
+        self._outputs: list[IO[str]] = []
         self._started = 0.0
 
     def start(self, ready_timeout_s: float = 10.0) -> MachineProbe:
-        """Start the probes; returns when every one is in its loop. RuntimeError if one is not in time."""
+        """Start the probes; returns when every one is in its loop. RuntimeError if one is not in time.
+
+        Each writes to a file of its own, read at :meth:`stop`: a pipe that nobody drains
+        while the probes run would fill and block a probe that wakes late often (one below
+        a busy bench's priority), and a blocked write is a late wake-up of its own."""
         self._started = time.time()
+        self._outputs = [tempfile.TemporaryFile('w+', encoding='utf-8') for _ in self.cpus]
         self._procs = [subprocess.Popen(
             [sys.executable, '-m', 'deap_common.machine_probe', '--cpu', str(cpu), '--priority', str(self.priority),
              '--threshold-ms', repr(self.threshold_s * 1e3)],
-            stdout=subprocess.PIPE, text=True, start_new_session=True) for cpu in self.cpus]
+            stdout=out, text=True, start_new_session=True) for cpu, out in zip(self.cpus, self._outputs)]
         deadline = time.monotonic() + ready_timeout_s
-        for cpu, proc in zip(self.cpus, self._procs):
-            assert proc.stdout is not None
-            ready, _, _ = select.select([proc.stdout], [], [], max(0.0, deadline - time.monotonic()))
-            line = proc.stdout.readline() if ready else ''
-            if '"ready"' not in line:
+        for cpu, proc, out in zip(self.cpus, self._procs, self._outputs):
+            while '"ready"' not in _read_all(out) and proc.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.01)
+            if '"ready"' not in _read_all(out):
                 self.stop(timeout_s=1.0)
                 raise RuntimeError(f'the machine probe on CPU {cpu} did not start within {ready_timeout_s:g} s'
                                    + (f' (it exited {proc.returncode})' if proc.poll() is not None else ''))
@@ -232,14 +249,14 @@ class MachineProbe:
             if proc.poll() is None:
                 proc.send_signal(signal.SIGTERM)        # the probe's cue to write its summary and end
         try:
-            for cpu, proc in zip(self.cpus, self._procs):
+            for cpu, proc, out in zip(self.cpus, self._procs, self._outputs):
                 try:
-                    text = proc.communicate(timeout=timeout_s)[0]
+                    proc.wait(timeout=timeout_s)
                 except subprocess.TimeoutExpired:
                     proc.kill()
-                    text = proc.communicate()[0]
+                    proc.wait()
                 result.late.setdefault(cpu, [])
-                for line in text.splitlines():
+                for line in _read_all(out).splitlines():
                     try:
                         row = json.loads(line)
                     except ValueError:
@@ -249,7 +266,9 @@ class MachineProbe:
                     elif 'from_s' in row:
                         result.late[cpu].append((row['from_s'], row['to_s']))
         finally:
-            self._procs = []
+            for out in self._outputs:
+                out.close()
+            self._procs, self._outputs = [], []
         self.result = result
         return result
 
@@ -261,16 +280,33 @@ class MachineProbe:
             self.stop()
 
 
-def cpu_steal_s(cpu: int, stat: Path = Path('/proc/stat')) -> float | None:
-    """The steal time of ``cpu`` since boot [s] (the 8th figure of its ``/proc/stat`` line); None if unknown."""
+def _read_all(out: IO[str]) -> str:
+    """All a probe has written to its file so far."""
+    out.seek(0)
+    return out.read()
+
+
+def cpu_times_s(cpu: int, stat: Path = Path('/proc/stat')) -> dict[str, float]:
+    """``cpu``'s ``/proc/stat`` times since boot [s]: ``idle`` (idle and iowait) and ``steal``.
+
+    Each is absent where the line has no such figure; the dict is empty if there is no such CPU."""
     try:
         for line in stat.read_text(encoding='ascii').splitlines():
             fields = line.split()
             if fields and fields[0] == f'cpu{cpu}':
-                return int(fields[8]) / os.sysconf('SC_CLK_TCK') if len(fields) > 8 else None
+                tick = os.sysconf('SC_CLK_TCK')
+                times = {'idle': (int(fields[4]) + int(fields[5])) / tick} if len(fields) > 5 else {}
+                if len(fields) > 8:
+                    times['steal'] = int(fields[8]) / tick
+                return times
     except (OSError, ValueError):
-        return None
-    return None
+        return {}
+    return {}
+
+
+def cpu_steal_s(cpu: int, stat: Path = Path('/proc/stat')) -> float | None:
+    """The steal time of ``cpu`` since boot [s] (the 8th figure of its ``/proc/stat`` line); None if unknown."""
+    return cpu_times_s(cpu, stat).get('steal')
 
 
 def _probe_loop(cpu: int, priority: int, threshold_s: float, seconds: float) -> None:
@@ -291,7 +327,7 @@ def _probe_loop(cpu: int, priority: int, threshold_s: float, seconds: float) -> 
     worst, n = 0.0, 0
     t_end = time.monotonic() + seconds
     parent = os.getppid()
-    steal_from = cpu_steal_s(cpu)
+    times_from = cpu_times_s(cpu)
     deadline = time.monotonic()     # before "ready": a pause from here on is counted
     out.write('{"ready": true}\n')
     out.flush()
@@ -316,9 +352,10 @@ def _probe_loop(cpu: int, priority: int, threshold_s: float, seconds: float) -> 
         if n % 250 == 0 and (stopped or now > t_end or os.getppid() != parent):
             break
     summary: dict[str, Any] = {'wakeups': n, 'max_ms': worst * 1e3, 'over_ms': {str(k): v for k, v in over.items()}}
-    steal_to = cpu_steal_s(cpu)
-    if steal_from is not None and steal_to is not None:
-        summary['steal_s'] = steal_to - steal_from
+    times_to = cpu_times_s(cpu)
+    for name in ('steal', 'idle'):
+        if name in times_from and name in times_to:
+            summary[f'{name}_s'] = times_to[name] - times_from[name]
     out.write(json.dumps({'summary': summary}) + '\n')
     out.flush()
 
@@ -335,7 +372,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 __all__ = ['DEFAULT_THRESHOLD_S', 'MachineProbe', 'PROBE_PRIORITY', 'ProbeResult', 'RESULT_FILE', 'covered_s',
-           'cpu_steal_s', 'intersect', 'machine_pauses', 'merge', 'permitted_priority']
+           'cpu_steal_s', 'cpu_times_s', 'intersect', 'machine_pauses', 'merge', 'permitted_priority']
 
 if __name__ == '__main__':
     sys.exit(main())

@@ -169,7 +169,7 @@ def test_bad_parameters_stop_the_recorder_with_a_reason(ros_graph, tmp_path):
         (ros_graph.launch('deap_bench', 'recorder', params={'bag': str(existing)}),
          'exists already'),
         (ros_graph.launch('deap_bench', 'recorder', params={
-            'bag': str(tmp_path / 'a'), 'topics': ['relative/name']}), 'absolute names'),
+            'bag': str(tmp_path / 'a'), 'topics': ['load cell/wrench']}), 'names like "x/y" or "/x/y"'),
         (ros_graph.launch('deap_bench', 'recorder', params={
             'bag': str(tmp_path / 'b'), 'compression': 'bz2'}), 'compression must be one of'),
     ]

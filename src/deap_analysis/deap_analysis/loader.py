@@ -17,7 +17,7 @@ import numpy as np
 
 from deap_bag.columnar import header_stamp_ns
 from deap_bag.reader import BagError, BagReader, TopicColumns
-from deap_bag.schemas import BENCH_TOPICS
+from deap_bag.run_info import bench_topic_names
 
 #: Roles loaded by :func:`load_run` and the column each one's main value goes to.
 _MAIN_COLUMN = {
@@ -125,21 +125,22 @@ def load_run(path: Path | str, topics: Mapping[str, str] | None = None) -> RunDa
     Args:
         path: Bag folder or ``.mcap`` file (unfinished bags load up to their last chunk;
             damaged chunks are skipped and listed in ``damage``).
-        topics: Topic name per role, overriding :data:`~deap_bag.schemas.BENCH_TOPICS`
-            (roles: setpoint, wrench, command, hv_voltage, controller_state, actuator_state).
+        topics: Topic name per role, overriding :data:`~deap_bag.schemas.BENCH_TOPICS` in
+            the namespace the recorder ran in (roles: setpoint, wrench, command, hv_voltage,
+            controller_state, actuator_state).
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
         deap_bag.BagError: ``path`` is not a bag.
         ValueError: ``topics`` names an unknown role.
     """
-    names = {role: BENCH_TOPICS[role].topic for role in _ROLES}
     if topics:
         bad = set(topics) - set(_ROLES)
         if bad:
             raise ValueError(f'topics has unknown roles {sorted(bad)}; roles are {list(_ROLES)}')
-        names.update(topics)
     with BagReader(path) as reader:
+        names = bench_topic_names(reader.config, _ROLES)
+        names.update(topics or {})
         cols = reader.read_columns(names.values())
         start_ns = reader.start_ns or 0
         updates = [((t - start_ns) * 1e-9, changes) for t, changes in reader.config_updates]

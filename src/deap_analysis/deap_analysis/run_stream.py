@@ -30,7 +30,7 @@ import numpy as np
 
 from deap_bag.columnar import STAMP_FIELDS, header_stamp_ns
 from deap_bag.reader import BagReader, TopicColumns
-from deap_bag.schemas import BENCH_TOPICS
+from deap_bag.run_info import bench_topic_names
 
 from .loader import RunData, Signal, load_run
 from .metrics import NOISE_WINDOW_S, step_metrics
@@ -88,8 +88,8 @@ class _Pass:
     def __init__(self, reader: BagReader, options: _Options) -> None:
         self.options = options
         self.start_ns = reader.start_ns or 0
-        self.names = {role: BENCH_TOPICS[role].topic for role in
-                      ('setpoint', 'wrench', 'command', 'hv_voltage', 'controller_state', 'actuator_state')}
+        self.names = bench_topic_names(reader.config, ('setpoint', 'wrench', 'command', 'hv_voltage',
+                                                        'controller_state', 'actuator_state'))
         self.setpoint = SetpointChanges()
         self.force = Window()        # (t, force)
         self.loop = Window()         # (receive time, stamp) of the controller's states

@@ -10,12 +10,14 @@
       nodes:        {'/plant': {name: value, ...}, '/force_controller': {...}, ...}
       controller:   {'type': 'pid'}          # from /force_controller's controller_type
       profile:      <the parsed profile YAML>  (absent until one arrives)
-      recorder:     {'bag': ..., 'topics': [...], 'flush_interval_s': ..., ...}
+      recorder:     {'bag': ..., 'namespace': '/', 'topics': [...], 'flush_interval_s': ..., ...}
       software:     {'git_revision': ..., 'deap_bench_version': ..., ...}
       nodes_missing: [bench nodes not found or not answering when the record was written]
 
 * :func:`parameter_changes` turns one ``rcl_interfaces/ParameterEvent`` (as plain
   values) into the same layout, for ``BagWriter.record_config_change``.
+* :func:`recorded_namespace` is the namespace the recorder ran in (its topics and nodes
+  are the bench's in it), :func:`in_namespace` a root name moved there.
 * :class:`TopicStats` are the recorder's per-topic counts; :func:`stats_record` is the
   ``deap_bench.recorder_stats`` metadata record written at close.
 """
@@ -107,6 +109,7 @@ class RunConfig:
     profile: Any = None
     has_profile: bool = False
     expected_nodes: tuple[str, ...] = BENCH_NODES
+    controller_node: str = CONTROLLER_NODE   #: whose ``controller_type`` is the run's law
 
     def set_node_parameters(self, node: str, values: Mapping[str, Any]) -> None:
         """Store all parameters of ``node`` (replacing what was known of it)."""
@@ -131,7 +134,7 @@ class RunConfig:
             'software': dict(self.software),
             'nodes_missing': self.missing_nodes,
         }
-        controller_type = self.nodes.get(CONTROLLER_NODE, {}).get('controller_type')
+        controller_type = self.nodes.get(self.controller_node, {}).get('controller_type')
         if isinstance(controller_type, str):
             out['controller'] = {'type': controller_type}
         if self.has_profile:
@@ -140,7 +143,7 @@ class RunConfig:
 
 
 def parameter_changes(node: str, new: Mapping[str, Any], changed: Mapping[str, Any],
-                      deleted: Iterable[str] = ()) -> dict[str, Any]:
+                      deleted: Iterable[str] = (), controller_node: str = CONTROLLER_NODE) -> dict[str, Any]:
     """One ParameterEvent as a configuration change (same layout as :class:`RunConfig`).
 
     Args:
@@ -148,6 +151,7 @@ def parameter_changes(node: str, new: Mapping[str, Any], changed: Mapping[str, A
         new: Parameters declared, name -> value.
         changed: Parameters set, name -> value.
         deleted: Names of parameters undeclared (stored as None).
+        controller_node: The controller's full name (the bench's, in the recorder's namespace).
 
     Returns:
         ``{'nodes': {node: {name: value}}}``, plus ``{'controller': {'type': ...}}`` when
@@ -159,18 +163,39 @@ def parameter_changes(node: str, new: Mapping[str, Any], changed: Mapping[str, A
     if not values:
         return {}
     out: dict[str, Any] = {'nodes': {node: values}}
-    if node == CONTROLLER_NODE and isinstance(values.get('controller_type'), str):
+    if node == controller_node and isinstance(values.get('controller_type'), str):
         out['controller'] = {'type': values['controller_type']}
     return out
+
+
+def in_namespace(name: str, namespace: str) -> str:
+    """``name``, a name of the root namespace (``/load_cell/wrench``), in ``namespace``."""
+    return name if namespace in ('', '/') else namespace.rstrip('/') + name
+
+
+def bench_topic_names(config: Mapping[str, Any] | None, roles: Iterable[str]) -> dict[str, str]:
+    """The bench topic of each role (:data:`~deap_bag.schemas.BENCH_TOPICS`) as a run with
+    ``config`` recorded it: in the recorder's namespace (:func:`recorded_namespace`)."""
+    namespace = recorded_namespace(config)
+    return {role: in_namespace(BENCH_TOPICS[role].topic, namespace) for role in roles}
+
+
+def recorded_namespace(config: Mapping[str, Any] | None) -> str:
+    """The namespace the recorder of a run ran in: ``config['recorder']['namespace']``,
+    ``/`` where the configuration does not say (no record, or a recorder that did not store it)."""
+    recorder = (config or {}).get('recorder')
+    namespace = recorder.get('namespace') if isinstance(recorder, Mapping) else None
+    return namespace if isinstance(namespace, str) and namespace.startswith('/') else '/'
 
 
 @dataclass
 class TopicStats:
     """What the recorder saw of one topic.
 
-    ``received`` counts messages taken and written to the bag; ``lost`` is the DDS
-    SAMPLE_LOST total of the subscription (samples the publishers sent that it will
-    never receive); ``incompatible`` counts publishers it could not match.
+    ``received`` counts messages taken and written to the bag; ``paused`` those taken
+    while the recording was paused, not written; ``lost`` is the DDS SAMPLE_LOST total
+    of the subscription (samples the publishers sent that it will never receive);
+    ``incompatible`` counts publishers it could not match.
     """
 
     msgtype: str
@@ -180,12 +205,14 @@ class TopicStats:
     received: int = 0
     lost: int = 0
     incompatible: int = 0
+    paused: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         return {
             'msgtype': self.msgtype, 'reliability': self.reliability,
             'durability': self.durability, 'publishers': self.publishers,
             'received': self.received, 'lost': self.lost, 'incompatible': self.incompatible,
+            'paused': self.paused,
         }
 
 
@@ -213,10 +240,12 @@ def stats_lines(stats: Mapping[str, TopicStats]) -> list[str]:
     width = max((len(n) for n in stats), default=0)
     return [f'{name:<{width}}  received {s.received:>8d}  lost {s.lost:>5d}  '
             f'({s.reliability}, {s.durability}, {s.publishers} publisher(s)'
-            + (f', {s.incompatible} incompatible' if s.incompatible else '') + ')'
+            + (f', {s.incompatible} incompatible' if s.incompatible else '')
+            + (f', {s.paused} while paused, not recorded' if s.paused else '') + ')'
             for name, s in sorted(stats.items())]
 
 
 __all__ = ['BENCH_NODES', 'CONTROLLER_NODE', 'DEFAULT_TOPICS', 'PROFILE_TOPIC', 'STATS_RECORD',
-           'RunConfig', 'TopicStats', 'parameter_changes', 'parse_profile', 'software_versions',
+           'RunConfig', 'TopicStats', 'bench_topic_names', 'in_namespace', 'parameter_changes', 'parse_profile',
+           'recorded_namespace', 'software_versions',
            'stats_lines', 'stats_record']

@@ -7,24 +7,27 @@ recorder:
     # Bag folder to create (must not exist yet); empty = runs/run_<UTC date and time>
     # in the working directory.
     bag: ''
-    # Topics to record (absolute names). Default: every topic of docs/architecture.md, the
-    # parameter events, the diagnostics and the experiment's latched set-point profile.
+    # Topics to record; a relative name is in the recorder's namespace, as the bench's
+    # nodes' are, so that __ns moves the recorder with its bench. Default: every topic of
+    # docs/architecture.md, the parameter events (global), the diagnostics and the
+    # experiment's latched set-point profile.
     topics:
-      - /force_setpoint
-      - /load_cell/wrench
-      - /hv_amplifier/command
-      - /hv_amplifier/voltage
-      - /controller/state
-      - /sim/actuator_state
+      - force_setpoint
+      - load_cell/wrench
+      - hv_amplifier/command
+      - hv_amplifier/voltage
+      - controller/state
+      - sim/actuator_state
       - /parameter_events
-      - /diagnostics
-      - /experiment/profile
-    # Nodes whose parameters are stored as the run configuration.
+      - diagnostics
+      - experiment/profile
+    # Nodes whose parameters are stored as the run configuration (relative: in the
+    # recorder's namespace).
     nodes:
-      - /plant
-      - /load_cell
-      - /hv_amplifier
-      - /force_controller
+      - plant
+      - load_cell
+      - hv_amplifier
+      - force_controller
     # Close and flush the open chunk once it spans this long: the most a SIGKILL
     # can lose [s]. Range 0.001 to 10.
     flush_interval_s: 0.05
@@ -48,8 +51,12 @@ recorder:
     # Split to a new .mcap file once its messages span this long (as ros2 bag record
     # --max-bag-duration); 0 = no split [s]. Range 0 to 1e9.
     max_bag_duration: 0.0
-    # Recorded topic whose std_msgs/String YAML is stored as the set-point profile.
-    profile_topic: '/experiment/profile'
+    # Start with writing paused until ~/resume is called (as ros2 bag record
+    # --start-paused).
+    start_paused: false
+    # Recorded topic whose std_msgs/String YAML is stored as the set-point profile
+    # (relative: in the recorder's namespace).
+    profile_topic: 'experiment/profile'
     # SCHED_FIFO priority of the recorder's process (1-99; 0 = the normal scheduler); 40 on
     # a lab PC whose loop runs at 50: the recorder keeps up with a busy machine, the loop
     # still comes first. Needs rtprio rights (ulimit -r); without them it warns and runs

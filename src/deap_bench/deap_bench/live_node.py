@@ -5,7 +5,11 @@ A Foxglove WebSocket server (the ``foxglove-sdk`` package) on ``host:port``
 topic of :data:`deap_bench.live.LIVE_TOPICS`, with the topic's ROS 2 type as
 schema name, its ``ros2msg`` definition as schema and ``cdr`` as message
 encoding: Foxglove decodes them as it decodes a recorded bag, and the layout
-``share/deap_bench/config/foxglove_layout.json`` opens both.
+``share/deap_bench/config/foxglove_layout.json`` opens both. Started in a
+namespace (``--ros-args -r __ns:=/bench2``) it serves that bench: each channel
+keeps the root name (``/load_cell/wrench``) and carries the topic of the
+node's namespace (``/bench2/load_cell/wrench``), so that one layout opens
+every bench.
 
 Cost to the loop. Nothing is subscribed while no client watches: a topic is
 subscribed when the first Foxglove client subscribes to its channel and
@@ -148,8 +152,10 @@ class LiveNode(Node):
         """Subscribe what clients watch, unsubscribe what nobody does (executor thread)."""
         wanted = self._watchers.watched_topics() & self._live_channels.keys()
         for topic in sorted(wanted - self._live_subs.keys()):
+            # relative: the bench's topic in this node's namespace, served under the
+            # root name, so that one layout opens every bench (and its bags)
             self._live_subs[topic] = self.create_subscription(
-                self._live_classes[topic], topic, self._forwarder(topic), LIVE_QOS, raw=True)
+                self._live_classes[topic], topic.lstrip('/'), self._forwarder(topic), LIVE_QOS, raw=True)
             self.get_logger().info(f'{topic}: a client watches, subscribed')
         for topic in sorted(self._live_subs.keys() - wanted):
             self.destroy_subscription(self._live_subs.pop(topic))

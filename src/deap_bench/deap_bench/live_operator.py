@@ -33,7 +33,8 @@ SETPOINT_TYPE = 'std_msgs/msg/Float64'
 #: The message encodings the panel may publish in.
 PUBLISH_ENCODINGS = ('json', 'cdr')
 #: The Trigger services the panel offers where they are on the graph (relative names).
-OPERATOR_SERVICES = ('hv_amplifier/reset', 'load_cell/tare', 'plant/reset', 'experiment/start')
+OPERATOR_SERVICES = ('hv_amplifier/reset', 'load_cell/tare', 'plant/reset', 'experiment/start',
+                     'recorder/pause', 'recorder/resume')
 TRIGGER_TYPE = 'std_srvs/srv/Trigger'
 #: JSON schemas of a Trigger request and response, as the panel's service call is sent and read.
 TRIGGER_REQUEST_SCHEMA = json.dumps({'type': 'object', 'properties': {}})

@@ -9,6 +9,13 @@ most the last ``flush_interval_s`` of messages (the writer's bound); SIGINT/SIGT
 close the bag properly. ``max_bag_size`` and ``max_bag_duration`` split the bag into several
 ``.mcap`` files, as ``ros2 bag record`` does.
 
+Pausing, as ``ros2 bag record``'s services: ``~/pause`` and ``~/resume`` (``std_srvs/Trigger``;
+rosbag2 has its own types, which the PyPI path lacks) stop and restart writing messages, and
+``start_paused`` starts that way (``--start-paused``). The subscriptions stay: messages taken
+while paused are counted per topic (``paused``), not written, and each pause and resume is a
+timed configuration update (``recorder.paused``), so a reader knows the gap is the operator's.
+Parameter events and the profile still update the stored configuration while paused.
+
 Subscriptions. The graph is polled every ``discovery_period_s``; a topic is subscribed
 as soon as it has a publisher (so a node started after the recorder is picked up), with
 the QoS that matches every publisher found (:func:`deap_bench.topic_qos.subscription_policies`:
@@ -62,6 +69,7 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
 from deap_bag import BagWriter, QosProfile
 from deap_bag.run_config import CONFIG_RECORD, config_record
@@ -105,8 +113,10 @@ NODE_PARAMS = (
               read_only=True),
     ParamSpec('max_bag_duration', 0.0, 'Split to a new .mcap file once its messages span this long '
               '(as ros2 bag record --max-bag-duration); 0 = no split', 's', min=0.0, max=1e9, read_only=True),
-    ParamSpec('profile_topic', PROFILE_TOPIC, 'Recorded topic whose std_msgs/String YAML is '
-              'stored as the set-point profile', read_only=True),
+    ParamSpec('start_paused', False, 'Start with writing paused until ~/resume is called '
+              '(as ros2 bag record --start-paused)', read_only=True),
+    ParamSpec('profile_topic', PROFILE_TOPIC.lstrip('/'), 'Recorded topic whose std_msgs/String YAML is '
+              "stored as the set-point profile (relative: in the recorder's namespace)", read_only=True),
     thread_priority_param(0, '40 on a lab PC whose loop runs at 50: the recorder keeps up with a '
                           'busy machine, the loop still comes first'),
 )
@@ -114,6 +124,12 @@ NODE_PARAMS = (
 #: After SIGINT/SIGTERM, keep taking messages this long before closing [s] (what the
 #: subscriptions already hold is recorded).
 DRAIN_S = 0.1
+#: The one topic every node publishes on whatever its namespace.
+PARAMETER_EVENTS = '/parameter_events'
+#: The defaults of ``topics`` and ``nodes``: the bench's, relative, so that ``__ns`` moves the
+#: recorder with the bench it records (in the root namespace, the names of docs/architecture.md).
+RECORDED_TOPICS = tuple(t if t == PARAMETER_EVENTS else t.lstrip('/') for t in DEFAULT_TOPICS)
+RECORDED_NODES = tuple(n.lstrip('/') for n in BENCH_NODES)
 
 _RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE, 'best_effort': ReliabilityPolicy.BEST_EFFORT}
 _DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
@@ -195,14 +211,13 @@ class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__('recorder')
         self.params = rosutil.ParameterBinding(self, NODE_PARAMS)
-        self._topics = self._string_array('topics', DEFAULT_TOPICS,
-                                          'Topics to record (absolute names)')
-        self._bench_nodes = self._string_array('nodes', BENCH_NODES, 'Nodes whose parameters '
-                                               'are stored as the run configuration')
-        for kind, names in (('topics', self._topics), ('nodes', self._bench_nodes)):
-            bad = [n for n in names if not n.startswith('/') or n.endswith('/') or ' ' in n]
-            if bad:
-                raise ValueError(f'{kind} must hold absolute names like "/x/y", got {bad!r}')
+        namespace = self.get_namespace()
+        self._topics = self._names('topics', RECORDED_TOPICS, 'Topics to record (relative names are '
+                                   "in the recorder's namespace, as the bench's nodes' are)")
+        self._bench_nodes = self._names('nodes', RECORDED_NODES, 'Nodes whose parameters are stored '
+                                        "as the run configuration (relative: in the recorder's namespace)")
+        self._controller_node = _full_name(CONTROLLER_NODE.lstrip('/'), namespace)
+        self._profile_topic = self._resolve(self.params['profile_topic'])
         if not self._topics:
             raise ValueError('topics is empty; nothing to record')
         path = Path(self.params['bag']) if self.params['bag'] else default_bag_path()
@@ -226,23 +241,37 @@ class RecorderNode(Node):
         self._unrecordable: set[str] = set()
         self._own_name = self.get_fully_qualified_name()
         self._config = RunConfig(
-            recorder={**self.params.values, 'bag': str(path), 'topics': list(self._topics),
-                      'nodes': list(self._bench_nodes)},
-            software=software_versions(), expected_nodes=tuple(self._bench_nodes))
+            recorder={**self.params.values, 'bag': str(path), 'namespace': namespace,
+                      'topics': list(self._topics), 'nodes': list(self._bench_nodes)},
+            software=software_versions(), expected_nodes=tuple(self._bench_nodes),
+            controller_node=self._controller_node)
         self._config_written = False
         self._config_deadline_ns = self._start_ns + int(self.params['config_timeout_s'] * 1e9)
         self._fetches: dict[str, _ParameterFetch] = {}
+        self._paused = bool(self.params['start_paused'])
+        self.create_service(Trigger, '~/pause', lambda _req, resp: self._set_paused(True, resp))
+        self.create_service(Trigger, '~/resume', lambda _req, resp: self._set_paused(False, resp))
         self.create_timer(self.params['poll_period_s'], self._writer.poll)
         self.create_timer(self.params['discovery_period_s'], self._discover)
-        self.get_logger().info(f'recording {len(self._topics)} topics into {path}')
+        self.get_logger().info(f'recording {len(self._topics)} topics into {path}' + (
+            f'; paused: ros2 service call {self._own_name}/resume std_srvs/srv/Trigger'
+            if self._paused else ''))
 
-    def _string_array(self, name: str, default: tuple[str, ...], description: str) -> list[str]:
+    def _names(self, name: str, default: tuple[str, ...], description: str) -> list[str]:
+        """A string-array parameter of topic or node names, each made absolute in this
+        node's namespace (``/x/y`` as it is, ``x/y`` under the namespace)."""
         self.declare_parameter(name, list(default), ParameterDescriptor(
             description=description, read_only=True))
         value = self.get_parameter(name).value
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
             raise ValueError(f'{name} must be an array of strings, got {value!r}')
-        return list(dict.fromkeys(value))
+        bad = [n for n in value if not n.strip('/') or n.endswith('/') or ' ' in n or n.startswith('~')]
+        if bad:
+            raise ValueError(f'{name} must hold names like "x/y" or "/x/y", got {bad!r}')
+        return list(dict.fromkeys(self._resolve(n) for n in value))
+
+    def _resolve(self, name: str) -> str:
+        return name if name.startswith('/') else _full_name(name, self.get_namespace())
 
     @property
     def bag_path(self) -> Path:
@@ -322,27 +351,43 @@ class RecorderNode(Node):
 
     # ------------------------------------------------------------ messages
     def _callback(self, topic: str, stats: TopicStats) -> Callable[[bytes], None]:
-        write = self._writer.write
+        writer_write = self._writer.write
         now_ns = self._now_ns
-        if topic == '/parameter_events':
+
+        def write(data: bytes, t: int) -> None:
+            if self._paused:
+                stats.paused += 1
+            else:
+                writer_write(topic, data, t)
+                stats.received += 1
+        if topic == PARAMETER_EVENTS:
             def on_event(data: bytes) -> None:
                 t = now_ns()
-                write(topic, data, t)
-                stats.received += 1
+                write(data, t)
                 self._on_parameter_event(data, t)
             return on_event
-        if topic == self.params['profile_topic']:
+        if topic == self._profile_topic:
             def on_profile(data: bytes) -> None:
                 t = now_ns()
-                write(topic, data, t)
-                stats.received += 1
+                write(data, t)
                 self._on_profile(data, t)
             return on_profile
+        return lambda data: write(data, now_ns())
 
-        def on_message(data: bytes) -> None:
-            write(topic, data, now_ns())
-            stats.received += 1
-        return on_message
+    def _set_paused(self, paused: bool, response: Trigger.Response) -> Trigger.Response:
+        """The ``~/pause`` and ``~/resume`` services: a change is flushed and recorded."""
+        word = 'paused' if paused else 'recording'
+        if self._closed or paused == self._paused:
+            response.success = False
+            response.message = 'the bag is closed' if self._closed else f'already {word}'
+            return response
+        self._paused = paused
+        self._writer.flush()            # what came before the pause is on disk now
+        self._record_change({'recorder': {'paused': paused}}, self._now_ns())
+        response.success = True
+        response.message = (f'{word}: {self._writer.message_count} messages in {self._writer.path}')
+        self.get_logger().info(response.message)
+        return response
 
     def _poll_qos_counts(self) -> None:
         log = self.get_logger()
@@ -365,7 +410,7 @@ class RecorderNode(Node):
 
     def _on_parameter_event(self, data: bytes, log_time_ns: int) -> None:
         event = deserialize_message(data, ParameterEvent)
-        if event.node == self._own_name:
+        if event.node == self._own_name or not self._of_this_bench(event.node):
             return
 
         def values(params: Any) -> dict[str, Any]:
@@ -373,13 +418,20 @@ class RecorderNode(Node):
 
         changes = parameter_changes(event.node, values(event.new_parameters),
                                     values(event.changed_parameters),
-                                    [p.name for p in event.deleted_parameters])
+                                    [p.name for p in event.deleted_parameters], self._controller_node)
         if not changes:
             return
         known = self._config.nodes.get(event.node)
         if known is not None:
             known.update(changes['nodes'][event.node])
         self._record_change(changes, log_time_ns)
+
+    def _of_this_bench(self, node: str) -> bool:
+        """Whether a parameter event of ``node`` is the recorded bench's: in the root namespace
+        every node's is (as ``ros2 bag record`` stores them all); in a namespace, those of its
+        nodes and of the ``nodes`` named (``/parameter_events`` carries every bench's)."""
+        namespace = self.get_namespace()
+        return namespace == '/' or node.startswith(namespace + '/') or node in self._bench_nodes
 
     def _on_profile(self, data: bytes, log_time_ns: int) -> None:
         text = deserialize_message(data, String).data
@@ -397,7 +449,7 @@ class RecorderNode(Node):
         if self._config_written:
             params = self._config.nodes[target]
             changes: dict[str, Any] = {'nodes': {target: params}}
-            if target == CONTROLLER_NODE and isinstance(params.get('controller_type'), str):
+            if target == self._controller_node and isinstance(params.get('controller_type'), str):
                 changes['controller'] = {'type': params['controller_type']}
             self._record_change(changes, self._now_ns())
         else:
@@ -409,7 +461,7 @@ class RecorderNode(Node):
         nodes_known = all(t in self._config.nodes or
                           (t in self._fetches and self._fetches[t].state == 'failed')
                           for t in self._bench_nodes)
-        profile_topic = self.params['profile_topic']
+        profile_topic = self._profile_topic
         profile_pending = (profile_topic in self._topics and not self._config.has_profile
                            and self.count_publishers(profile_topic) > 0)
         if (nodes_known and not profile_pending) or now_ns >= self._config_deadline_ns:

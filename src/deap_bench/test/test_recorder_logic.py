@@ -109,7 +109,7 @@ def test_stats_record_reads_back_with_totals():
         '/load_cell/wrench': TopicStats('geometry_msgs/msg/WrenchStamped', 'reliable', 'volatile',
                                         publishers=1, received=2998, lost=2),
         '/diagnostics': TopicStats('diagnostic_msgs/msg/DiagnosticArray', 'reliable', 'volatile',
-                                   publishers=2, received=6, incompatible=1),
+                                   publishers=2, received=6, incompatible=1, paused=3),
     }
     record = stats_record(stats, duration_s=3.0, not_found=['/controller/state'])
     assert record['topics./load_cell/wrench.received'] == '2998'
@@ -118,10 +118,12 @@ def test_stats_record_reads_back_with_totals():
     assert back['received_total'] == 3004 and back['duration_s'] == 3.0
     assert back['topics']['/diagnostics'] == {
         'msgtype': 'diagnostic_msgs/msg/DiagnosticArray', 'reliability': 'reliable',
-        'durability': 'volatile', 'publishers': 2, 'received': 6, 'lost': 0, 'incompatible': 1}
+        'durability': 'volatile', 'publishers': 2, 'received': 6, 'lost': 0, 'incompatible': 1,
+        'paused': 3}
     assert back['topics_not_found'] == ['/controller/state']
     lines = stats_lines(stats)
     assert lines[0].startswith('/diagnostics ') and '1 incompatible' in lines[0]
+    assert '3 while paused, not recorded' in lines[0] and 'paused' not in lines[1]
     assert 'received     2998  lost     2' in lines[1]
     with pytest.raises(ValueError, match='duration_s'):
         stats_record(stats, duration_s=-1.0)
@@ -130,9 +132,27 @@ def test_stats_record_reads_back_with_totals():
 def test_config_file_holds_the_node_defaults():
     import yaml
 
-    from deap_bag.run_info import BENCH_NODES
-    from deap_bench.recorder_node import NODE_PARAMS
+    from deap_bench.recorder_node import NODE_PARAMS, RECORDED_NODES, RECORDED_TOPICS
     path = Path(__file__).resolve().parents[3] / 'src' / 'deap_bench' / 'config' / 'recorder.yaml'
     values = yaml.safe_load(path.read_text())['recorder']['ros__parameters']
     assert values == {**{spec.name: spec.default for spec in NODE_PARAMS},
-                      'topics': list(DEFAULT_TOPICS), 'nodes': list(BENCH_NODES)}
+                      'topics': list(RECORDED_TOPICS), 'nodes': list(RECORDED_NODES)}
+
+
+# ---------------------------------------------------------------------------- namespaces
+def test_a_run_recorded_in_a_namespace_names_its_bench_topics_there():
+    from deap_bag.run_info import bench_topic_names, in_namespace, recorded_namespace
+    assert in_namespace('/load_cell/wrench', '/bench2') == '/bench2/load_cell/wrench'
+    assert in_namespace('/load_cell/wrench', '/') == in_namespace('/load_cell/wrench', '') == '/load_cell/wrench'
+    assert recorded_namespace({'recorder': {'namespace': '/bench2'}}) == '/bench2'
+    for older in (None, {}, {'recorder': {}}, {'recorder': 'x'}, {'recorder': {'namespace': 'rel'}}):
+        assert recorded_namespace(older) == '/'          # a bag that does not say: the root's
+    names = bench_topic_names({'recorder': {'namespace': '/bench2'}}, ('wrench', 'setpoint'))
+    assert names == {'wrench': '/bench2/load_cell/wrench', 'setpoint': '/bench2/force_setpoint'}
+    config = RunConfig(controller_node='/bench2/force_controller')
+    config.set_node_parameters('/bench2/force_controller', {'controller_type': 'nonlinear'})
+    assert config.as_dict()['controller'] == {'type': 'nonlinear'}
+    assert parameter_changes('/bench2/force_controller', {}, {'controller_type': 'pid'},
+                             controller_node='/bench2/force_controller')['controller'] == {'type': 'pid'}
+    assert 'controller' not in parameter_changes('/force_controller', {}, {'controller_type': 'pid'},
+                                                 controller_node='/bench2/force_controller')

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from deap_bag.run_info import in_namespace, recorded_namespace
 from deap_common.machine_probe import covered_s
 from deap_driver.hv_safety import HV_SAFETY_PARAMS, HvSafetySettings, limits_in_force
 
@@ -151,11 +152,13 @@ _SAFETY_NAMES = frozenset(spec.name for spec in HV_SAFETY_PARAMS)
 def safety_limits_lines(config: Mapping[str, Any] | None,
                         updates: Sequence[tuple[float, Mapping[str, Any]]] = ()) -> list[str]:
     """The HV driver's safety limits a run had, from its recorded configuration: those in
-    force at the start, then each change of one, at its time from the start [s]."""
+    force at the start, then each change of one, at its time from the start [s]; the HV
+    driver is the one of the namespace the recorder ran in."""
+    hv_node = in_namespace(HV_NODE, recorded_namespace(config))
     nodes = (config or {}).get('nodes')
-    values = nodes.get(HV_NODE) if isinstance(nodes, Mapping) else None
+    values = nodes.get(hv_node) if isinstance(nodes, Mapping) else None
     if not isinstance(values, Mapping):
-        return [f'HV limits: not recorded (no parameters of {HV_NODE} in the bag)']
+        return [f'HV limits: not recorded (no parameters of {hv_node} in the bag)']
     try:
         start = HvSafetySettings(**{k: v for k, v in values.items() if k in _SAFETY_NAMES})
         lines = [f'HV limits at the start: {limits_in_force(start)}']
@@ -163,7 +166,7 @@ def safety_limits_lines(config: Mapping[str, Any] | None,
         lines = [f'HV limits at the start: not valid settings ({exc})']
     for t_s, changes in updates:
         changed_nodes = changes.get('nodes') if isinstance(changes, Mapping) else None
-        hv = changed_nodes.get(HV_NODE) if isinstance(changed_nodes, Mapping) else None
+        hv = changed_nodes.get(hv_node) if isinstance(changed_nodes, Mapping) else None
         safety = {k: v for k, v in (hv or {}).items() if k in _SAFETY_NAMES}
         if safety:
             lines.append(f'HV limits changed at {t_s:.2f} s: '

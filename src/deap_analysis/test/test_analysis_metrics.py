@@ -240,3 +240,7 @@ def test_the_report_says_what_hv_limits_a_run_had():
     assert lines[0].startswith('HV limits at the start: HV 6000 V (V_sig 5.4062 V), slew 10 V/s')
     assert lines[1:] == ['HV limits changed at 12.50 s: v_kv_max_v = 5000']
     assert 'not recorded' in safety_limits_lines(None)[0]
+    # a run recorded in a namespace: its own HV driver's, not the root namespace's
+    moved = {'recorder': {'namespace': '/bench2'}, 'nodes': {'/bench2/hv_amplifier': config['nodes']['/hv_amplifier']}}
+    assert safety_limits_lines(moved)[0] == lines[0]
+    assert safety_limits_lines({**moved, 'recorder': {}})[0].endswith('(no parameters of /hv_amplifier in the bag)')

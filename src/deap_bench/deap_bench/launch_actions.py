@@ -2,8 +2,10 @@
 launch_ros come with a Jazzy install, not from PyPI).
 
 :func:`bench_actions` gives the drivers, the HV driver's configure event and, when asked, the
-controller and the recorder, from the launch arguments ``params_file``, ``controller``,
-``recorder`` and ``bag``.
+controller and the recorder, from the launch arguments ``namespace``, ``params_file``,
+``controller``, ``recorder`` and ``bag``. In a namespace every node is in it, the recorder
+recording that bench; a parameter file then names its nodes in full (``/bench2/plant:``) or
+with ``/**/plant:``.
 """
 
 from __future__ import annotations
@@ -20,16 +22,18 @@ from lifecycle_msgs.msg import Transition
 def bench_actions(context: Any, *, load_cell: dict[str, Any], hv_amplifier: dict[str, Any],
                   plant: bool) -> list[Any]:
     """The bench's nodes, with the parameters of ``params_file`` and then the given ones."""
-    arg = {name: context.launch_configurations[name] for name in ('params_file', 'controller', 'recorder', 'bag')}
+    arg = {name: context.launch_configurations[name]
+           for name in ('namespace', 'params_file', 'controller', 'recorder', 'bag')}
     params: list[Any] = [arg['params_file']] if arg['params_file'] else []
-    hv = LifecycleNode(package='deap_driver', executable='hv_amplifier', name='hv_amplifier', namespace='',
+    ns = arg['namespace'].strip('/')
+    hv = LifecycleNode(package='deap_driver', executable='hv_amplifier', name='hv_amplifier', namespace=ns,
                        output='screen', parameters=params + ([hv_amplifier] if hv_amplifier else []))
     actions: list[Any] = []
     if plant:
-        actions.append(Node(package='deap_sim', executable='plant', name='plant', output='screen',
-                            parameters=params))
+        actions.append(Node(package='deap_sim', executable='plant', name='plant', namespace=ns,
+                            output='screen', parameters=params))
     actions += [
-        Node(package='deap_driver', executable='load_cell', name='load_cell', output='screen',
+        Node(package='deap_driver', executable='load_cell', name='load_cell', namespace=ns, output='screen',
              parameters=params + ([load_cell] if load_cell else [])),
         hv,
         # Configure only: the HV driver opens its backend with the output at 0 and disabled. It
@@ -40,10 +44,10 @@ def bench_actions(context: Any, *, load_cell: dict[str, Any], hv_amplifier: dict
     ]
     if arg['controller'].lower() == 'true':
         actions.append(Node(package='deap_control', executable='force_controller', name='force_controller',
-                            output='screen', parameters=params))
+                            namespace=ns, output='screen', parameters=params))
     if arg['recorder'].lower() == 'true':
-        actions.append(Node(package='deap_bench', executable='recorder', name='recorder', output='screen',
-                            parameters=params + ([{'bag': arg['bag']}] if arg['bag'] else [])))
+        actions.append(Node(package='deap_bench', executable='recorder', name='recorder', namespace=ns,
+                            output='screen', parameters=params + ([{'bag': arg['bag']}] if arg['bag'] else [])))
     return actions
 
 
@@ -51,6 +55,7 @@ def common_arguments() -> list[Any]:
     """The launch arguments both launch files take."""
     from launch.actions import DeclareLaunchArgument
     return [
+        DeclareLaunchArgument('namespace', default_value='', description="the bench's namespace (e.g. bench2)"),
         DeclareLaunchArgument('params_file', default_value='', description='parameters, one section per node'),
         DeclareLaunchArgument('controller', default_value='false', description='also start force_controller'),
         DeclareLaunchArgument('recorder', default_value='false', description='also start recorder'),

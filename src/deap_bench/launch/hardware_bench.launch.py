@@ -6,7 +6,7 @@ Starts ``load_cell`` and ``hv_amplifier`` on their serial backends (no plant), a
 same executables and parameters as ``ros2 run`` and the tests, and configures the HV driver;
 it never activates it (``deap_bench.launch_actions``).
 
-Arguments: ``load_cell_port``, ``amplifier_port`` (required), ``params_file`` (one section per
+Arguments: ``load_cell_port``, ``amplifier_port`` (required), ``namespace``, ``params_file`` (one section per
 node), ``controller``, ``recorder``, ``bag`` (the recorder's folder; empty: runs/run_<date>).
 """
 

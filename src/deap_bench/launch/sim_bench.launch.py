@@ -5,7 +5,8 @@ Starts ``plant``, ``load_cell`` and ``hv_amplifier`` (and ``force_controller`` w
 same executables and parameters the tests exercise, and configures the HV driver; it never
 activates it (``deap_bench.launch_actions``).
 
-Arguments: ``params_file`` (one section per node, as for ``ros2 run deap_bench bench``),
+Arguments: ``namespace`` (every node in it), ``params_file`` (one section per node, as for
+``ros2 run deap_bench bench``),
 ``controller``, ``recorder``, ``bag`` (the recorder's folder; empty: runs/run_<date>).
 """
 

@@ -60,6 +60,7 @@ class BenchClient(Observer):
         # created before the executor spins, so holding and releasing touch no entity
         self._hold_msg: Float64 | None = None
         self.node.create_timer(1.0 / HOLD_RATE_HZ, self._publish_held)
+        self.watch(Float64, '/force_setpoint', self._on_setpoint, rosutil.RELIABLE_QOS)
         self.start()
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -157,7 +158,8 @@ class BenchClient(Observer):
     def trigger_until(self, service: str, timeout_s: float, attempt_s: float, received: Callable[[], bool]) -> None:
         """Call a std_srvs/Trigger service in attempts of ``attempt_s`` until one answers or
         ``received()`` says the server got a request whose reply was lost (rclpy may fail to
-        send one on a loaded machine: "failed to send response (timeout)").
+        send one on a loaded machine: "failed to send response (timeout)"); ``received()``
+        is asked while each answer is awaited, so a lost reply costs no attempt's time.
 
         Raises:
             BenchError: neither within ``timeout_s``, or the service refused.
@@ -165,13 +167,16 @@ class BenchClient(Observer):
         deadline = time.monotonic() + timeout_s
         while True:
             try:
-                self.call_trigger(service, timeout_s=attempt_s)
-                return
+                response = self.call(Trigger, service, Trigger.Request(), attempt_s, until=received)
             except BenchError:
                 if received():
                     return
                 if time.monotonic() > deadline:
                     raise
+                continue
+            if response is not None and not response.success:
+                raise BenchError(f'{service} refused: {response.message}')
+            return        # answered, or received() said so while the answer was awaited
 
     def set_parameters(self, node: str, values: Mapping[str, Any], timeout_s: float = 10.0) -> list[Any]:
         """Set parameters on a running node, as ``ros2 param set`` does; the SetParametersResults.
@@ -215,6 +220,14 @@ class BenchClient(Observer):
                          f'set point {c.setpoint_n:.4f} N, command {c.command_v:.3f} V')
                 raise BenchError(f'the controller did not take {setpoint_n:.4f} N (with at most '
                                  f'{max_command_v:g} V) within {timeout_s:g} s ({state})') from None
+
+    def _on_setpoint(self, msg: Float64) -> None:
+        """Another publisher's set point ends the hold at once (in the spin thread, which
+        also runs the hold's timer): an experiment that moved on from the held level is not
+        interleaved with it, however late :meth:`release_setpoint` comes."""
+        held = self._hold_msg
+        if held is not None and msg.data != held.data:
+            self._hold_msg = None
 
     def _publish_held(self) -> None:
         msg = self._hold_msg

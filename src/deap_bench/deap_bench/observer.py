@@ -376,14 +376,16 @@ class Observer:
         return client
 
     def call(self, srv_type: Any, service: str, request: Any, timeout_s: float = 10.0, *,
-             resend_after_s: float | None = None) -> Any:
+             resend_after_s: float | None = None, until: Callable[[], bool] | None = None) -> Any:
         """Call a service and return its response.
 
         Clients are kept per service, as a CLI session would, so repeated calls
         cost one round trip. ``resend_after_s``: send the request again when no
         answer came in that long, for idempotent requests only (get and set
         parameters): a response sent before the server has matched the client's
-        reply reader is lost (DDS discovery, slow on a busy machine).
+        reply reader is lost (DDS discovery, slow on a busy machine). ``until``:
+        stop waiting and return None once it holds (the server shows by other
+        means that it got the request, and its reply may be lost).
 
         Raises:
             timeout_error: the service is not there, or no answer within ``timeout_s``.
@@ -396,11 +398,13 @@ class Observer:
         while True:
             futures.append(client.call_async(request))
             left = deadline - time.monotonic()
-            until = time.monotonic() + (min(left, resend_after_s) if resend_after_s else left)
-            while time.monotonic() < until:
+            resend_at = time.monotonic() + (min(left, resend_after_s) if resend_after_s else left)
+            while time.monotonic() < resend_at:
                 done = next((f for f in futures if f.done()), None)
                 if done is not None:
                     return done.result()
+                if until is not None and until():
+                    return None
                 self._pause(CALL_POLL_S)
             done = next((f for f in futures if f.done()), None)
             if done is not None:

@@ -90,6 +90,7 @@ def _live_force_n(port: int) -> float:
 
 
 def _recorder_and_live_view_follow_the_namespace(ros_graph, tmp_path, setpoints) -> None:
+    probe = ros_graph.probe
     recorders, ports = {}, {}
     for ns in TARGETS_N:
         recorders[ns] = ros_graph.launch('deap_bench', 'recorder', params={'bag': str(tmp_path / ns[1:])},
@@ -100,6 +101,9 @@ def _recorder_and_live_view_follow_the_namespace(ros_graph, tmp_path, setpoints)
         live.wait_output(f'ws://127.0.0.1:{ports[ns]}', timeout=60.0)
     for ns in TARGETS_N:
         recorders[ns].wait_output('configuration stored', timeout=30.0)
+        # the recorder subscribes a topic once its graph poll finds a publisher: a set point sent
+        # before its subscription matched would not reach it (volatile), so wait for it
+        probe.wait_for_subscribers(setpoints[ns], 2, timeout=30.0)   # the controller's, the recorder's
         setpoints[ns].publish(Float64(data=TARGETS_N[ns]))   # one set point recorded per bench
     for ns, target in TARGETS_N.items():
         assert abs(_live_force_n(ports[ns]) - target) < 0.03, ns

@@ -81,6 +81,7 @@ from deap_bag.run_info import (
     STATS_RECORD,
     RunConfig,
     TopicStats,
+    in_namespace,
     parameter_changes,
     software_versions,
     stats_lines,
@@ -216,7 +217,7 @@ class RecorderNode(Node):
                                    "in the recorder's namespace, as the bench's nodes' are)")
         self._bench_nodes = self._names('nodes', RECORDED_NODES, 'Nodes whose parameters are stored '
                                         "as the run configuration (relative: in the recorder's namespace)")
-        self._controller_node = _full_name(CONTROLLER_NODE.lstrip('/'), namespace)
+        self._controller_node = in_namespace(CONTROLLER_NODE, namespace)
         self._profile_topic = self._resolve(self.params['profile_topic'])
         if not self._topics:
             raise ValueError('topics is empty; nothing to record')
@@ -271,7 +272,7 @@ class RecorderNode(Node):
         return list(dict.fromkeys(self._resolve(n) for n in value))
 
     def _resolve(self, name: str) -> str:
-        return name if name.startswith('/') else _full_name(name, self.get_namespace())
+        return name if name.startswith('/') else in_namespace('/' + name, self.get_namespace())
 
     @property
     def bag_path(self) -> Path:

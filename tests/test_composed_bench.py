@@ -10,10 +10,13 @@ from __future__ import annotations
 import math
 import signal
 
+import pytest
 import yaml
 from lifecycle_msgs.msg import State
 from lifecycle_msgs.srv import GetState
 
+from deap_common import rosutil, wires
+from deap_msgs.msg import WireSample
 from deap_testing.benchgraph import start_sim_bench
 
 NODES = ('plant', 'load_cell', 'hv_amplifier', 'force_controller', 'recorder')
@@ -71,6 +74,32 @@ def test_composed_bench_wrench_stream(ros_graph):
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     assert all(math.isfinite(m.wrench.force.y) and 4.0 < m.wrench.force.y < 5.0 for m in messages)
     assert bench.hv_fault() is None
+
+
+#: The wires each node of the simulated bench takes in, with one process per node.
+WIRE_READERS = {wires.LOAD_CELL_BRIDGE: ['load_cell'], wires.AMPLIFIER_INPUT: ['plant'],
+                wires.AMPLIFIER_ENABLE: ['plant'], wires.HV_MONITOR: ['hv_amplifier'],
+                wires.CURRENT_MONITOR: ['hv_amplifier'], wires.AMPLIFIER_WATCHDOG: ['hv_amplifier']}
+
+
+@pytest.mark.parametrize('composed', [pytest.param(True, id='composed'), pytest.param(False, id='processes')])
+def test_the_composed_bench_hands_the_wires_over_by_call(ros_graph, composed):
+    """In one process the plant and the drivers' sim backends call each other: no node of the
+    bench subscribes to a wire topic, and a watched wire still carries its signal. With one
+    process per node the wires are the topics."""
+    bench = start_sim_bench(ros_graph, composed=composed)   # armed, the DAC and enable watched
+    probe = ros_graph.probe
+    bridge = probe.subscribe(WireSample, wires.LOAD_CELL_BRIDGE, rosutil.SENSOR_PUB_QOS)
+    bridge.wait_count(200, timeout=30.0)                     # watched: published
+    bench.dac.wait_count(len(bench.dac) + 200, timeout=30.0)
+    own = probe.node.get_name()
+    readers = {topic: sorted(i.node_name for i in probe.node.get_subscriptions_info_by_topic(topic)
+                             if i.node_name != own) for topic in WIRE_READERS}
+    assert readers == ({topic: [] for topic in WIRE_READERS} if composed else WIRE_READERS)
+    # the loop runs through them: the load cell streams the plant's samples, armed, no fault
+    messages = bench.wrench.wait_count(len(bench.wrench) + 500, timeout=30.0)[-500:]
+    assert all(4.0 < m.wrench.force.y < 5.0 for m in messages)
+    assert bench.enable.last().data > wires.ENABLE_THRESHOLD_V and bench.hv_fault() is None
 
 
 def test_composed_bench_refuses_one_name_for_all(ros_graph):

@@ -133,3 +133,97 @@ def test_the_plant_watchdog_trip_is_the_boards_wd_fault():
     assert [f.code for f in amplifier.take_faults()] == ['WD']
     amplifier.close()
     assert node.published[-2:] == [(wires.AMPLIFIER_INPUT, 0.0), (wires.AMPLIFIER_ENABLE, 0.0)]
+
+
+class _WatchedPublisher:
+    """A publisher whose topic has ``subscribers`` subscriptions; what it publishes is kept."""
+
+    def __init__(self, topic: str, published: list, subscribers: int = 0) -> None:
+        self.topic, self.published, self.subscribers = topic, published, subscribers
+
+    def publish(self, msg) -> None:
+        self.published.append((self.topic, msg.data))
+
+    def get_subscription_count(self) -> int:
+        return self.subscribers
+
+    def wait_for_all_acked(self, _timeout) -> bool:
+        return True
+
+
+class _BusAmplifierNode(_AmplifierNode):
+    def __init__(self) -> None:
+        super().__init__()
+        self.publishers = {}
+
+    def create_publisher(self, _msg_type, topic, _qos):
+        pub = self.publishers[topic] = _WatchedPublisher(topic, self.published)
+        return pub
+
+    def create_subscription(self, *_args, **_kwargs):
+        raise AssertionError('on a wire bus the backend subscribes to no wire')
+
+
+def test_a_wire_has_one_receiver_and_a_send_with_none_does_nothing():
+    from deap_common.wire_bus import WireBus
+    bus = WireBus()
+    wire = bus.wire('sim/x')
+    assert bus.wire('sim/x') is wire and not wire.connected
+    assert wire.send(1.0) is False
+    got = []
+    wire.connect(got.append)
+    wire.connect(got.append)                       # the same receiver again: no change
+    assert wire.send(2.0) is True and got == [2.0]
+    with pytest.raises(ValueError, match='sim/x has a receiver already'):
+        wire.connect(lambda _v: None)
+    wire.disconnect(lambda _v: None)               # not the one connected: no change
+    assert wire.connected
+    wire.disconnect(got.append)
+    assert wire.send(3.0) is False and got == [2.0]
+
+
+def test_on_a_bus_the_sim_backends_take_the_plants_wires_by_call():
+    """The composed bench's wires: the bridge sample reaches the load cell in the plant's call,
+    with its stamp; the DAC value and enable level reach the plant's receivers; the monitors and
+    the watchdog reach the amplifier; the 1 kHz DAC topic is published only while watched."""
+    from deap_common import wires
+    from deap_common.cdr import WireValue
+    from deap_common.wire_bus import WireBus
+    from deap_driver.backends.sim import SimAmplifier, SimLoadCell
+    bus = WireBus()
+    node = _FakeNode(1_700_000_000 * NS)
+    taken = []
+    load_cell = SimLoadCell(node, listener=taken.append, wire_bus=bus)
+    assert not hasattr(node, 'deliver')            # no subscription to the bridge topic
+    stamp_ns = node.clock_ns - 2_000_000           # taken 2 ms before the call
+    assert bus.wire(wires.LOAD_CELL_BRIDGE).send(WireValue(*divmod(stamp_ns, NS), 1.5e-3))
+    assert len(taken) == 1 and taken[0].signal_v == 1.5e-3 and load_cell.stats()['received'] == 1
+    assert load_cell.connected
+    load_cell.close()
+    assert not bus.wire(wires.LOAD_CELL_BRIDGE).connected and not load_cell.connected
+
+    plant_input, plant_enable = [], []
+    bus.wire(wires.AMPLIFIER_INPUT).connect(plant_input.append)
+    bus.wire(wires.AMPLIFIER_ENABLE).connect(plant_enable.append)
+    amp_node = _BusAmplifierNode()
+    amplifier = SimAmplifier(amp_node, wire_bus=bus)
+    assert amplifier.connected
+    assert amplifier.set_enabled(True) and amplifier.write(3.25)
+    assert plant_input == [3.25] and plant_enable == [wires.ENABLE_ON_V]
+    # the enable line (a latched level) is published always; the DAC only while watched
+    assert amp_node.published == [(wires.AMPLIFIER_ENABLE, wires.ENABLE_ON_V)]
+    amp_node.publishers[wires.AMPLIFIER_INPUT].subscribers = 1
+    amplifier.write(3.5)
+    assert plant_input == [3.25, 3.5] and amp_node.published[-1] == (wires.AMPLIFIER_INPUT, 3.5)
+
+    bus.wire(wires.HV_MONITOR).send(4.0)           # 4000 V at 1 mV/V
+    bus.wire(wires.CURRENT_MONITOR).send(wires.BREAKDOWN_CURRENT_A * wires.CURRENT_MONITOR_V_PER_A)
+    monitor = amplifier.read_monitor()
+    assert monitor.hv_v == pytest.approx(4000.0) and monitor.over_current
+    bus.wire(wires.AMPLIFIER_WATCHDOG).send(wires.ENABLE_ON_V)
+    assert [f.code for f in amplifier.take_faults()] == ['WD']
+
+    amplifier.close()                              # 0 V and disabled, by call, then off the bus
+    assert plant_input[-1] == 0.0 and plant_enable[-1] == 0.0
+    assert not bus.wire(wires.HV_MONITOR).connected and not bus.wire(wires.AMPLIFIER_WATCHDOG).connected
+    assert not amplifier.write(1.0) and plant_input[-1] == 0.0

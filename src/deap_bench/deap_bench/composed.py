@@ -17,7 +17,11 @@ graph as with one ``ros2 run`` per node; every node still runs on its own too.
 Why: the 1 kHz chain plant -> load cell -> HV driver (and controller) then
 costs less CPU than separate processes, at a fraction of their latency (Fast
 DDS delivers within the process without a transport; docs/performance.md;
-``bench/closed_loop_latency.py`` measures both side by side).
+``bench/closed_loop_latency.py`` measures both side by side). The plant and the
+drivers' ``sim`` backends go further: they hand each other the wires' values by
+direct calls (:mod:`deap_common.wire_bus`), with no message at all; the wire
+topics still carry what is watched (a subscriber on ``/sim/amplifier_input_v``
+gets every DAC value), and every other topic is as with one process per node.
 
 Parameters go to each node as with ``ros2 run``: a ``--params-file`` with one
 section per node name (``plant:``, ``load_cell:``, ``hv_amplifier:``,
@@ -90,8 +94,11 @@ def _factories(controller: bool, recorder: bool, ports: tuple[str, str] | None =
             (lambda: _configured(HvAmplifierNode(**_serial(ports[1]))), _hv_shutdown),
         ]
     else:
+        from deap_common.wire_bus import WireBus
         from deap_sim.plant_node import PlantNode
-        out = [(PlantNode, None), (LoadCellNode, None), (HvAmplifierNode, _hv_shutdown)]
+        bus = WireBus()   # the plant's wires as direct calls (module docstring)
+        out = [(lambda: PlantNode(wire_bus=bus), None), (lambda: LoadCellNode(wire_bus=bus), None),
+               (lambda: HvAmplifierNode(wire_bus=bus), _hv_shutdown)]
     if controller:
         from deap_control.controller_node import ForceControllerNode
         out.append((ForceControllerNode, None))

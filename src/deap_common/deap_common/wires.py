@@ -3,7 +3,9 @@
 The wires stand for the electrical signals between the acquisition board and
 the world: the DAC output into the HV amplifier, its enable line, its monitor
 outputs, and the load-cell bridge. Only the ``sim`` backends of the drivers
-and the plant node use them; everything else sees the drivers' topics.
+and the plant node use them; everything else sees the drivers' topics. In the
+composed bench the plant and the backends hand each other the wires' values by
+direct calls (:mod:`deap_common.wire_bus`), and the topics carry what is watched.
 
 Each wire is a std_msgs/Float64 except the load-cell bridge, a
 deap_msgs/WireSample: its value and when the plant sampled it (the end of the

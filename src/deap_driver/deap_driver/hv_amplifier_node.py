@@ -46,6 +46,7 @@ from deap_common import rosutil
 from deap_common.cdr import Wrench
 from deap_common.params import ParamSpec, settings_from_mapping, with_prefix
 from deap_common.scheduling import THREAD_PRIORITY_PARAM
+from deap_common.wire_bus import WireBus
 from deap_driver import diagnostics
 from deap_driver.backends.base import AmplifierBackend
 from deap_driver.hv_safety import (
@@ -92,8 +93,11 @@ def _serial_specs() -> tuple[ParamSpec, ...]:
 class HvAmplifierNode(LifecycleNode):
     """The only node that can put high voltage on the film."""
 
-    def __init__(self, **node_options: Any) -> None:
+    def __init__(self, wire_bus: WireBus | None = None, **node_options: Any) -> None:
+        """``wire_bus``: the ``sim`` backend's wires as direct calls with the plant in this
+        process (:mod:`deap_common.wire_bus`); None: the wire topics."""
         super().__init__('hv_amplifier', **node_options)
+        self._wire_bus = wire_bus
         self.params = rosutil.ParameterBinding(
             self, NODE_PARAMS + HV_SAFETY_PARAMS + _serial_specs(),
             validator=self._validate, on_change=self._on_change)
@@ -240,7 +244,7 @@ class HvAmplifierNode(LifecycleNode):
     def _make_backend(self) -> AmplifierBackend:
         if self.params['backend'] == 'sim':
             from deap_driver.backends.sim import SimAmplifier
-            return SimAmplifier(self)
+            return SimAmplifier(self, wire_bus=self._wire_bus)
         from deap_driver.backends.serial_amplifier import SerialAmplifier, SerialAmplifierSettings
         return SerialAmplifier(settings_from_mapping(SerialAmplifierSettings, self.params.values,
                                                      prefix='serial.'))

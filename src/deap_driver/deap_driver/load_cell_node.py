@@ -30,6 +30,7 @@ from deap_common import rosutil
 from deap_common.clocks import read_clock_pair
 from deap_common.params import ParamSpec, settings_from_mapping, with_prefix
 from deap_common.scheduling import THREAD_PRIORITY_PARAM
+from deap_common.wire_bus import WireBus
 from deap_driver import diagnostics
 from deap_driver.backends.base import LoadCellBackend, Sample
 from deap_driver.load_cell_logic import LOAD_CELL_PARAMS, LoadCellLogic, LoadCellSettings
@@ -52,8 +53,11 @@ def _serial_specs() -> tuple[ParamSpec, ...]:
 class LoadCellNode(Node):
     """Publishes the calibrated force of one load cell."""
 
-    def __init__(self, **node_options: Any) -> None:
+    def __init__(self, wire_bus: WireBus | None = None, **node_options: Any) -> None:
+        """``wire_bus``: the ``sim`` backend's wires as direct calls with the plant in this
+        process (:mod:`deap_common.wire_bus`); None: the wire topics."""
         super().__init__('load_cell', **node_options)
+        self._wire_bus = wire_bus
         self.params = rosutil.ParameterBinding(
             self, NODE_PARAMS + LOAD_CELL_PARAMS + _serial_specs(),
             validator=self._validate, on_change=self._on_change)
@@ -106,7 +110,7 @@ class LoadCellNode(Node):
     def _make_backend(self) -> LoadCellBackend:
         if self.params['backend'] == 'sim':
             from deap_driver.backends.sim import SimLoadCell
-            return SimLoadCell(self, listener=self._on_sample)
+            return SimLoadCell(self, listener=self._on_sample, wire_bus=self._wire_bus)
         from deap_driver.backends.serial_load_cell import SerialLoadCell, SerialLoadCellSettings
         settings = settings_from_mapping(SerialLoadCellSettings, self.params.values,
                                          prefix='serial.')

@@ -4,7 +4,8 @@
 Eq. 12 with its dynamics, film Eqs. 1-9 with Ogden pre-stress Eq. 20 and
 viscoelastic relaxation, breakdown, load cell Eq. 14 with noise and
 quantisation) at a fixed rate from the amplifier input it receives on its
-wire topic to the bridge signal it publishes (``deap_common.wires``), and
+wire topic to the bridge signal it publishes (``deap_common.wires``; in the
+composed bench by direct calls, :mod:`deap_common.wire_bus`), and
 publishes the ground truth on ``/sim/actuator_state``. Each bridge sample
 (deap_msgs/WireSample) is stamped with when it was taken: the end of the
 physics step it is the output of, on the node's ROS clock; the ground truth
@@ -35,6 +36,7 @@ a breakdown the film stays destroyed until ``~/reset`` (std_srvs/Trigger).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from builtin_interfaces.msg import Time
 from rclpy.node import Node
@@ -42,9 +44,11 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from deap_common import rosutil, wires
+from deap_common.cdr import WireValue
 from deap_common.clocks import clock_stamp_ns, read_clock_pair
 from deap_common.params import ParamSpec
 from deap_common.scheduling import THREAD_PRIORITY_PARAM
+from deap_common.wire_bus import WireBus
 from deap_model import Parameters, parameter_specs
 from deap_msgs.msg import ActuatorState, WireSample
 from deap_sim.plant import Plant
@@ -77,10 +81,14 @@ def model_param_specs() -> tuple[ParamSpec, ...]:
 
 
 class PlantNode(Node):
-    """Steps the plant on a timer; wires in, bridge signal and ground truth out."""
+    """Steps the plant on a timer; wires in, bridge signal and ground truth out.
 
-    def __init__(self) -> None:
-        super().__init__('plant')
+    ``wire_bus``: the wires as direct calls with the drivers' ``sim`` backends in the
+    same process (:mod:`deap_common.wire_bus`); None: the wire topics alone.
+    """
+
+    def __init__(self, wire_bus: WireBus | None = None, **node_options: Any) -> None:
+        super().__init__('plant', **node_options)
         model_specs = model_param_specs()
         self._model_names = [s.name for s in model_specs]
         self.params = rosutil.ParameterBinding(
@@ -109,10 +117,19 @@ class PlantNode(Node):
         self._watchdog_tripped = False
         self._state_pub = self.create_publisher(ActuatorState, 'sim/actuator_state',
                                                 rosutil.RELIABLE_QOS)
-        rosutil.subscribe_decoded(self, Float64, wires.AMPLIFIER_INPUT, self._on_input,
-                                  rosutil.RELIABLE_QOS)  # 1 kHz: taken raw
-        self.create_subscription(Float64, wires.AMPLIFIER_ENABLE, self._on_enable,
-                                 rosutil.LATCHED_QOS)   # a level: read as it stands
+        self._bus = wire_bus
+        if wire_bus is None:
+            rosutil.subscribe_decoded(self, Float64, wires.AMPLIFIER_INPUT, self._on_input,
+                                      rosutil.RELIABLE_QOS)  # 1 kHz: taken raw
+            self.create_subscription(Float64, wires.AMPLIFIER_ENABLE,
+                                     lambda msg: self._on_enable(msg.data),
+                                     rosutil.LATCHED_QOS)   # a level: read as it stands
+        else:
+            wire_bus.wire(wires.AMPLIFIER_INPUT).connect(self._on_input)
+            wire_bus.wire(wires.AMPLIFIER_ENABLE).connect(self._on_enable)
+            self._bridge_wire = wire_bus.wire(wires.LOAD_CELL_BRIDGE)
+            self._monitor_wires = (wire_bus.wire(wires.HV_MONITOR), wire_bus.wire(wires.CURRENT_MONITOR))
+            self._watchdog_wire = wire_bus.wire(wires.AMPLIFIER_WATCHDOG)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._timer = self.create_timer(dt_s, self._step)
         self.get_logger().info(
@@ -134,12 +151,18 @@ class PlantNode(Node):
             self._v_sig_v = v_sig_v
             self._watchdog.command()
 
-    def _on_enable(self, msg: Float64) -> None:
-        on = msg.data > wires.ENABLE_THRESHOLD_V
+    def _on_enable(self, level_v: float) -> None:
+        on = level_v > wires.ENABLE_THRESHOLD_V
         self._watchdog.enable(on)
         if on and self._watchdog_tripped:
             self._watchdog_tripped = False
-            self._watchdog_pub.publish(Float64(data=0.0))
+            self._write_watchdog(0.0)
+
+    def _write_watchdog(self, level_v: float) -> None:
+        """The watchdog's trip line: an event, published always (and sent on the bus)."""
+        self._watchdog_pub.publish(Float64(data=level_v))
+        if self._bus is not None:
+            self._watchdog_wire.send(level_v)
 
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         was_broken = self._plant.breakdown
@@ -170,7 +193,7 @@ class PlantNode(Node):
         if watchdog.tick(now_s):
             self._v_sig_v = 0.0
             self._watchdog_tripped = True
-            self._watchdog_pub.publish(Float64(data=wires.ENABLE_ON_V))
+            self._write_watchdog(wires.ENABLE_ON_V)
             self.get_logger().error(
                 f'amplifier watchdog: no input-wire write for {watchdog.silent_s:.3f} s: output '
                 '0 V and disabled until the enable line is written on again')
@@ -184,7 +207,12 @@ class PlantNode(Node):
         bridge.value_v = bridge_v
         bridge.stamp.sec, bridge.stamp.nanosec = divmod(
             clock_stamp_ns(sample_s, now_s, clock_now_ns), 1_000_000_000)
-        self._bridge_pub.publish(bridge)
+        if self._bus is None:
+            self._bridge_pub.publish(bridge)
+        else:
+            self._bridge_wire.send(WireValue(bridge.stamp.sec, bridge.stamp.nanosec, bridge_v))
+            if self._bridge_pub.get_subscription_count():   # watched: published too
+                self._bridge_pub.publish(bridge)
         if self._plant.breakdown and not was_broken:
             self.get_logger().error(
                 f'dielectric breakdown at {self._plant.breakdown_event_voltage_v:.0f} V; '
@@ -194,10 +222,29 @@ class PlantNode(Node):
         if self._steps // monitor_every != before // monitor_every or self._plant.breakdown != was_broken:
             state = self._plant.state
             current_a = wires.BREAKDOWN_CURRENT_A if state.over_current else 0.0
-            self._hv_monitor_pub.publish(Float64(data=state.voltage_v * wires.HV_MONITOR_V_PER_V))
-            self._current_pub.publish(Float64(data=current_a * wires.CURRENT_MONITOR_V_PER_A))
+            self._write_monitors(state.voltage_v * wires.HV_MONITOR_V_PER_V,
+                                 current_a * wires.CURRENT_MONITOR_V_PER_A)
         if self._steps // state_every != before // state_every:
             self._publish_state(bridge.stamp)
+
+    def destroy_node(self) -> None:
+        if self._bus is not None:   # nothing is handed to a node that is gone
+            self._bus.wire(wires.AMPLIFIER_INPUT).disconnect(self._on_input)
+            self._bus.wire(wires.AMPLIFIER_ENABLE).disconnect(self._on_enable)
+        super().destroy_node()
+
+    def _write_monitors(self, hv_v: float, current_v: float) -> None:
+        """The amplifier's two monitor outputs [V]: published, or sent on the bus (and
+        published while watched)."""
+        pubs = (self._hv_monitor_pub, self._current_pub)
+        if self._bus is None:
+            for pub, value_v in zip(pubs, (hv_v, current_v)):
+                pub.publish(Float64(data=value_v))
+            return
+        for wire, pub, value_v in zip(self._monitor_wires, pubs, (hv_v, current_v)):
+            wire.send(value_v)
+            if pub.get_subscription_count():
+                pub.publish(Float64(data=value_v))
 
     def _publish_state(self, stamp: Time) -> None:
         s = self._plant.state

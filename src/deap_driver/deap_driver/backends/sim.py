@@ -14,6 +14,11 @@ board's ``t_us``: the wire's stamp (the plant's ROS clock) moved onto the
 monotonic clock by its age at arrival (:mod:`deap_common.clocks`), so that a
 backlog delivered at once (a stalled process) keeps the 1 ms spacing of its
 samples. The monitor readings are stamped on arrival.
+
+Given a :class:`deap_common.wire_bus.WireBus` (the composed bench: the plant in
+the same process), the backends take the plant's wires as direct calls instead
+of subscriptions, and publish the DAC value only while its topic is watched;
+the enable level, a latched line, is always published.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from std_msgs.msg import Float64
 from deap_common import rosutil, wires
 from deap_common.cdr import WireValue
 from deap_common.clocks import monotonic_stamp_s, read_clock_pair
+from deap_common.wire_bus import WireBus
 from deap_driver.backends.base import AmplifierBackend, AmplifierMonitor, BoardFault, LoadCellBackend, Sample
 from deap_msgs.msg import WireSample
 
@@ -38,12 +44,17 @@ class SimLoadCell(LoadCellBackend):
     """Bridge samples from the plant, as taken; ``listener`` (if set) gets each one at once."""
 
     def __init__(self, node: Node, *, queue_size: int = 10000,
-                 listener: Callable[[Sample], None] | None = None) -> None:
+                 listener: Callable[[Sample], None] | None = None, wire_bus: WireBus | None = None) -> None:
         self._queue: deque[Sample] = deque(maxlen=queue_size)
         self.listener = listener
         self._received = 0
-        self._sub = rosutil.subscribe_decoded(node, WireSample, wires.LOAD_CELL_BRIDGE,
-                                              self._on_bridge, rosutil.SENSOR_PUB_QOS)
+        self._wire = None if wire_bus is None else wire_bus.wire(wires.LOAD_CELL_BRIDGE)
+        if self._wire is None:
+            self._sub = rosutil.subscribe_decoded(node, WireSample, wires.LOAD_CELL_BRIDGE,
+                                                  self._on_bridge, rosutil.SENSOR_PUB_QOS)
+        else:
+            self._sub = None
+            self._wire.connect(self._on_bridge)
         self._node = node
         self._clock_ns = rosutil.clock_ns(node)
 
@@ -63,12 +74,16 @@ class SimLoadCell(LoadCellBackend):
 
     @property
     def connected(self) -> bool:
+        if self._wire is not None:   # the plant in this process, until close
+            return self._wire.connected
         return self._sub is not None and self._node.count_publishers(wires.LOAD_CELL_BRIDGE) > 0
 
     def stats(self) -> dict[str, int | float | str]:
         return {'backend': 'sim', 'received': self._received}
 
     def close(self) -> None:
+        if self._wire is not None:
+            self._wire.disconnect(self._on_bridge)
         if self._sub is not None:
             self._node.destroy_subscription(self._sub)
             self._sub = None
@@ -81,19 +96,26 @@ CLOSE_ACK_TIMEOUT_S = 1.0
 class SimAmplifier(AmplifierBackend):
     """DAC and enable wires into the plant's amplifier; its monitors back."""
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, *, wire_bus: WireBus | None = None) -> None:
         self._node = node
         self._input_pub = node.create_publisher(Float64, wires.AMPLIFIER_INPUT, rosutil.RELIABLE_QOS)
         self._input = Float64()
         self._enable_pub = node.create_publisher(Float64, wires.AMPLIFIER_ENABLE,
                                                  rosutil.LATCHED_QOS)   # a level
-        self._subs = [
-            node.create_subscription(Float64, wires.HV_MONITOR, self._on_hv, rosutil.SENSOR_PUB_QOS),
-            node.create_subscription(Float64, wires.CURRENT_MONITOR, self._on_current,
-                                     rosutil.SENSOR_PUB_QOS),
-            node.create_subscription(Float64, wires.AMPLIFIER_WATCHDOG, self._on_watchdog,
-                                     rosutil.RELIABLE_QOS),
-        ]
+        receivers = ((wires.HV_MONITOR, self._on_hv, rosutil.SENSOR_PUB_QOS),
+                     (wires.CURRENT_MONITOR, self._on_current, rosutil.SENSOR_PUB_QOS),
+                     (wires.AMPLIFIER_WATCHDOG, self._on_watchdog, rosutil.RELIABLE_QOS))
+        self._bus = wire_bus
+        if wire_bus is None:
+            self._subs = [node.create_subscription(Float64, name, lambda msg, take=take: take(msg.data), qos)
+                          for name, take, qos in receivers]
+        else:
+            self._subs = []
+            self._receivers = [(wire_bus.wire(name), take) for name, take, _qos in receivers]
+            for wire, take in self._receivers:
+                wire.connect(take)
+            self._input_wire = wire_bus.wire(wires.AMPLIFIER_INPUT)
+            self._enable_wire = wire_bus.wire(wires.AMPLIFIER_ENABLE)
         self._faults: list[BoardFault] = []
         self._watchdog_high = False
         self._hv_v = math.nan
@@ -103,17 +125,17 @@ class SimAmplifier(AmplifierBackend):
         self._closed = False
         self.over_current_a = wires.BREAKDOWN_CURRENT_A / 2.0
 
-    def _on_hv(self, msg: Float64) -> None:
-        self._hv_v = msg.data / wires.HV_MONITOR_V_PER_V
+    def _on_hv(self, monitor_v: float) -> None:
+        self._hv_v = monitor_v / wires.HV_MONITOR_V_PER_V
         self._stamp_s = time.monotonic()
 
-    def _on_current(self, msg: Float64) -> None:
-        self._current_a = msg.data / wires.CURRENT_MONITOR_V_PER_A
+    def _on_current(self, monitor_v: float) -> None:
+        self._current_a = monitor_v / wires.CURRENT_MONITOR_V_PER_A
         if self._current_a >= self.over_current_a:
             self._over_current = True
 
-    def _on_watchdog(self, msg: Float64) -> None:
-        high = msg.data > wires.ENABLE_THRESHOLD_V
+    def _on_watchdog(self, level_v: float) -> None:
+        high = level_v > wires.ENABLE_THRESHOLD_V
         if high and not self._watchdog_high:
             self._faults.append(BoardFault(time.monotonic(), 'WD',
                                            'amplifier watchdog: no V_sig for 0.5 s'))
@@ -126,14 +148,22 @@ class SimAmplifier(AmplifierBackend):
     def write(self, v_sig_v: float) -> bool:
         if self._closed:
             return False
-        self._input.data = float(v_sig_v)
-        self._input_pub.publish(self._input)  # re-used: publish() copies it
+        self._input.data = v_sig_v = float(v_sig_v)
+        if self._bus is None:
+            self._input_pub.publish(self._input)  # re-used: publish() copies it
+        else:
+            self._input_wire.send(v_sig_v)
+            if self._input_pub.get_subscription_count():   # watched: published too
+                self._input_pub.publish(self._input)
         return True
 
     def set_enabled(self, enabled: bool) -> bool:
         if self._closed:
             return False
-        self._enable_pub.publish(Float64(data=wires.ENABLE_ON_V if enabled else 0.0))
+        level_v = wires.ENABLE_ON_V if enabled else 0.0
+        self._enable_pub.publish(Float64(data=level_v))
+        if self._bus is not None:
+            self._enable_wire.send(level_v)
         return True
 
     def read_monitor(self) -> AmplifierMonitor | None:
@@ -145,6 +175,8 @@ class SimAmplifier(AmplifierBackend):
 
     @property
     def connected(self) -> bool:
+        if self._bus is not None:
+            return not self._closed and self._input_wire.connected
         return not self._closed and self._node.count_subscribers(wires.AMPLIFIER_INPUT) > 0
 
     def stats(self) -> dict[str, int | float | str]:
@@ -165,3 +197,6 @@ class SimAmplifier(AmplifierBackend):
         # The publishers stay until the node goes.
         for sub in self._subs:
             self._node.destroy_subscription(sub)
+        if self._bus is not None:
+            for wire, take in self._receivers:
+                wire.disconnect(take)

@@ -53,3 +53,16 @@ def test_yaml_matches_declared_defaults(path, node, specs):
     for name, value in values.items():
         assert value == pytest.approx(declared[name]) if isinstance(value, float) \
             else value == declared[name], name
+
+
+@pytest.mark.parametrize('profile', ['fastdds_localhost.xml', 'fastdds_network.xml'])
+def test_the_dds_profiles_give_every_socket_4_mib(profile):
+    """With the OS's 208 KiB a busy machine's receive thread overflows its socket and drops
+    datagrams, and a reliable topic then stops until the sample is repaired (docs/dds.md)."""
+    import xml.etree.ElementTree as ET
+    ns = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    root = ET.parse(SRC / 'deap_bench' / 'config' / 'dds' / profile).getroot()
+    descriptors = root.findall('f:transport_descriptors/f:transport_descriptor', ns)
+    assert len(descriptors) == 1
+    sizes = {tag: int(descriptors[0].find(f'f:{tag}', ns).text) for tag in ('sendBufferSize', 'receiveBufferSize')}
+    assert sizes == {'sendBufferSize': 4 * 1024 * 1024, 'receiveBufferSize': 4 * 1024 * 1024}

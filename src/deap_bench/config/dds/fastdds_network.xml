@@ -17,6 +17,11 @@
       <transport_id>deap_udp_network</transport_id>
       <type>UDPv4</type>
       <maxInitialPeersRange>32</maxInitialPeersRange>
+      <!-- 4 MiB socket buffers (the kernel caps them at net.core.rmem_max/wmem_max):
+           with the OS's 208 KiB a receive thread that waits some 100 ms for a CPU
+           overflows its socket and a datagram is dropped (docs/dds.md) -->
+      <sendBufferSize>4194304</sendBufferSize>
+      <receiveBufferSize>4194304</receiveBufferSize>
     </transport_descriptor>
   </transport_descriptors>
   <participant profile_name="deap_bench_network" is_default_profile="true">

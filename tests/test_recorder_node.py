@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import signal
-import struct
 import time
 from pathlib import Path
 
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy, qos_profile_sensor_data
-from std_msgs.msg import Float64, String
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Float64, Float64MultiArray, String
 
 from deap_bag import BagReader
 from deap_bag.run_config import config_from_record
@@ -59,6 +59,12 @@ def stop(process) -> None:
     assert process.wait(15.0) == 0, process.output()[-3000:]
 
 
+#: Doubles in each message of the burst: 8 KB, so that the 1500 sent while the recorder is frozen
+#: (12 MB) overflow its socket's receive buffer (the profile's 4 MiB, 8 MiB as the kernel counts
+#: it) as well as the publisher's history of 100.
+BURST_DOUBLES = 1000
+
+
 def test_drops_are_counted_against_the_publisher(ros_graph, tmp_path):
     """A recorder frozen (SIGSTOP) while a depth-100 reliable publisher sends 1500 messages
     cannot take or acknowledge them: what neither the publisher's history (100) nor the
@@ -68,14 +74,16 @@ def test_drops_are_counted_against_the_publisher(ros_graph, tmp_path):
     bag = tmp_path / 'drops'
     recorder = ros_graph.launch('deap_bench', 'recorder', params={
         'bag': str(bag), 'topics': ['/burst'], 'nodes': ['/absent'], 'config_timeout_s': 0.0})
-    pub = probe.publisher(Float64, '/burst', rosutil.SENSOR_PUB_QOS)  # keep last 100, reliable
+    pub = probe.publisher(Float64MultiArray, '/burst', rosutil.SENSOR_PUB_QOS)  # keep last 100, reliable
     probe.wait_for_subscribers(pub, 1, timeout=20.0)
     sent = 0
+    msg = Float64MultiArray(data=[0.0] * BURST_DOUBLES)
 
     def send(count: int) -> None:
         nonlocal sent
         for _ in range(count):
-            pub.publish(Float64(data=float(sent)))
+            msg.data[0] = float(sent)
+            pub.publish(msg)
             sent += 1
             time.sleep(0.0005)  # pacing of a 2 kHz stream, not synchronisation
 
@@ -92,7 +100,7 @@ def test_drops_are_counted_against_the_publisher(ros_graph, tmp_path):
     stop(recorder)
     stats = stats_of(bag)['topics']['/burst']
     with BagReader(bag) as reader:
-        values = [struct.unpack_from('<d', m.data, 4)[0] for m in reader.iter_raw(['/burst'])]
+        values = [deserialize_message(m.data, Float64MultiArray).data[0] for m in reader.iter_raw(['/burst'])]
     assert stats['received'] == len(values)
     assert stats['lost'] > 0
     assert stats['received'] + stats['lost'] == sent == 1900

@@ -8,6 +8,9 @@ from typing import Any
 
 from .bag_metadata import METADATA_FILENAME, MetadataError, read_metadata_file
 
+#: A file of the bag while the writer writes its header; it is renamed to its ``.mcap`` name then.
+OPENING_SUFFIX = '.opening'
+
 
 class BagError(ValueError):
     """The path is not a readable rosbag2 MCAP bag."""

@@ -31,7 +31,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from rosbags.typesys.store import Typestore
 
-from .bag_folder import BagError, resolve_bag
+from .bag_folder import OPENING_SUFFIX, BagError, resolve_bag
 from .bag_metadata import METADATA_FILENAME
 from .columnar import decode_columns
 from .mcap_scan import ChannelInfo, Damage, McapFile, McapFormatError, McapScan, SchemaInfo, Segment, holds_nothing
@@ -112,6 +112,13 @@ class BagReader:
         self.path = Path(path)
         self.bag_dir, files, self.bag_metadata, self.warnings = resolve_bag(self.path)
         self.files = list(files)
+        # a writer killed while it opened its next file (at a split) leaves it under its
+        # temporary name: every file listed may be finished, yet the recording did not end
+        self._opening = (sorted(p.name for p in self.bag_dir.glob('*.mcap' + OPENING_SUFFIX))
+                         if self.path.is_dir() else [])
+        for name in self._opening:
+            self.warnings.append(f'{self.bag_dir / name}: the recording ended as it opened this file '
+                                 '(it holds no message and is left out)')
         self._mcaps: list[McapFile] = []
         self._indexed: list[bool] = []
         self._typestore = typestore
@@ -271,15 +278,17 @@ class BagReader:
 
     @property
     def complete(self) -> bool:
-        """True if the writer finished every file (its DataEnd record or footer is there).
+        """True if the writer finished every file (its DataEnd record or footer is there)
+        and was not stopped opening another.
 
         A finished file may still be damaged: see :attr:`damage`."""
-        return all(mc.scan.complete for mc in self._mcaps)
+        return not self._opening and all(mc.scan.complete for mc in self._mcaps)
 
     @property
     def problems(self) -> list[str]:
         """Why files end early (empty for a finished bag)."""
-        return [f'{mc.path.name}: {mc.scan.problem}' for mc in self._mcaps if mc.scan.problem]
+        return ([f'{mc.path.name}: {mc.scan.problem}' for mc in self._mcaps if mc.scan.problem]
+                + [f'{name}: the recording ended as it opened this file' for name in self._opening])
 
     @property
     def damage(self) -> list[tuple[Path, Damage]]:

@@ -52,6 +52,7 @@ from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 from rosbags.typesys.store import Typestore
 
+from .bag_folder import OPENING_SUFFIX
 from .bag_metadata import (
     FileRecordInfo,
     TopicRecordInfo,
@@ -79,8 +80,6 @@ DEFAULT_FLUSH_BYTES = 128 * 1024
 DEFAULT_METADATA_INTERVAL_S = 5.0
 #: rosbag2 refuses a split size below 86 KiB (``max_bagfile_size`` of the storage options).
 MIN_SPLIT_BYTES = 86 * 1024
-#: A file of the bag while its header is written; it is renamed to its ``.mcap`` name then.
-OPENING_SUFFIX = '.opening'
 
 _COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
 _LIBRARY = 'deap_bag.writer'

@@ -229,6 +229,10 @@ def test_a_writer_stopped_as_it_opens_a_split_file_leaves_no_empty_mcap(tmp_path
     with BagReader(bag) as reader:
         assert [m.log_time_ns for m in reader.iter_raw()][-1] >= T0 + 999_000_000
         assert reader.message_count >= 1000
+        # run_0.mcap is finished, yet the recording did not end: the bag says so
+        assert not reader.complete
+        assert reader.problems == ['run_1.mcap.opening: the recording ended as it opened this file']
+        assert any('run_1.mcap.opening: the recording ended as it opened' in w for w in reader.warnings)
 
 
 def test_an_empty_mcap_file_of_a_killed_recording_is_left_out_with_a_warning(tmp_path):

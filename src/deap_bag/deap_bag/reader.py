@@ -116,7 +116,7 @@ class BagReader:
         # temporary name: every file listed may be finished, yet the recording did not end
         self._opening = (sorted(p.name for p in self.bag_dir.glob('*.mcap' + OPENING_SUFFIX))
                          if self.path.is_dir() else [])
-        for name in self._opening:
+        for name in self._opening:   # said here only: info, export and recover print warnings and problems
             self.warnings.append(f'{self.bag_dir / name}: the recording ended as it opened this file '
                                  '(it holds no message and is left out)')
         self._mcaps: list[McapFile] = []
@@ -287,8 +287,7 @@ class BagReader:
     @property
     def problems(self) -> list[str]:
         """Why files end early (empty for a finished bag)."""
-        return ([f'{mc.path.name}: {mc.scan.problem}' for mc in self._mcaps if mc.scan.problem]
-                + [f'{name}: the recording ended as it opened this file' for name in self._opening])
+        return [f'{mc.path.name}: {mc.scan.problem}' for mc in self._mcaps if mc.scan.problem]
 
     @property
     def damage(self) -> list[tuple[Path, Damage]]:

@@ -231,8 +231,8 @@ def test_a_writer_stopped_as_it_opens_a_split_file_leaves_no_empty_mcap(tmp_path
         assert reader.message_count >= 1000
         # run_0.mcap is finished, yet the recording did not end: the bag says so
         assert not reader.complete
-        assert reader.problems == ['run_1.mcap.opening: the recording ended as it opened this file']
-        assert any('run_1.mcap.opening: the recording ended as it opened' in w for w in reader.warnings)
+        assert sum('run_1.mcap.opening: the recording ended as it opened' in line
+                   for line in reader.warnings + reader.problems) == 1   # one line where info prints both
 
 
 def test_an_empty_mcap_file_of_a_killed_recording_is_left_out_with_a_warning(tmp_path):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import tempfile
 import time
 
 import pytest
@@ -20,6 +21,7 @@ from deap_common.machine_probe import (
     RESULT_FILE,
     MachineProbe,
     ProbeResult,
+    _read_all,
     covered_s,
     cpu_steal_s,
     cpu_times_s,
@@ -134,6 +136,41 @@ def test_a_probe_that_is_late_at_every_wake_up_is_never_held_up_by_its_own_outpu
     late = result.late[probe.cpus[0]]
     assert len(late) >= 1000 and result.per_cpu[probe.cpus[0]]['wakeups'] >= 1000
     assert max(hi - lo for lo, hi in late) < 1.0, max(hi - lo for lo, hi in late)
+
+
+class _ProbeWritingAtEveryChance:
+    """A probe's file whose probe writes a line whenever the reader moves the shared offset: a
+    probe on a real-time priority preempts its reader anywhere, between a seek and a read too."""
+
+    LINE = b'{"from_s": 1.0, "to_s": 2.0}\n'
+
+    def __init__(self, file) -> None:
+        self.file = file
+
+    def fileno(self) -> int:
+        return self.file.fileno()
+
+    def seek(self, *args):
+        at = self.file.seek(*args)
+        os.write(self.file.fileno(), self.LINE)   # the probe's fd shares this offset
+        return at
+
+    def read(self, *args):
+        return self.file.read(*args)
+
+
+def test_reading_a_probe_s_file_never_loses_its_ready_line():
+    """The probe writes through a copy of the reader's descriptor (one file offset for both).
+    Read with a seek(0), a line the probe writes between that seek and the read goes over its
+    ready line, and the probe seems never to start."""
+    with tempfile.TemporaryFile('w+', encoding='utf-8') as file:
+        os.write(file.fileno(), b'{"ready": true}\n')
+        out = _ProbeWritingAtEveryChance(file)
+        for _ in range(3):
+            assert _read_all(out).startswith('{"ready": true}\n')
+            os.write(file.fileno(), out.LINE)     # the probe's next late wake-up, at its offset
+        lines = _read_all(out).splitlines()
+    assert lines == ['{"ready": true}', *[out.LINE.decode().strip()] * 3]
 
 
 def test_a_step_says_how_much_of_its_largest_gap_the_machine_was_paused(tmp_path):

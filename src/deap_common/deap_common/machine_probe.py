@@ -281,9 +281,18 @@ class MachineProbe:
 
 
 def _read_all(out: IO[str]) -> str:
-    """All a probe has written to its file so far."""
-    out.seek(0)
-    return out.read()
+    """All a probe has written to its file so far.
+
+    Read with ``os.pread`` from offset 0, leaving the file offset alone: the probe writes
+    through a copy of the same descriptor, so both share one offset, and a probe (on a real-time
+    priority) that wrote between a ``seek(0)`` here and the read would put its line over the
+    start of the file, its ``ready`` line among them.
+    """
+    fd, chunks, offset = out.fileno(), [], 0
+    while chunk := os.pread(fd, 1 << 16, offset):
+        chunks.append(chunk)
+        offset += len(chunk)
+    return b''.join(chunks).decode('utf-8', errors='replace')
 
 
 def cpu_times_s(cpu: int, stat: Path = Path('/proc/stat')) -> dict[str, float]:

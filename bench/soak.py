@@ -2,14 +2,19 @@
 """A soak run: the composed simulated bench with its controller and recorder, for hours.
 
 ``ros2 run deap_bench bench --controller --recorder`` holds a repeating staircase of set
-points (:data:`LEVELS_N`, one level every ``--step-s``) for ``--duration`` seconds; the
+points (:data:`LEVELS_N`, one level every ``--step-s``) with the nonlinear law (:data:`LAW`:
+the paper's PID rings at 3.4 N and below, and the HV driver's oscillation detector latches
+it, as in the demo) for ``--duration`` seconds; the
 recorder splits its bag every ``--split-s`` (``max_bag_duration``). Every ``--sample-s`` the
 benchmark samples the bench process's CPU and resident memory; at the end it reads the
 split bag back, one batch at a time, and reports:
 
 * the samples lost per 1 kHz stamped topic (``/load_cell/wrench``, ``/controller/state``):
   the gaps of their header stamps, in sample periods, less one each;
-* the largest loop gap (between consecutive load-cell stamps) in each hour;
+* the largest loop gap (between consecutive load-cell stamps) in each hour, and how many
+  gaps exceed 10, 20 and 100 ms;
+* how long the amplifier was not live (``/controller/state``'s ``actuator_live``: an HV
+  fault latched, a breakdown) and the controller faulted (its ``fault``: a stale load cell);
 * CPU (% of a core) and memory over time, and their slopes (a leak shows as a slope of the
   memory, per hour);
 * the bag's size and files.
@@ -38,6 +43,12 @@ from deap_bench.starter import SIM_BENCH_NODES, BenchConfig, BenchStarter
 
 #: The staircase the bench holds, over and over [N] (the paper's levels, 4.3 to 3.1 N and back).
 LEVELS_N = (4.3, 4.0, 3.7, 3.4, 3.1, 3.4, 3.7, 4.0)
+#: The law that holds them.
+LAW = 'nonlinear'
+#: The memory's slope is also given from this far into the run [s].
+WARMUP_S = 600.0
+#: Loop gaps counted by length [ms].
+GAP_THRESHOLDS_MS = (10, 20, 100)
 #: The 1 kHz topics whose header stamps give the samples lost, and their period [s].
 STAMPED = {'/load_cell/wrench': 1e-3, '/controller/state': 1e-3}
 
@@ -66,7 +77,7 @@ def run_bench(bag: Path, duration_s: float, step_s: float, split_s: float, sampl
 
     from deap_common import rosutil
     nodes = {name: node_config(name) for name in SIM_BENCH_NODES}
-    nodes['force_controller'] = node_config('force_controller')
+    nodes['force_controller'] = node_config('force_controller', params={'controller_type': LAW})
     nodes['recorder'] = node_config('recorder', params={'bag': str(bag), 'max_bag_duration': float(split_s)})
     with BenchStarter() as starter:
         observer = bench_observer('soak_observer', starter.domain_id)
@@ -98,18 +109,28 @@ def run_bench(bag: Path, duration_s: float, step_s: float, split_s: float, sampl
 
 
 def read_back(bag: Path) -> dict[str, Any]:
-    """Samples lost per stamped topic and the largest loop gap per hour, from the split bag."""
+    """Samples lost per stamped topic, the loop gaps, and the samples the amplifier was not live
+    and the controller faulted, from the split bag."""
+    import numpy as np
+
     from deap_bag.columnar import STAMP_FIELDS, header_stamp_ns
     from deap_bag.reader import BagReader
     lost = dict.fromkeys(STAMPED, 0)
     counts = dict.fromkeys(STAMPED, 0)
     previous: dict[str, int] = {}
     gaps_by_hour: dict[int, float] = {}
+    gaps_over = dict.fromkeys(GAP_THRESHOLDS_MS, 0)
+    not_live = faulted = 0
     first_ns: int | None = None
+    fields = {topic: list(STAMP_FIELDS) for topic in STAMPED}
+    fields['/controller/state'] += ['actuator_live', 'fault']
     with BagReader(bag) as reader:
         files = [f.name for f in reader.files]
-        for batch in reader.column_batches(STAMPED, dict.fromkeys(STAMPED, list(STAMP_FIELDS))):
+        for batch in reader.column_batches(STAMPED, fields):
             for topic, cols in batch.items():
+                if topic == '/controller/state':
+                    not_live += int(np.count_nonzero(~np.asarray(cols.fields['actuator_live'], dtype=bool)))
+                    faulted += int(np.count_nonzero(np.asarray(cols.fields['fault'], dtype=bool)))
                 ns = header_stamp_ns(cols.fields)
                 ns.sort()
                 if topic in previous:
@@ -125,10 +146,13 @@ def read_back(bag: Path) -> dict[str, Any]:
                     if topic == '/load_cell/wrench':
                         hour = int((a - first_ns) // 3_600_000_000_000)
                         gaps_by_hour[hour] = max(gaps_by_hour.get(hour, 0.0), gap * 1e-6)
+                        for threshold in GAP_THRESHOLDS_MS:
+                            gaps_over[threshold] += gap * 1e-6 > threshold
                 counts[topic] += len(ns)
                 previous[topic] = ns_all[-1]
     return {'files': files, 'messages': counts, 'lost_samples': lost,
             'largest_loop_gap_ms_per_hour': [gaps_by_hour[h] for h in sorted(gaps_by_hour)],
+            'loop_gaps_over_ms': gaps_over, 'not_live_samples': not_live, 'controller_fault_samples': faulted,
             'bag_bytes': sum(f.stat().st_size for f in bag.iterdir())}
 
 
@@ -157,14 +181,23 @@ def main(argv: list[str] | None = None) -> int:
                                 'cpu_pct_slope_per_hour': slope_per_hour(t, [s['cpu_pct'] for s in samples]),
                                 'rss_mb_first': samples[0]['rss_bytes'] / 1e6 if samples else math.nan,
                                 'rss_mb_last': samples[-1]['rss_bytes'] / 1e6 if samples else math.nan,
-                                'rss_mb_slope_per_hour': slope_per_hour(t, [s['rss_bytes'] / 1e6 for s in samples])},
+                                'rss_mb_slope_per_hour': slope_per_hour(t, [s['rss_bytes'] / 1e6 for s in samples]),
+                                # after the start-up's growth (the allocator's arenas, the first file)
+                                'rss_mb_slope_per_hour_after_warmup_s': WARMUP_S,
+                                'rss_mb_slope_per_hour_after_warmup': slope_per_hour(
+                                    [s['t_s'] for s in samples if s['t_s'] >= WARMUP_S],
+                                    [s['rss_bytes'] / 1e6 for s in samples if s['t_s'] >= WARMUP_S])},
               'machine': machine_info()}
     b = result['bench_process']
     print(f"soak {args.duration:.0f} s: {len(back['files'])} files, {back['bag_bytes'] / 1e9:.2f} GB; "
           f"lost samples {back['lost_samples']}; largest loop gap per hour "
-          f"{[round(g, 1) for g in back['largest_loop_gap_ms_per_hour']]} ms; bench CPU {b['cpu_pct_mean']:.0f} % "
+          f"{[round(g, 1) for g in back['largest_loop_gap_ms_per_hour']]} ms (gaps over "
+          f"{', '.join(f'{k} ms: {v}' for k, v in back['loop_gaps_over_ms'].items())}); amplifier not live "
+          f"{back['not_live_samples'] / 1000:.3f} s, controller faulted "
+          f"{back['controller_fault_samples'] / 1000:.3f} s ({LAW}); bench CPU {b['cpu_pct_mean']:.0f} % "
           f"(slope {b['cpu_pct_slope_per_hour']:+.1f} points/h), memory {b['rss_mb_first']:.0f} -> "
-          f"{b['rss_mb_last']:.0f} MB (slope {b['rss_mb_slope_per_hour']:+.1f} MB/h)")
+          f"{b['rss_mb_last']:.0f} MB (slope {b['rss_mb_slope_per_hour']:+.1f} MB/h; after {WARMUP_S:.0f} s "
+          f"{b['rss_mb_slope_per_hour_after_warmup']:+.1f} MB/h)")
     print(f'wrote {write_result("soak", result, args.out)}')
     return 0
 

@@ -128,9 +128,14 @@ def bag_metadata_dict(
     }
 
 
+#: libyaml's emitter where PyYAML has it (its wheels do), ten times faster than the Python one:
+#: the recorder rewrites ``metadata.yaml`` on the writing thread.
+_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+
+
 def dump_yaml(data: Mapping[str, Any]) -> str:
     """Dump in block style, keys in insertion order (as yaml-cpp does)."""
-    return yaml.safe_dump(dict(data), sort_keys=False, default_flow_style=False, width=1 << 16)
+    return yaml.dump(dict(data), Dumper=_DUMPER, sort_keys=False, default_flow_style=False, width=1 << 16)
 
 
 def serialized_metadata(data: Mapping[str, Any]) -> str:

@@ -23,9 +23,12 @@ Splitting. With ``max_bag_size`` [bytes] and/or ``max_bag_duration_s`` (rosbag2'
 ``--max-bag-size`` and ``--max-bag-duration``), the file is finished (summary and footer) at
 the first flush after it reaches either bound, and the next one opened: each file is a
 complete MCAP file of its own (header, schemas, channels, the ``rosbag2`` and recording
-records; the run's configuration is in the first). The finished file is synced to the disk
-and closed in a thread of its own; ``metadata.yaml`` lists every file with its span and count.
-A killed recorder's finished files are whole; it loses what the last one held unflushed.
+records; the run's configuration is in the first). The file is finished (its summary and
+footer written), synced to the disk and closed in a thread of its own, so that the writing
+thread -- in the composed bench, the 1 kHz loop's -- is not held up by it; ``metadata.yaml``
+lists every file with its span and count. A killed recorder loses what the last file held
+unflushed; a file it had split from but not yet finished has every chunk and no summary, and
+is read by scanning.
 
 Crash safety. The open chunk lives in memory only; everything else is in the file. The
 chunk is closed and handed to the operating system (``write`` + ``flush``; then ``fsync``
@@ -125,8 +128,14 @@ class _Fsyncer(threading.Thread):
         self.join()
 
 
-def _retire(file: Any, fsyncer: _Fsyncer | None) -> None:
-    """``fsync`` and close a finished file (its fsync thread stopped first), off the writing thread."""
+def _retire(mcap: McapWriter, file: Any, fsyncer: _Fsyncer | None, serialized: str) -> None:
+    """Finish a file the bag has split from, off the writing thread: its last ``rosbag2``
+    metadata record, its summary and footer (``McapWriter.finish``: an index record for every
+    chunk, about 40 ms of Python for the 12 000 chunks of ten minutes at 1 kHz), then ``fsync``
+    and close (its fsync thread stopped first)."""
+    mcap.add_metadata('rosbag2', {'serialized_metadata': serialized})
+    mcap.finish()
+    file.flush()
     if fsyncer is not None:
         fsyncer.stop()
     try:
@@ -326,15 +335,17 @@ class BagWriter:
                     and current.end_ns - current.start_ns >= self.max_bag_duration_ns)
 
     def _split(self) -> None:
-        """Finish the open file (its fsync and close in a thread of its own) and open the next."""
-        self._mcap.add_metadata('rosbag2', {'serialized_metadata': serialized_metadata(self._bag_metadata())})
-        self._mcap.finish()
-        self._file.flush()
-        retire = threading.Thread(target=_retire, args=(self._file, self._fsyncer), name='bag-retire', daemon=True)
-        retire.start()
-        self._retiring = [t for t in self._retiring if t.is_alive()] + [retire]
+        """Hand the open file to a thread of its own that finishes it (:func:`_retire`), and open
+        the next: the writing thread (in the composed bench, the loop's) only opens the next file.
+        Every chunk of the old file is in the OS already; a recording killed before the thread
+        finishes it leaves a file without its summary, which the reader scans."""
+        serialized = serialized_metadata(self._bag_metadata())
+        retire = threading.Thread(target=_retire, args=(self._mcap, self._file, self._fsyncer, serialized),
+                                  name='bag-retire', daemon=True)
         self._open_file(None)
         write_metadata_file(self.path, self._bag_metadata(), fsync=False)
+        retire.start()     # after the next file is open: the two would share the GIL
+        self._retiring = [t for t in self._retiring if t.is_alive()] + [retire]
 
     # -- topics ----------------------------------------------------------------------------
     def add_topic(

@@ -133,12 +133,49 @@ def test_a_killed_writer_loses_under_100_ms_of_its_last_file_only(tmp_path):
         child.wait(10)
     files = sorted(bag.glob('run_*.mcap'), key=lambda p: int(p.stem.split('_')[1]))
     assert len(files) >= 4
-    assert all(finished(p) for p in files[:-1]) and not finished(files[-1])
+    # the file before the last may still be being finished by its thread as the kill came (it has
+    # every chunk then, and is scanned)
+    assert all(finished(p) for p in files[:-2]) and not finished(files[-1])
     with BagReader(bag) as r:
         last_ns = r.end_ns
         counts = [sum(1 for _ in BagReader(p).iter_raw()) for p in files[:-1]]
     assert killed_ns - last_ns < 100_000_000
     assert all(c >= 400 for c in counts), counts   # ~500 messages in each finished file
+
+
+def test_the_split_leaves_finishing_the_old_file_to_a_thread_of_its_own(tmp_path, monkeypatch):
+    import threading
+
+    from mcap.writer import Writer
+    real_finish = Writer.finish
+    release = threading.Event()
+    finishing: list[str] = []
+
+    def held_finish(self):
+        finishing.append(threading.current_thread().name)
+        assert release.wait(10.0)
+        real_finish(self)
+    monkeypatch.setattr(Writer, 'finish', held_finish)
+    bag = tmp_path / 'run'
+    w = BagWriter(bag, fsync=False, clock=lambda: 0.0, max_bag_duration_s=1.0)
+    for i in range(1500):   # the split after 1 s: the writes go on while run_0.mcap is finished
+        w.write('/x', cdr(i), T0 + i * 1_000_000, msgtype=FLOAT)
+    assert [p.name for p in w.mcap_paths] == ['run_0.mcap', 'run_1.mcap']
+    deadline = time.monotonic() + 10.0
+    while not finishing:
+        assert time.monotonic() < deadline, 'nothing finishes run_0.mcap'
+        time.sleep(0.01)
+    assert finishing == ['bag-retire']
+    assert not finished(bag / 'run_0.mcap')
+    with BagReader(bag) as reader:        # read meanwhile: run_0.mcap by scanning
+        assert reader.message_count >= 1000
+    release.set()
+    w.close()
+    assert finishing == ['bag-retire', 'MainThread']    # the last file at close
+    assert finished(bag / 'run_0.mcap') and finished(bag / 'run_1.mcap')
+    with BagReader(bag) as reader:
+        assert reader.complete
+        assert [m.log_time_ns for m in reader.iter_raw()] == [T0 + i * 1_000_000 for i in range(1500)]
 
 
 def test_without_metadata_yaml_the_files_are_read_in_the_order_they_were_written(tmp_path):

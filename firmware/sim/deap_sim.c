@@ -9,16 +9,28 @@
  *   - the HV enable line (PA0): every change is reported;
  *   - the HV and current monitors: the MCU ADC pins A0/A1, set on stdin.
  *
- * Simulated time is paced to wall time (--speed, 0 = as fast as possible).
+ * Simulated time is paced to wall time (speed, 0 = as fast as possible): the
+ * harness sleeps while the simulated clock is ahead of the wall clock times
+ * speed, and runs as fast as it can while behind; it never skips simulated
+ * time, so a slow machine slows the board instead of breaking its timing.
+ *
+ *   - a plant in lock-step on request (the fifth argument "plant"): every 1 ms
+ *     of simulated time the harness writes "t=<sim_us> plant <dac_code> <enable>"
+ *     and waits for "step <counts> <hv_monitor_mV> <current_monitor_mV>" on
+ *     stdin before it runs the MCU on, so the plant (deap_bench.hil) is
+ *     stepped on the MCU's clock, whatever the wall clock does;
  *
  *   - a noisy amplifier link on request: the next fault line, or the next monitor
  *     line that says "faulted", with one bit flipped or dropped.
  *
  * stdin:  counts <n> | adc <channel> <mV> | stats | quit
+ *         step <counts> <hv_mV> <current_mV>   the plant's answer (plant mode): the
+ *                                     bridge counts, the A0 and A1 pin voltages
  *         corrupt F|MF <byte> <bit>   flip bit <bit> of byte <byte> of the next F line
  *                                     (F) or the next M line with state F (MF) on UART1
  *         drop F|MF                   drop the next such line
  * stdout: ready <load_cell_path> <amplifier_path>
+ *         t=<sim_us> plant <dac_code> <enable>   (plant mode) one request per 1 ms
  *         t=<sim_us> dac <code> | t=<sim_us> enable <0|1> | t=<sim_us> ads1220 config <r0..r3>
  *         t=<sim_us> host <line>      each line the host sent on the amplifier link
  *         t=<sim_us> board <line>     each F line the board sent (as sent, before any flip)
@@ -291,9 +303,12 @@ static void spi_hook(struct avr_irq_t *irq, uint32_t value, void *param)
     avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_INPUT), reply);
 }
 
+static bool enable_level;
+
 static void enable_hook(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq; (void)param;
+    enable_level = value != 0;
     printf("t=%llu enable %u\n", (unsigned long long)sim_us(), value ? 1u : 0u);
     fflush(stdout);
 }
@@ -301,11 +316,17 @@ static void enable_hook(struct avr_irq_t *irq, uint32_t value, void *param)
 /* ---------------------------------------------------------------- control */
 static double wall_start;
 static bool quit;
+static bool step_answered;     /* plant mode: the answer to the last request came */
 
 static void control_line(char *line)
 {
-    long a, b;
-    if (sscanf(line, "counts %ld", &a) == 1) {
+    long a, b, c;
+    if (sscanf(line, "step %ld %ld %ld", &a, &b, &c) == 3) {
+        bridge_counts = (int32_t)a;
+        avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, 0), (uint32_t)b);
+        avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, 1), (uint32_t)c);
+        step_answered = true;
+    } else if (sscanf(line, "counts %ld", &a) == 1) {
         bridge_counts = (int32_t)a;
     } else if (sscanf(line, "adc %ld %ld", &a, &b) == 2) {
         avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, (int)a), (uint32_t)b);
@@ -333,12 +354,13 @@ static void control_line(char *line)
     }
 }
 
-static void control_pump(void)
+/* Read and act on what stdin holds; wait up to timeout_ms (-1: until something comes). */
+static void control_pump(int timeout_ms)
 {
     static char buf[1024];
     static size_t len;
     struct pollfd p = {.fd = 0, .events = POLLIN};
-    if (poll(&p, 1, 0) <= 0)
+    if (poll(&p, 1, timeout_ms) <= 0)
         return;
     ssize_t n = read(0, buf + len, sizeof buf - 1 - len);
     if (n <= 0) {
@@ -358,14 +380,31 @@ static void control_pump(void)
         len = 0;
 }
 
+/* Plant mode: ask for the plant's step over the last 1 ms and wait for its answer. The
+ * DAC code is the last one the MCU latched (0 before the first), the enable the PA0 level. */
+static void plant_exchange(void)
+{
+    unsigned code = dac_code_reported == 0xffff ? 0u : dac_code_reported;
+    printf("t=%llu plant %u %u\n", (unsigned long long)sim_us(), code, enable_level ? 1u : 0u);
+    fflush(stdout);
+    step_answered = false;
+    while (!step_answered && !quit)
+        control_pump(-1);
+}
+
 int main(int argc, char **argv)
 {
     if (argc < 4) {
-        fprintf(stderr, "usage: %s <firmware.elf> <load_cell_link> <amplifier_link> [speed]\n",
+        fprintf(stderr, "usage: %s <firmware.elf> <load_cell_link> <amplifier_link> [speed [plant]]\n",
                 argv[0]);
         return 2;
     }
     double speed = argc > 4 ? atof(argv[4]) : 1.0;
+    bool plant_mode = argc > 5 && strcmp(argv[5], "plant") == 0;
+    if (argc > 5 && !plant_mode) {
+        fprintf(stderr, "unknown mode %s (the only one is: plant)\n", argv[5]);
+        return 2;
+    }
     elf_firmware_t fw;
     memset(&fw, 0, sizeof fw);
     if (elf_read_firmware(argv[1], &fw) != 0) {
@@ -396,7 +435,8 @@ int main(int argc, char **argv)
     fflush(stdout);
     wall_start = wall_now();
     const avr_cycle_count_t chunk = avr->frequency / 2000;   /* 0.5 ms of simulated time */
-    avr_cycle_count_t next = chunk;
+    const avr_cycle_count_t plant_period = avr->frequency / 1000;   /* the plant's 1 ms step */
+    avr_cycle_count_t next = chunk, next_plant = plant_period;
     while (!quit) {
         int state = avr_run(avr);
         if (state == cpu_Done || state == cpu_Crashed) {
@@ -406,9 +446,13 @@ int main(int argc, char **argv)
         if (avr->cycle < next)
             continue;
         next += chunk;
+        if (plant_mode && avr->cycle >= next_plant) {
+            next_plant += plant_period;
+            plant_exchange();
+        }
         uart_pump(&uarts[0]);
         uart_pump(&uarts[1]);
-        control_pump();
+        control_pump(0);
         if (speed > 0) {
             double ahead = (double)avr->cycle / avr->frequency / speed - (wall_now() - wall_start);
             if (ahead > 0.001)

@@ -34,6 +34,7 @@ setup(
             'identify = deap_bench.moved:identify',
             'demo = deap_bench.demo:main',
             'bench = deap_bench.composed:main',
+            'hil = deap_bench.hil:main',
             'live = deap_bench.live_node:main',
             'sweep = deap_study.sweep_cli:main',
             'tune = deap_study.tune:main',

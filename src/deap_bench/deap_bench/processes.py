@@ -237,7 +237,8 @@ class DomainLease:
 
 
 class NodeProcess:
-    """One started process, its output going to ``log_path`` (stdout and stderr).
+    """One started process, its output going to ``log_path`` (stdout and stderr; None: to
+    this process's own stdout and stderr, and :meth:`output` is empty).
 
     The process runs in a session of its own (its own process group), with
     stdin from /dev/null. With ``parent_death_signal`` (default SIGTERM; None
@@ -245,24 +246,25 @@ class NodeProcess:
     start nodes from a thread that lives as long as the run (the main thread).
     """
 
-    def __init__(self, argv: Sequence[str], env: Mapping[str, str] | None, log_path: str | Path, *,
+    def __init__(self, argv: Sequence[str], env: Mapping[str, str] | None, log_path: str | Path | None, *,
                  name: str | None = None, cwd: str | Path | None = None,
                  parent_death_signal: int | None = signal.SIGTERM) -> None:
         if not argv:
             raise ValueError('argv must not be empty')
         self.argv = [str(a) for a in argv]
         self.name = name or Path(self.argv[0]).name
-        self.log_path = Path(log_path)
-        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self.log_path = None if log_path is None else Path(log_path)
+        if self.log_path is not None:
+            self.log_path.parent.mkdir(parents=True, exist_ok=True)
         command = self.argv
         if parent_death_signal is not None and SETPRIV:
             # the kernel sends it to the child if this process dies (even by SIGKILL);
             # setpriv sets it and execs the node: same pid
             command = [SETPRIV, '--pdeathsig', signal.Signals(parent_death_signal).name[3:], *command]
-        with open(self.log_path, 'wb') as log:
+        with open(self.log_path, 'wb') if self.log_path is not None else contextlib.nullcontext() as log:
             self.popen = subprocess.Popen(
                 command, env=None if env is None else dict(env), cwd=cwd, stdin=subprocess.DEVNULL,
-                stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+                stdout=log, stderr=None if log is None else subprocess.STDOUT, start_new_session=True)
         self.started_s = time.monotonic()
         self._lock = threading.Lock()
 
@@ -283,7 +285,9 @@ class NodeProcess:
         return self.popen.poll() is None
 
     def output(self) -> str:
-        """Everything the process wrote so far."""
+        """Everything the process wrote so far (to its log file)."""
+        if self.log_path is None:
+            return ''
         try:
             return self.log_path.read_text(errors='replace')
         except FileNotFoundError:

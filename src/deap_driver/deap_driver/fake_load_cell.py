@@ -30,7 +30,10 @@ class LoadCellCalibration:
     adc_bits: int = 24
 
     def counts_for_force(self, force_n: float) -> int:
-        signal_v = self.offset_v + self.c2_v_per_n * force_n
+        return self.counts_for_signal(self.offset_v + self.c2_v_per_n * force_n)
+
+    def counts_for_signal(self, signal_v: float) -> int:
+        """The ADC's counts for a bridge signal [V], saturating at the end codes."""
         counts = round(signal_v * self.adc_gain / self.volts_per_count)
         half = 1 << (self.adc_bits - 1)
         return max(-half, min(half - 1, counts))

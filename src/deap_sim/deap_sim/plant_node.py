@@ -51,7 +51,7 @@ from deap_common.scheduling import THREAD_PRIORITY_PARAM
 from deap_common.wire_bus import WireBus
 from deap_model import Parameters, parameter_specs
 from deap_msgs.msg import ActuatorState, WireSample
-from deap_sim.plant import Plant
+from deap_sim.plant import Plant, PlantState
 from deap_sim.stepping import WallClockStepper
 from deap_sim.watchdog import AmplifierWatchdog
 
@@ -247,22 +247,25 @@ class PlantNode(Node):
                 pub.publish(Float64(data=value_v))
 
     def _publish_state(self, stamp: Time) -> None:
-        s = self._plant.state
-        msg = ActuatorState()
-        msg.header.stamp = stamp
-        msg.header.frame_id = 'actuator'
-        msg.voltage_v = s.voltage_v
-        msg.force_n = s.force_n  # the film's, before the clamp mode
-        msg.load_cell_force_n = s.load_cell_force_n  # what the load cell senses, before noise
-        msg.electrostatic_force_n = s.electrostatic_force_n
-        msg.thickness_m = s.thickness_m
-        msg.stretch_x = s.stretch_x
-        msg.stretch_y = s.stretch_y
-        msg.electric_field_v_per_m = s.electric_field_v_per_m
-        msg.maxwell_pressure_pa = s.maxwell_pressure_pa
-        msg.breakdown = s.breakdown
-        self._state_pub.publish(msg)
+        self._state_pub.publish(actuator_state_message(self._plant.state, stamp))
 
+
+def actuator_state_message(s: PlantState, stamp: Time) -> ActuatorState:
+    """The ground truth on ``sim/actuator_state``: a plant state, stamped."""
+    msg = ActuatorState()
+    msg.header.stamp = stamp
+    msg.header.frame_id = 'actuator'
+    msg.voltage_v = s.voltage_v
+    msg.force_n = s.force_n  # the film's, before the clamp mode
+    msg.load_cell_force_n = s.load_cell_force_n  # what the load cell senses, before noise
+    msg.electrostatic_force_n = s.electrostatic_force_n
+    msg.thickness_m = s.thickness_m
+    msg.stretch_x = s.stretch_x
+    msg.stretch_y = s.stretch_y
+    msg.electric_field_v_per_m = s.electric_field_v_per_m
+    msg.maxwell_pressure_pa = s.maxwell_pressure_pa
+    msg.breakdown = s.breakdown
+    return msg
 
 def main(args: list[str] | None = None) -> int:
     return rosutil.run(PlantNode, args)

@@ -9,6 +9,10 @@ serial drivers (and the controller) on the board's ptys.
   no fault.
 * The host killed: the board's own watchdog zeroes the output.
 * A breakdown of the film: the board trips on the current and the host latches a fault.
+* A current surge (film intact) whose fault line the link corrupts: the board's state in its
+  monitor lines still leaves the host faulted, and nothing re-enables the board.
+* The amplifier's USB link pulled: the host faults with the reason, the board stops on its
+  watchdog.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import time
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
 from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 
 from deap_common import rosutil
 from deap_driver.hv_safety import HvSafetySettings
@@ -132,4 +137,42 @@ def test_a_breakdown_trips_the_board_on_its_current_and_latches_the_host(ros_gra
           f'{latched.fault_reason!r}; the film broke at {broke.header.stamp.sec}.{broke.header.stamp.nanosec:09d}')
     assert latched.fault_name in ('BREAKDOWN', 'OVER_CURRENT', 'BACKEND'), latched
     assert not status.last().live
+    assert hil.stop() == 0
+
+
+def test_a_corrupted_fault_line_still_leaves_the_host_faulted(ros_graph, tmp_path) -> None:
+    # bit 1 of the F: the board's "F OC" line reaches the host as "D OC", which it rejects
+    hil, probe, truth, status = _start(ros_graph, tmp_path, '--noisy-link', 'F:0:1')
+    _activate(probe, status, truth)
+    _hold(probe, status, truth, 3.0, lambda: (m := truth.last()) is not None and m.voltage_v > 3000.0, 20.0, '3 kV')
+    reply = probe.call(Trigger, '/board/surge', Trigger.Request())
+    assert reply.success, reply.message
+    hil.wait_output('the amplifier link corrupted F 0 1', timeout=5.0)
+    latched = status.wait_for(lambda m: m and m[-1].fault_code != 0, 5.0, 'the host latched')[-1]
+    truth.wait_for(lambda m: m and m[-1].voltage_v < 300.0, 5.0, 'the output at 0')
+    print(f'hil: surge with its F line corrupted; the host latched {latched.fault_name}: {latched.fault_reason!r}')
+    assert not any(m.breakdown for m in truth.snapshot()[0])
+    assert latched.fault_name in ('OVER_CURRENT', 'BACKEND'), latched
+    # the set point keeps coming: still 0 V, the board was not re-enabled
+    until = time.monotonic() + 1.0
+    _hold(probe, status, truth, 3.0, lambda: time.monotonic() > until, 5.0, 'a second of commands')
+    assert truth.last().voltage_v < 300.0
+    assert hil.stop() == 0
+
+
+def test_the_amplifier_link_pulled_faults_the_host_and_the_board_stops(ros_graph, tmp_path) -> None:
+    hil, probe, truth, status = _start(ros_graph, tmp_path)
+    _activate(probe, status, truth)
+    _hold(probe, status, truth, 3.0, lambda: (m := truth.last()) is not None and m.voltage_v > 3000.0, 20.0, '3 kV')
+    reply = probe.call(Trigger, '/board/unplug_amplifier', Trigger.Request())
+    assert reply.success, reply.message
+    pulled = time.monotonic()
+    latched = status.wait_for(lambda m: m and m[-1].fault_code != 0, 5.0, 'the host latched')[-1]
+    truth.wait_for(lambda m: m and m[-1].voltage_v < 300.0, 10.0, 'the output at 0')
+    off_s = time.monotonic() - pulled
+    hil.wait_output('F WD', timeout=5.0)
+    print(f'hil: amplifier link pulled at 3 kV; the host latched {latched.fault_name}: {latched.fault_reason!r}; '
+          f'the board stopped on its watchdog, the film at 0 V after {off_s:.3f} s of wall time')
+    assert latched.fault_name == 'BACKEND', latched
+    assert off_s > 0.3        # the board's watchdog, not the host (which cannot reach it)
     assert hil.stop() == 0

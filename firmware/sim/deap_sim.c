@@ -29,6 +29,9 @@
  *         corrupt F|MF <byte> <bit>   flip bit <bit> of byte <byte> of the next F line
  *                                     (F) or the next M line with state F (MF) on UART1
  *         drop F|MF                   drop the next such line
+ *         unplug 0|1                  the USB link of UART0 (load cell) or UART1 (amplifier)
+ *                                     pulled: its pty closes (the host reads a hang-up), the
+ *                                     board runs on and its bytes go nowhere
  * stdout: ready <load_cell_path> <amplifier_path>
  *         t=<sim_us> plant <dac_code> <enable>   (plant mode) one request per 1 ms
  *         t=<sim_us> dac <code> | t=<sim_us> enable <0|1> | t=<sim_us> ads1220 config <r0..r3>
@@ -216,8 +219,25 @@ static void uart_attach(pty_uart_t *u, char name, const char *link)
                             uart_xoff_hook, u);
 }
 
+static void uart_unplug(pty_uart_t *u)
+{
+    if (u->master < 0)
+        return;
+    close(u->master);
+    close(u->slave);
+    u->master = u->slave = -1;
+    unlink(u->link);
+    printf("t=%llu unplugged %c\n", (unsigned long long)sim_us(), u->name);
+    fflush(stdout);
+}
+
 static void uart_pump(pty_uart_t *u)
 {
+    if (u->master < 0) {            /* unplugged: what the board sends is lost */
+        u->dropped += u->out_len;
+        u->out_len = 0;
+        return;
+    }
     if (u->out_len) {
         ssize_t n = write(u->master, u->out, u->out_len);
         if (n < 0)
@@ -340,6 +360,9 @@ static void control_line(char *line)
             if (k >= 0)
                 rules[k] = (rule_t){.active = true, .drop = drop, .byte = byte, .bit = bit};
         }
+    } else if (sscanf(line, "unplug %ld", &a) == 1) {
+        if (a == 0 || a == 1)
+            uart_unplug(&uarts[a]);
     } else if (strncmp(line, "stats", 5) == 0) {
         double sim_s = (double)avr->cycle / avr->frequency;
         double wall_s = wall_now() - wall_start;
@@ -459,7 +482,8 @@ int main(int argc, char **argv)
                 usleep((useconds_t)(ahead * 1e6));
         }
     }
-    unlink(uarts[0].link);
-    unlink(uarts[1].link);
+    for (int i = 0; i < 2; i++)
+        if (uarts[i].master >= 0)
+            unlink(uarts[i].link);
     return 0;
 }

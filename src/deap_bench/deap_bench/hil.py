@@ -20,11 +20,13 @@ The firmware is built first (``make -C firmware``: needs ``gcc-avr avr-libc libs
 installed by ``scripts/setup.sh``); ``--firmware DIR`` names the folder (default: the
 ``firmware`` folder of the checkout this runs from, or of the current directory).
 
-This process is the film: a node ``plant`` that publishes the plant's ground truth on
+This process is the film and the board's fault switch: a node ``plant``
+(:mod:`deap_bench.hil_plant_node`) that publishes the plant's ground truth on
 ``sim/actuator_state`` (as the simulated bench's plant does, every ``state_decimation`` steps)
 and offers ``~/reset`` (a new film). It takes the ROS arguments too, so a ``--params-file``
 section ``plant:`` or ``-p name:=value`` sets the film's parameters here as on the simulated
-bench.
+bench; and a node ``board`` (:mod:`deap_bench.hil_board_node`) whose services pull a USB
+link. ``--noisy-link`` makes the amplifier link corrupt or lose one of the board's fault lines.
 
 SIGINT/SIGTERM/SIGHUP/SIGQUIT: the bench is stopped first (its HV driver ramps the board's
 output to 0 over the serial link while the board still runs), then the board.
@@ -39,10 +41,8 @@ import sys
 import tempfile
 import threading
 from pathlib import Path
-from typing import Any
 
 from deap_bench.hil_harness import Harness, build_firmware, find_firmware
-from deap_bench.hil_plant import BoardPlant
 from deap_bench.processes import NodeProcess, resolve_executable, ros_env
 
 #: How long the bench may take to ramp its output down and end [s].
@@ -63,57 +63,30 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--speed', type=float, default=1.0,
                    help='simulated seconds per wall second at most (default 1: real time; 0: no limit)')
     p.add_argument('--firmware', metavar='DIR', help='the firmware folder (default: found from here)')
+    p.add_argument('--noisy-link', metavar='KIND:BYTE:BIT', action='append', default=[],
+                   help='the amplifier link corrupts one line: F:2:0 flips bit 0 of byte 2 of the board\'s next '
+                        'fault line, MF:BYTE:BIT of its next monitor line saying "faulted"; F:drop, MF:drop '
+                        'lose it (may be repeated)')
     p.add_argument('--link-dir', metavar='DIR',
                    help="where the board's two ports appear as load_cell and hv_amplifier "
                         '(default: a new temporary folder)')
     return p
 
 
-def _plant_node(**node_options: Any):
-    """The film's node (module docstring); built after ``rclpy.init``."""
-    from rclpy.node import Node
-    from std_srvs.srv import Trigger
+def noisy_link_command(spec: str) -> str:
+    """``--noisy-link`` -> the harness's line: ``F:2:0`` flips bit 0 of byte 2 of the next fault
+    line, ``MF:5:3`` of the next monitor line saying "faulted"; ``F:drop``/``MF:drop`` lose it.
 
-    from deap_common import rosutil
-    from deap_common.params import ParamSpec
-    from deap_model import Parameters
-    from deap_msgs.msg import ActuatorState
-    from deap_sim.plant import Plant
-    from deap_sim.plant_node import actuator_state_message, model_param_specs
-
-    class HilPlantNode(Node):
-        """The simulated film of the HIL loop, stepped by the harness's thread."""
-
-        def __init__(self) -> None:
-            super().__init__('plant', **node_options)
-            specs = model_param_specs()
-            own = (ParamSpec('state_decimation', 10, 'Publish sim/actuator_state every N steps', '',
-                             min=1, max=10000, read_only=True),
-                   ParamSpec('seed', 0, 'Seed of the load-cell noise (reset re-uses it)', '',
-                             min=0, max=2**31 - 1, read_only=True))
-            self.params = rosutil.ParameterBinding(self, own + specs)
-            model = Parameters.from_dict({spec.name: self.params[spec.name] for spec in specs})
-            self.board = BoardPlant(Plant(model, seed=self.params['seed']))
-            self.harness: Harness | None = None
-            self._every = self.params['state_decimation']
-            self._pub = self.create_publisher(ActuatorState, 'sim/actuator_state', rosutil.RELIABLE_QOS)
-            self.create_service(Trigger, '~/reset', self._on_reset)
-
-        def on_step(self, board: BoardPlant) -> None:
-            """After each step, in the harness's thread: the ground truth every N steps."""
-            if board.steps % self._every == 0:
-                self._pub.publish(actuator_state_message(board.plant.state, self.get_clock().now().to_msg()))
-
-        def _on_reset(self, _request: Any, response: Any) -> Any:
-            broken = self.board.plant.breakdown
-            if self.harness is not None:
-                self.harness.reset_plant()
-            response.success = True
-            response.message = 'new film mounted' + (' (the old one had broken down)' if broken else '')
-            self.get_logger().info(response.message)
-            return response
-
-    return HilPlantNode()
+    Raises:
+        ValueError: not one of those forms.
+    """
+    fields = spec.split(':')
+    if fields[0] in ('F', 'MF'):
+        if fields[1:] == ['drop']:
+            return f'drop {fields[0]}'
+        if len(fields) == 3 and fields[1].isdigit() and fields[2].isdigit() and int(fields[2]) < 8:
+            return f'corrupt {fields[0]} {int(fields[1])} {int(fields[2])}'
+    raise ValueError(f'--noisy-link {spec!r}: expected F:BYTE:BIT, MF:BYTE:BIT (BIT 0-7), F:drop or MF:drop')
 
 
 def _split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
@@ -130,6 +103,11 @@ def main(args: list[str] | None = None) -> int:
     options = _parser().parse_args(own)
     if not options.speed >= 0.0:
         print(f'error: --speed must be >= 0 (0: as fast as possible), got {options.speed}', file=sys.stderr)
+        return 2
+    try:
+        noise = [noisy_link_command(spec) for spec in options.noisy_link]
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr)
         return 2
     folder = find_firmware(options.firmware)
     if folder is None or not (folder / 'sim' / 'deap_sim.c').is_file():
@@ -149,10 +127,12 @@ def main(args: list[str] | None = None) -> int:
     from rclpy.exceptions import ParameterException
     from rclpy.executors import SingleThreadedExecutor
 
+    from deap_bench.hil_board_node import HilBoardNode
+    from deap_bench.hil_plant_node import HilPlantNode
     from deap_common import rosutil
     rosutil.init([argv[0], *ros])
     try:
-        node = _plant_node()
+        node = HilPlantNode()
     except (ValueError, ParameterException) as exc:
         print(f'error: {" ".join(str(exc).split())}', file=sys.stderr)
         rclpy.try_shutdown()
@@ -161,14 +141,18 @@ def main(args: list[str] | None = None) -> int:
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in _STOP_SIGNALS}
     harness = Harness(sim, elf, link_dir, node.board, options.speed, on_step=node.on_step)
     node.harness = harness
+    board = HilBoardNode(harness, node.board)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    executor.add_node(board)
     bench: NodeProcess | None = None
     try:
         if not harness.ready.wait(HARNESS_START_TIMEOUT_S) or not harness.alive():
             print(f'error: the simavr harness did not start ({harness.failure or "no ready line"})',
                   file=sys.stderr)
             return 1
+        for command in noise:
+            harness.send(command)
         print(f"hil: the board's ports: {harness.load_cell_port} (load cell), "
               f'{harness.amplifier_port} (amplifier)', flush=True)
         flags = [f for f, on in (('--controller', options.controller), ('--recorder', options.recorder)) if on]
@@ -196,8 +180,9 @@ def main(args: list[str] | None = None) -> int:
         if bench is not None and bench.alive():
             bench.stop(BENCH_STOP_TIMEOUT_S)   # SIGINT first: the HV ramps down through the board
         harness.close()
-        executor.remove_node(node)
-        node.destroy_node()
+        for each in (board, node):
+            executor.remove_node(each)
+            each.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -52,6 +52,7 @@ class Harness:
         self.plant = plant
         self._on_step = on_step
         self._reset = threading.Event()
+        self._stdin_lock = threading.Lock()   # the answers and the commands share the pipe
         self.proc = subprocess.Popen(
             [str(sim), str(elf), self.load_cell_port, self.amplifier_port, repr(float(speed)), 'plant'],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
@@ -71,12 +72,19 @@ class Harness:
                     if self._reset.is_set():
                         self._reset.clear()
                         self.plant.plant.reset()
-                    stdin.write(self.plant.answer(line))
-                    stdin.flush()
+                    answer = self.plant.answer(line)
+                    with self._stdin_lock:
+                        stdin.write(answer)
+                        stdin.flush()
                     if self._on_step is not None:
                         self._on_step(self.plant)
                 elif line.startswith('ready '):
                     self.ready.set()
+                elif ' unplugged ' in line:
+                    link = 'load-cell' if line.split()[-1] == '0' else 'amplifier'
+                    print(f"hil: the board's {link} link was unplugged", file=sys.stderr, flush=True)
+                elif ' corrupted ' in line or ' dropped ' in line:
+                    print(f"hil: the amplifier link {line.split(' ', 1)[1].strip()}", file=sys.stderr, flush=True)
                 elif ' board F ' in line:
                     print(f'hil: the board sent {line.split(" board ", 1)[1].strip()}', file=sys.stderr,
                           flush=True)
@@ -90,6 +98,13 @@ class Harness:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
+    def send(self, command: str) -> None:
+        """A control line to the harness (``unplug 1``, ``corrupt F 2 0``, ``drop MF``)."""
+        assert self.proc.stdin is not None
+        with self._stdin_lock:
+            self.proc.stdin.write(command + '\n')
+            self.proc.stdin.flush()
+
     def reset_plant(self) -> None:
         """A new film: the plant is reset before its next step (in the thread that steps it)."""
         self._reset.set()
@@ -98,9 +113,8 @@ class Harness:
         """Quit the harness (its ptys go away) and return its exit code."""
         if self.alive():
             try:
+                self.send('quit')
                 assert self.proc.stdin is not None
-                self.proc.stdin.write('quit\n')
-                self.proc.stdin.flush()
                 self.proc.stdin.close()
             except (BrokenPipeError, OSError, ValueError):
                 pass

@@ -70,12 +70,21 @@ class BoardPlant:
         self.plant = plant
         self.calibration = calibration if calibration is not None else LoadCellCalibration()
         self.steps = 0
+        self._surge_steps = 0
+
+    def surge(self, duration_s: float = 0.02) -> None:
+        """A current surge on the monitor for ``duration_s`` (the breakdown's current, with the
+        film intact): what an arc in the wiring or the amplifier's own fault would show."""
+        self._surge_steps = max(1, round(duration_s / self.plant.dt_s))
 
     def step(self, dac_code: int, enabled: bool) -> BoardReading:
         bridge_v = self.plant.step(dac_volts(dac_code), enabled)
         self.steps += 1
         state = self.plant.state
-        current_a = wires.BREAKDOWN_CURRENT_A if state.over_current else 0.0
+        surging = self._surge_steps > 0
+        if surging:
+            self._surge_steps -= 1
+        current_a = wires.BREAKDOWN_CURRENT_A if state.over_current or surging else 0.0
         return BoardReading(
             counts=self.calibration.counts_for_signal(bridge_v),
             hv_pin_mv=pin_millivolts(state.voltage_v * wires.HV_MONITOR_V_PER_V),

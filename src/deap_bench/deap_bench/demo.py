@@ -185,8 +185,8 @@ class Demo:
         before its first set point, which leaves the amplifier's input to the open-loop ramp)."""
         lowpass = self.args.load_cell_lowpass
         load_cell = {} if lowpass is None else {'lowpass_cutoff_hz': float(lowpass)}
-        composed = self.args.arrangement == 'composed'
-        return BenchConfig(composed=composed, controller=composed, nodes={
+        composed = self.args.arrangement in ('composed', 'hil')
+        return BenchConfig(composed=composed, controller=composed, hil=self.args.arrangement == 'hil', nodes={
             'plant': NodeConfig(self._priority()),
             'load_cell': NodeConfig(load_cell | self._priority()),
             'hv_amplifier': NodeConfig({'auto_activate': True, 'v_kv_max_v': HV_LIMIT_V, **self._priority()}),
@@ -203,6 +203,8 @@ class Demo:
         self.bench_procs += started.distinct
         if started.composed:
             self.controller = started['force_controller']
+        if self.args.arrangement == 'hil':
+            self._wait(lambda: self.bench.activate_hv(self.args.bench_timeout))   # as the operator does
         try:
             self.bench.wait_armed(self.args.bench_timeout)
         except BenchError as exc:
@@ -213,8 +215,11 @@ class Demo:
                 raise DemoError(str(exc)) from None
             self._arm_again()
         lowpass = '' if self.args.load_cell_lowpass is None else f' (low-pass {self.args.load_cell_lowpass:g} Hz)'
-        what = ('one process (ros2 run deap_bench bench --controller): force_controller, plant, load_cell'
-                if started.composed else 'plant, load_cell')
+        what = {'composed': 'one process (ros2 run deap_bench bench --controller): force_controller, plant, '
+                            'load_cell',
+                'hil': 'the firmware in simavr with the film (ros2 run deap_bench hil --controller): '
+                       'force_controller, load_cell',
+                'processes': 'plant, load_cell'}[self.args.arrangement]
         self.phases.end('bench start', f'bench up: {what}{lowpass}, hv_amplifier (armed, HV limit '
                         f'{HV_LIMIT_V:.0f} V)')
 

@@ -53,11 +53,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--report-from', type=Path, metavar='RUN_DIR',
                    help='start nothing: write the report from the bags of an earlier run folder '
                         '(RUNS/<date-time>, with open_loop/, pid/, nonlinear/)')
-    p.add_argument('--arrangement', choices=('composed', 'processes'), default='composed',
+    p.add_argument('--arrangement', choices=('composed', 'processes', 'hil'), default='composed',
                    help='composed (default): plant, load_cell, hv_amplifier and force_controller in one '
                         'process (ros2 run deap_bench bench --controller), recorder and experiment each '
                         'their own, the arrangement the benchmarks favour (docs/performance.md); '
-                        'processes: each node its own process')
+                        'processes: each node its own process; hil: hardware in the loop, the firmware '
+                        'in simavr with the film and the drivers on its serial ports (ros2 run '
+                        'deap_bench hil --controller, docs/hil.md)')
     p.add_argument('--thread-priority', default='auto', metavar='N|auto',
                    help='SCHED_FIFO priority of the loop nodes (thread_priority; the recorders 10 lower), '
                         'as on a lab PC (docs/bench-by-hand.md, Real-time scheduling). auto (default): 50 '

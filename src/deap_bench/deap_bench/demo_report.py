@@ -26,6 +26,16 @@ from deap_bench.report_writer import ReportInputs, RunRecord, write_report
 from deap_common.machine_probe import ProbeResult
 from deap_sim.closed_loop import Staircase
 
+#: The report's words for each ``--arrangement``.
+ARRANGEMENT_TEXT = {
+    'composed': 'composed: plant, load_cell, hv_amplifier and force_controller in one process '
+                '(`ros2 run deap_bench bench --controller`); recorder and experiment each their own',
+    'processes': 'processes: each node its own process',
+    'hil': 'hardware in the loop: the firmware in simavr with the film, load_cell, hv_amplifier (serial '
+           'backends) and force_controller in one process (`ros2 run deap_bench hil --controller`); '
+           'recorder and experiment each their own',
+}
+
 
 def git_revision() -> str:
     """The short git revision of the source tree the demo runs from, or ``unknown``."""
@@ -85,9 +95,7 @@ def run_meta(args: argparse.Namespace, argv: Sequence[str], runs: RunSummary, *,
         'runs': str(runs.run_dir),
         'time scale of the profiles': f'{args.time_scale:g}' + (' (--quick)' if args.quick else ''),
         'ROS_DOMAIN_ID': str(runs.domain_id),
-        'arrangement': ('composed: plant, load_cell, hv_amplifier and force_controller in one process '
-                        '(`ros2 run deap_bench bench --controller`); recorder and experiment each their own'
-                        if args.arrangement == 'composed' else 'processes: each node its own process'),
+        'arrangement': ARRANGEMENT_TEXT[args.arrangement],
         'scheduling': (f'SCHED_FIFO {args.thread_priority} for the loop nodes, {max(args.thread_priority - 10, 1)} '
                        'for the recorders (--thread-priority)' if args.thread_priority else
                        'the normal scheduler (--thread-priority 0, or SCHED_FIFO not permitted)')

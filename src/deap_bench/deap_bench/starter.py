@@ -94,6 +94,10 @@ class BenchConfig:
     controller: bool = False
     recorder: bool = False
     nodes: dict[str, NodeConfig] = field(default_factory=dict)
+    #: Hardware in the loop: ``ros2 run deap_bench hil`` (the firmware in simavr with the film,
+    #: the drivers of ``bench --hardware`` on its ports) in place of the simulated bench; its HV
+    #: driver is configured, never activated (``auto_activate`` is refused on a serial backend).
+    hil: bool = False
 
     def node_names(self) -> tuple[str, ...]:
         """The bench's nodes in the order they start."""
@@ -184,13 +188,17 @@ class BenchStarter:
             ValueError: the composed bench is given more than one parameter file.
         """
         nodes = config.node_names()
+        if config.hil and not config.composed:
+            raise ValueError('the hardware-in-the-loop bench is one process (composed)')
         if not config.composed:
             return Bench(False, {node: self.start_node(node, config.config(node)) for node in nodes})
         files = [f for node in nodes if (f := config.config(node).params_file) is not None]
         if len(files) > 1:
             raise ValueError(f'the composed bench takes one parameter file, got {len(files)}')
         args = (['--controller'] if config.controller else []) + (['--recorder'] if config.recorder else [])
-        process = self.run('deap_bench', 'bench', *args,
+        if config.hil:
+            args += ['--link-dir', str(self.log_dir / 'board')]
+        process = self.run('deap_bench', 'hil' if config.hil else 'bench', *args,
                            params=composed_params({node: config.config(node).params for node in nodes}),
                            params_file=files[0] if files else None)
         return Bench(True, {node: process for node in nodes})

@@ -4,11 +4,14 @@ The firmware image in simavr closes the loop with the simulated film (the harnes
 project's plant on the MCU's clock), and the hardware bench (``bench --hardware``) runs the
 serial drivers (and the controller) on the board's ptys.
 
-* A first step from rest is what the simulated bench gives (``test_control_actuator_graph.py``):
-  no overshoot beyond 5 % of the step, the HV well below the driver's clamp, the force reached,
-  no fault.
+* A short staircase of the demo's, PID then nonlinear, steps as it does on the composed
+  simulated bench in the same test: each step's overshoot within 1 percentage point and its
+  settling time within 1.3x (``deap_bench.report_compare``'s rules), no fault; its first step,
+  from rest, with no overshoot beyond 5 % of the step and the HV well below the driver's clamp.
 * The host killed: the board's own watchdog zeroes the output.
-* A breakdown of the film: the board trips on the current and the host latches a fault.
+* A breakdown of the film: the output goes to 0 and the host latches, whether the board trips on
+  its current first or the host's breakdown detector disables it first (the board's current
+  trip alone is the surge's, below).
 * A current surge (film intact) whose fault line the link corrupts: the board's state in its
   monitor lines still leaves the host faulted, and nothing re-enables the board.
 * The amplifier's USB link pulled: the host faults with the reason, the board stops on its
@@ -23,20 +26,22 @@ import re
 import signal
 import time
 
+import numpy as np
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from deap_analysis.metrics import step_metrics
+from deap_analysis.steps import detect_steps
+from deap_bench.report_compare import MAX_OVERSHOOT_PP, MAX_SETTLING_RATIO
 from deap_common import rosutil
 from deap_driver.hv_safety import HvSafetySettings
-from deap_msgs.msg import ActuatorState, AmplifierStatus
-from deap_testing.benchgraph import CONTROLLER_TEST_DEFAULTS, HV_TEST_DEFAULTS
+from deap_msgs.msg import ActuatorState, AmplifierStatus, ControllerState
+from deap_testing.benchgraph import CONTROLLER_TEST_DEFAULTS, HV_TEST_DEFAULTS, start_sim_bench
 from deap_testing.firmware_build import build_firmware
 
-TARGET_N = 4.0            # the PID's step of the safety tests
-STEP_S = 3.0              # judged over this much of the film's time after the step
-MAX_OVERSHOOT = 0.05      # of the step
+MAX_OVERSHOOT = 0.05      # of the first step, from rest
 MIN_CLAMP_MARGIN_V = 100.0
 
 
@@ -78,30 +83,69 @@ def _hold(probe, status, truth, v_sig_v: float, until, timeout_s: float, what: s
         time.sleep(0.05)    # the command rate, not a synchronisation
 
 
-def test_a_first_step_through_the_firmware(ros_graph, tmp_path) -> None:
-    hil, probe, truth, status = _start(ros_graph, tmp_path, '--controller', params=CONTROLLER_TEST_DEFAULTS)
+#: The staircase of the comparison: (law, level [N], hold [s]); the first level from rest.
+STAIRCASE = (('pid', 4.3, 2.0), ('pid', 4.0, 1.5), ('pid', 3.7, 1.5),
+             ('nonlinear', 4.0, 1.5), ('nonlinear', 3.7, 1.5))
+
+
+def _run_staircase(probe, states) -> tuple[list, list]:
+    """Run :data:`STAIRCASE` on the controller listening; return (the steps' metrics, the
+    first step's controller states)."""
     setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
     probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
+    start = len(states)
+    law = 'pid'
+    for name, level_n, hold_s in STAIRCASE:
+        if name != law:
+            result, = probe.set_parameters('/force_controller', {'controller_type': name})
+            assert result.successful, result.reason
+            law = name
+        setpoint.publish(Float64(data=level_n))
+        states.wait_count(len(states) + int(hold_s * 1000), timeout=hold_s * 10 + 20)
+    run = states.snapshot()[0][start:]
+    t_s = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in run])
+    force_n = np.array([m.measured_force_n for m in run])
+    setpoint_n = np.array([m.setpoint_n for m in run])
+    steps = detect_steps(t_s, setpoint_n)     # the first level, from rest, is not a step of the set point
+    assert [round(s.to_n, 3) for s in steps] == [level for _, level, _ in STAIRCASE[1:]], steps
+    assert not any(m.fault for m in run), next(m.fault_reason for m in run if m.fault)
+    first = [m for m, t in zip(run, t_s) if m.setpoint_n == STAIRCASE[0][1] and t < steps[0].t_start_s]
+    return [step_metrics(t_s, force_n, s) for s in steps], first
+
+
+def test_the_staircase_through_the_firmware_steps_as_on_the_simulated_bench(ros_graph, tmp_path) -> None:
+    probe = ros_graph.probe
+    states = probe.subscribe(ControllerState, '/controller/state', rosutil.RELIABLE_QOS)
+    sim = start_sim_bench(ros_graph, composed=True, controller_params=CONTROLLER_TEST_DEFAULTS)
+    states.wait_count(100, timeout=60.0)
+    sim_steps, _ = _run_staircase(probe, states)
+    assert sim.plant.stop() == 0
+
+    hil, probe, truth, status = _start(ros_graph, tmp_path, '--controller', params=CONTROLLER_TEST_DEFAULTS)
     rest = truth.snapshot()[0][-20:]
     assert all(m.voltage_v < 300.0 for m in rest), 'the film is not at rest'
     rest_n = math.fsum(m.force_n for m in rest) / len(rest)
     _activate(probe, status, truth)
-    start = len(truth)
-    setpoint.publish(Float64(data=TARGET_N))
-    truth.wait_count(start + int(STEP_S * 100), timeout=STEP_S * 10 + 20)
-    step = truth.snapshot()[0][start:start + int(STEP_S * 100)]
-    lowest_n = min(m.force_n for m in step)
-    overshoot = max(0.0, TARGET_N - lowest_n) / (rest_n - TARGET_N)
-    peak_v = max(m.voltage_v for m in step)
-    end_n = math.fsum(m.force_n for m in step[-20:]) / 20
+    truth_from = len(truth)
+    hil_steps, first = _run_staircase(probe, states)
+    film = truth.snapshot()[0][truth_from:]
+    lowest_n = min(m.measured_force_n for m in first)
+    first_overshoot = max(0.0, STAIRCASE[0][1] - lowest_n) / (rest_n - STAIRCASE[0][1])
+    peak_v = max(m.voltage_v for m in film)
     clamp_v = HvSafetySettings().v_kv_max_v
-    print(f'hil: step {rest_n:.3f} -> {TARGET_N} N through the firmware: overshoot {overshoot:.2%} '
-          f'of the step (lowest {lowest_n:.4f} N), HV peak {peak_v:.0f} V (clamp {clamp_v:.0f} V), '
-          f'force after {STEP_S:g} s {end_n:.4f} N')
-    assert not any(m.breakdown for m in step)
-    assert overshoot <= MAX_OVERSHOOT
+    print(f'hil: first step {rest_n:.3f} -> {STAIRCASE[0][1]} N from rest: overshoot {first_overshoot:.2%} of '
+          f'the step; HV peak over the staircase {peak_v:.0f} V (clamp {clamp_v:.0f} V)')
+    print('hil: step              overshoot sim / hil [%]   settling sim / hil [s]')
+    for (law, _, _), s, h in zip(STAIRCASE[1:], sim_steps, hil_steps):
+        print(f'hil: {law:9} {s.from_n:.1f} -> {s.to_n:.1f} N   {s.overshoot_pct:6.2f} / {h.overshoot_pct:6.2f}'
+              f'           {s.settling_time_s:.3f} / {h.settling_time_s:.3f}')
+    assert first_overshoot <= MAX_OVERSHOOT
     assert peak_v <= clamp_v - MIN_CLAMP_MARGIN_V
-    assert abs(end_n - TARGET_N) < 0.05 * (rest_n - TARGET_N)
+    assert not any(m.breakdown for m in film)
+    for s, h in zip(sim_steps, hil_steps):
+        assert s.settled and h.settled, (s, h)
+        assert abs(h.overshoot_pct - s.overshoot_pct) <= MAX_OVERSHOOT_PP, (s, h)
+        assert h.settling_time_s <= MAX_SETTLING_RATIO * s.settling_time_s, (s, h)
     assert status.last().live and status.last().fault_code == 0, status.last()
     assert hil.stop() == 0
     assert 'output ramped to 0 V' in hil.output(), hil.tail(30)
@@ -125,17 +169,25 @@ def test_the_board_s_watchdog_zeroes_the_output_when_the_host_is_killed(ros_grap
     assert hil.stop() == 1
 
 
-def test_a_breakdown_trips_the_board_on_its_current_and_latches_the_host(ros_graph, tmp_path) -> None:
+def test_a_breakdown_zeroes_the_output_and_latches_the_host(ros_graph, tmp_path) -> None:
     hil, probe, truth, status = _start(ros_graph, tmp_path, params={'v_kv_max_v': 10000.0})
     _activate(probe, status, truth)
     _hold(probe, status, truth, 7.2, lambda: any(m.breakdown for m in truth.snapshot()[0]), 20.0, 'the breakdown')
     broke = next(m for m in truth.snapshot()[0] if m.breakdown)
-    hil.wait_output('F OC', timeout=5.0)
     latched = status.wait_for(lambda m: m and m[-1].fault_code != 0, 5.0, 'the host latched')[-1]
     truth.wait_for(lambda m: m and m[-1].voltage_v == 0.0, 5.0, 'the output at 0')
-    print(f'hil: breakdown; the board sent F OC, the host latched {latched.fault_name}: '
-          f'{latched.fault_reason!r}; the film broke at {broke.header.stamp.sec}.{broke.header.stamp.nanosec:09d}')
-    assert latched.fault_name in ('BREAKDOWN', 'OVER_CURRENT', 'BACKEND'), latched
+    # Two guards race: the board reads its current monitor every monitor period (10 ms) and
+    # trips on the short (F OC); the host sees the force fall in the samples and sends E 0,
+    # after which the disabled board no longer trips. Either is the board's output at 0.
+    try:
+        hil.wait_output('F OC', timeout=1.0)
+        first = 'the board tripped on its current (F OC)'
+    except AssertionError:
+        first = "the host's breakdown detector disabled the board first"
+    print(f'hil: breakdown; {first}; the host latched {latched.fault_name}: {latched.fault_reason!r}; '
+          f'the film broke at {broke.header.stamp.sec}.{broke.header.stamp.nanosec:09d}')
+    assert latched.fault_name in (('OVER_CURRENT', 'BREAKDOWN', 'BACKEND') if first.startswith('the board')
+                                  else ('BREAKDOWN',)), latched
     assert not status.last().live
     assert hil.stop() == 0
 
@@ -176,3 +228,48 @@ def test_the_amplifier_link_pulled_faults_the_host_and_the_board_stops(ros_graph
     assert latched.fault_name == 'BACKEND', latched
     assert off_s > 0.3        # the board's watchdog, not the host (which cannot reach it)
     assert hil.stop() == 0
+
+
+class _CrossingBridge:
+    """A plant whose bridge counts cross 2^18 at every step (0x3FFFF, 0x40000, ...): a read of
+    the ADS1220 torn across a step would show a value 2^16 off."""
+
+    LOW = 0x3FFFF
+
+    def __init__(self) -> None:
+        self.steps = 0
+
+    def answer(self, request: str) -> str:
+        self.steps += 1
+        return f'step {self.LOW + self.steps % 2} 0 0\n'
+
+
+def test_the_board_reads_the_bridge_whole_while_the_plant_steps_between_its_bytes(tmp_path) -> None:
+    import termios
+    import tty
+
+    from deap_bench.hil_harness import Harness
+    from deap_driver.protocol_lines import RawLoadCellSample, parse_load_cell_line
+    firmware = build_firmware()
+    bridge = _CrossingBridge()
+    harness = Harness(firmware.sim, firmware.elf, tmp_path, bridge, 1.0)   # no ROS here
+    try:
+        assert harness.ready.wait(10.0), harness.failure
+        fd = os.open(harness.load_cell_port, os.O_RDONLY | os.O_NOCTTY)
+        try:
+            tty.setraw(fd, termios.TCSANOW)
+            counts: list[int] = []
+            buffer = b''
+            deadline = time.monotonic() + 30.0
+            while len(counts) < 2000:
+                assert time.monotonic() < deadline, f'{len(counts)} samples in 30 s'
+                buffer += os.read(fd, 4096)
+                *lines, buffer = buffer.split(b'\n')
+                counts += [s.counts for s in map(parse_load_cell_line, lines) if isinstance(s, RawLoadCellSample)]
+        finally:
+            os.close(fd)
+    finally:
+        harness.close()
+    values = set(counts[10:])      # the first lines may predate the plant's first answer
+    print(f'hil: {len(counts)} samples of a bridge crossing 2^18 at every step: counts {sorted(values)}')
+    assert values <= {bridge.LOW, bridge.LOW + 1}, sorted(values)

@@ -263,6 +263,10 @@ static void uart_pump(pty_uart_t *u)
 /* ---------------------------------------------------------------- SPI devices */
 static bool adc_selected, dac_selected;
 static int32_t bridge_counts;
+/* The conversion result an RDATA shifts out, taken as the command byte arrives: the real
+ * ADS1220 holds its output register through a read, and the plant may step between the
+ * bytes (a read torn across a step read 2^16 counts off where the counts crossed one). */
+static uint32_t rdata_latched;
 static uint8_t spi_frame[8];
 static unsigned spi_len;
 static unsigned dac_code_reported = 0xffff;
@@ -316,9 +320,11 @@ static void spi_hook(struct avr_irq_t *irq, uint32_t value, void *param)
     if (spi_len < sizeof spi_frame)
         spi_frame[spi_len] = (uint8_t)value;
     spi_len++;
-    if (adc_selected && spi_frame[0] == ADS1220_RDATA && spi_len >= 2 && spi_len <= 4) {
-        uint32_t raw = (uint32_t)bridge_counts & 0xffffffu;
-        reply = (uint8_t)(raw >> (8 * (4 - spi_len)));      /* MSB first */
+    if (adc_selected && spi_frame[0] == ADS1220_RDATA) {
+        if (spi_len == 1)
+            rdata_latched = (uint32_t)bridge_counts & 0xffffffu;
+        else if (spi_len <= 4)
+            reply = (uint8_t)(rdata_latched >> (8 * (4 - spi_len)));   /* MSB first */
     }
     avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_INPUT), reply);
 }

@@ -185,11 +185,13 @@ class Demo:
         before its first set point, which leaves the amplifier's input to the open-loop ramp)."""
         lowpass = self.args.load_cell_lowpass
         load_cell = {} if lowpass is None else {'lowpass_cutoff_hz': float(lowpass)}
-        composed = self.args.arrangement in ('composed', 'hil')
-        return BenchConfig(composed=composed, controller=composed, hil=self.args.arrangement == 'hil', nodes={
+        hil = self.args.arrangement == 'hil'
+        composed = hil or self.args.arrangement == 'composed'
+        hv = {} if hil else {'auto_activate': True}   # a serial amplifier: armed in start_bench
+        return BenchConfig(composed=composed, controller=composed, hil=hil, nodes={
             'plant': NodeConfig(self._priority()),
             'load_cell': NodeConfig(load_cell | self._priority()),
-            'hv_amplifier': NodeConfig({'auto_activate': True, 'v_kv_max_v': HV_LIMIT_V, **self._priority()}),
+            'hv_amplifier': NodeConfig({**hv, 'v_kv_max_v': HV_LIMIT_V, **self._priority()}),
             'force_controller': self._controller_config()})
 
     def _controller_config(self) -> NodeConfig:

@@ -41,6 +41,7 @@ import sys
 import tempfile
 import threading
 from pathlib import Path
+from typing import Any
 
 from deap_bench.hil_harness import Harness, build_firmware, find_firmware
 from deap_bench.processes import NodeProcess, resolve_executable, ros_env
@@ -95,6 +96,26 @@ def _split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
         return argv[1:], []
     at = argv.index('--ros-args')
     return argv[1:at], argv[at:]
+
+
+def _supervise(executor: Any, harness: Harness, bench: NodeProcess, stop: threading.Event) -> int:
+    """Spin the film's and the board's nodes until Ctrl-C, the board stops or the bench ends;
+    the exit status (1 once the bench was killed: the board runs on until Ctrl-C)."""
+    code = 0
+    while not stop.is_set():
+        executor.spin_once(timeout_sec=0.1)
+        if not harness.alive() or harness.ended.is_set():
+            print(f'error: the simulated board stopped ({harness.failure or "harness exited"}); '
+                  'stopping the bench', file=sys.stderr)
+            return 1
+        if code == 0 and bench.returncode is not None:
+            if bench.returncode >= 0:          # it ended by itself: an error said why
+                return bench.returncode
+            code = 1
+            print(f'error: the bench was killed ({signal.Signals(-bench.returncode).name}); the board '
+                  'runs on as a real one would (its watchdog zeroes the output); Ctrl-C ends it',
+                  file=sys.stderr, flush=True)
+    return code
 
 
 def main(args: list[str] | None = None) -> int:
@@ -161,21 +182,7 @@ def main(args: list[str] | None = None) -> int:
              '--amplifier-port', harness.amplifier_port, *flags, *ros],
             ros_env(None, os.environ), None, name='bench')
         print(f'hil: the bench runs as process {bench.pid}', flush=True)
-        code = 0
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-            if not harness.alive() or harness.ended.is_set():
-                print(f'error: the simulated board stopped ({harness.failure or "harness exited"}); '
-                      'stopping the bench', file=sys.stderr)
-                return 1
-            if code == 0 and bench.returncode is not None:
-                if bench.returncode >= 0:          # it ended by itself: an error said why
-                    return bench.returncode
-                code = 1
-                print(f'error: the bench was killed ({signal.Signals(-bench.returncode).name}); the board '
-                      'runs on as a real one would (its watchdog zeroes the output); Ctrl-C ends it',
-                      file=sys.stderr, flush=True)
-        return code
+        return _supervise(executor, harness, bench, stop)
     finally:
         if bench is not None and bench.alive():
             bench.stop(BENCH_STOP_TIMEOUT_S)   # SIGINT first: the HV ramps down through the board

@@ -76,19 +76,6 @@ def _start(starter: BenchStarter, window: str) -> tuple[Any, dict[str, int]]:
     return hil, pids
 
 
-def _activate(observer: Any) -> None:
-    from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState
-    for _ in range(10):
-        reply = observer.call(ChangeState, '/hv_amplifier/change_state',
-                              ChangeState.Request(transition=Transition(id=Transition.TRANSITION_ACTIVATE)),
-                              timeout_s=10.0)
-        if reply.success:
-            return
-        observer.spin_for(0.5)
-    raise RuntimeError('the HV driver refused activation 10 times')
-
-
 def run_window(window: str, duration_s: float, settle_s: float, log_dir: Path | None) -> dict[str, Any]:
     from geometry_msgs.msg import WrenchStamped
     from std_msgs.msg import Float64
@@ -104,7 +91,8 @@ def run_window(window: str, duration_s: float, settle_s: float, log_dir: Path | 
         observer.wait_for_subscribers(setpoint, 1, timeout_s=60.0)
         observer.wait_until(lambda: len(wrench) > 500, 60.0, 'the load cell streaming')
         if window == 'hil':
-            _activate(observer)
+            if not observer.activate('/hv_amplifier', attempts=10):
+                raise RuntimeError('the HV driver refused activation 10 times')
         setpoint.publish(Float64(data=HOLD_N))
         observer.spin_for(settle_s, every=lambda: setpoint.publish(Float64(data=HOLD_N)))
         for rec in (wrench, states, commands):

@@ -13,8 +13,9 @@ split bag back, one batch at a time, and reports:
   the gaps of their header stamps, in sample periods, less one each;
 * the largest loop gap (between consecutive load-cell stamps) in each hour, and how many
   gaps exceed 10, 20 and 100 ms;
-* how long the amplifier was not live (``/controller/state``'s ``actuator_live``: an HV
-  fault latched, a breakdown) and the controller faulted (its ``fault``: a stale load cell);
+* how long the amplifier was not live while the run held the staircase, from its arming at
+  the start to the ramp down at the end (``/controller/state``'s ``actuator_live``: an HV
+  fault latched, a breakdown), and the controller faulted (its ``fault``: a stale load cell);
 * CPU (% of a core) and memory over time, and their slopes (a leak shows as a slope of the
   memory, per hour);
 * the bag's size and files.
@@ -120,7 +121,9 @@ def read_back(bag: Path) -> dict[str, Any]:
     previous: dict[str, int] = {}
     gaps_by_hour: dict[int, float] = {}
     gaps_over = dict.fromkeys(GAP_THRESHOLDS_MS, 0)
-    not_live = faulted = 0
+    faulted = 0
+    not_live_ns: list[Any] = []               # stamps of the controller's states saying so
+    live_span = (2 ** 63, -1)                 # the first and the last live one
     first_ns: int | None = None
     fields = {topic: list(STAMP_FIELDS) for topic in STAMPED}
     fields['/controller/state'] += ['actuator_live', 'fault']
@@ -128,10 +131,13 @@ def read_back(bag: Path) -> dict[str, Any]:
         files = [f.name for f in reader.files]
         for batch in reader.column_batches(STAMPED, fields):
             for topic, cols in batch.items():
-                if topic == '/controller/state':
-                    not_live += int(np.count_nonzero(~np.asarray(cols.fields['actuator_live'], dtype=bool)))
-                    faulted += int(np.count_nonzero(np.asarray(cols.fields['fault'], dtype=bool)))
                 ns = header_stamp_ns(cols.fields)
+                if topic == '/controller/state':
+                    live = np.asarray(cols.fields['actuator_live'], dtype=bool)
+                    if live.any():
+                        live_span = (min(live_span[0], int(ns[live].min())), max(live_span[1], int(ns[live].max())))
+                    not_live_ns.append(ns[~live])
+                    faulted += int(np.count_nonzero(np.asarray(cols.fields['fault'], dtype=bool)))
                 ns.sort()
                 if topic in previous:
                     ns_all = [previous[topic], *ns.tolist()]
@@ -150,6 +156,9 @@ def read_back(bag: Path) -> dict[str, Any]:
                             gaps_over[threshold] += gap * 1e-6 > threshold
                 counts[topic] += len(ns)
                 previous[topic] = ns_all[-1]
+    # the hold: from the amplifier's arming at the start to the bench's ramp down at the end
+    not_live_ns_all = np.concatenate(not_live_ns) if not_live_ns else np.zeros(0, dtype=np.int64)
+    not_live = int(np.count_nonzero((not_live_ns_all > live_span[0]) & (not_live_ns_all < live_span[1])))
     return {'files': files, 'messages': counts, 'lost_samples': lost,
             'largest_loop_gap_ms_per_hour': [gaps_by_hour[h] for h in sorted(gaps_by_hour)],
             'loop_gaps_over_ms': gaps_over, 'not_live_samples': not_live, 'controller_fault_samples': faulted,

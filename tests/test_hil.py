@@ -160,7 +160,7 @@ def test_the_board_s_watchdog_zeroes_the_output_when_the_host_is_killed(ros_grap
     killed = time.monotonic()
     truth.wait_for(lambda m: m and m[-1].voltage_v < 300.0, 10.0, 'the output at 0')
     off_s = time.monotonic() - killed
-    hil.wait_output('F WD', timeout=5.0)
+    hil.wait_output('the board faulted: WD', timeout=5.0)
     print(f'hil: host killed at 3 kV; the board sent F WD and the film was at 0 V after {off_s:.3f} s '
           'of wall time')
     assert off_s > 0.3        # the board's 500 ms, not the host, stopped it
@@ -180,7 +180,7 @@ def test_a_breakdown_zeroes_the_output_and_latches_the_host(ros_graph, tmp_path)
     # trips on the short (F OC); the host sees the force fall in the samples and sends E 0,
     # after which the disabled board no longer trips. Either is the board's output at 0.
     try:
-        hil.wait_output('F OC', timeout=1.0)
+        hil.wait_output('the board faulted: OC', timeout=1.0)
         first = 'the board tripped on its current (F OC)'
     except AssertionError:
         first = "the host's breakdown detector disabled the board first"
@@ -222,7 +222,7 @@ def test_the_amplifier_link_pulled_faults_the_host_and_the_board_stops(ros_graph
     latched = status.wait_for(lambda m: m and m[-1].fault_code != 0, 5.0, 'the host latched')[-1]
     truth.wait_for(lambda m: m and m[-1].voltage_v < 300.0, 10.0, 'the output at 0')
     off_s = time.monotonic() - pulled
-    hil.wait_output('F WD', timeout=5.0)
+    hil.wait_output('the board faulted: WD', timeout=5.0)
     print(f'hil: amplifier link pulled at 3 kV; the host latched {latched.fault_name}: {latched.fault_reason!r}; '
           f'the board stopped on its watchdog, the film at 0 V after {off_s:.3f} s of wall time')
     assert latched.fault_name == 'BACKEND', latched

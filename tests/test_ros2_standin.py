@@ -75,13 +75,26 @@ def _all_same(graph, entries: list[dict]) -> None:
             future.result()
 
 
-def test_every_command_on_a_node_prints_what_ros2cli_prints(ros_graph):
+#: The parameter file the transcript's ``ros2 param load`` loaded (its slew is in the status
+#: echoed after it; the command timeout is the default), written afresh for each run.
+LOADED_PARAMETERS = '/hv_amplifier:\n  ros__parameters:\n    slew_rate_v_per_s: 8.0\n    command_timeout_s: 0.5\n'
+
+
+def _with_parameter_file(entry: dict, folder: Path) -> dict:
+    """``entry`` (``ros2 param load NODE FILE``) with its file written into ``folder``."""
+    path = folder / Path(entry['argv'][-1]).name
+    path.write_text(LOADED_PARAMETERS, encoding='utf-8')
+    return {**entry, 'argv': [*entry['argv'][:-1], str(path)]}
+
+
+def test_every_command_on_a_node_prints_what_ros2cli_prints(ros_graph, tmp_path):
     """node, param, lifecycle, service and topic verbs on one node: those that change it in the
     order they were typed (its parameters set and loaded, then configured, as with the real CLI),
     those that read it before and after them; then, inactive, a refused activation, the other
     types of ``param get``, a service call, and ``topic hz`` until Ctrl-C."""
     _node(ros_graph)
     entries = {e['name']: e for e in TRANSCRIPTS['hv_amplifier']}
+    entries['param_load'] = _with_parameter_file(entries['param_load'], tmp_path)
     _all_same(ros_graph, [entries[name] for name in READ_FIRST])
     for name in CHANGES:
         _same(ros_graph, entries[name])

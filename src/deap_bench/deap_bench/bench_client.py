@@ -148,19 +148,13 @@ class BenchClient(Observer):
         """``ros2 lifecycle set /hv_amplifier activate``, as the operator arms a serial amplifier.
 
         The driver refuses while the load cell is stale (a start-up burst on a busy machine):
-        tried ``attempts`` times, half a second apart.
+        tried ``attempts`` times, half a second apart (:meth:`Observer.activate`).
 
         Raises:
             BenchError: every attempt refused.
         """
-        from lifecycle_msgs.msg import Transition
-        from lifecycle_msgs.srv import ChangeState
-        request = ChangeState.Request(transition=Transition(id=Transition.TRANSITION_ACTIVATE))
-        for _ in range(attempts):
-            if self.call(ChangeState, '/hv_amplifier/change_state', request, timeout_s).success:
-                return
-            self.spin_for(0.5)
-        raise BenchError(f'/hv_amplifier refused activation {attempts} times (its log says why)')
+        if not self.activate('/hv_amplifier', timeout_s, attempts):
+            raise BenchError(f'/hv_amplifier refused activation {attempts} times (its log says why)')
 
     def call_trigger(self, service: str, timeout_s: float = 10.0) -> str:
         """Call a std_srvs/Trigger service; return its message.

@@ -16,6 +16,15 @@ from collections.abc import Callable
 from pathlib import Path
 
 from deap_bench.hil_plant import BoardPlant
+from deap_driver.protocol_lines import FaultLine, parse_amplifier_line
+
+
+def _fault_words(wire: str) -> str:
+    """A board's ``F`` line as words: ``F WD no V command ...*19`` -> ``WD (no V command ...)``."""
+    parsed = parse_amplifier_line(wire.encode('ascii', 'replace'))
+    if isinstance(parsed, FaultLine):
+        return f'{parsed.code} ({parsed.text})' if parsed.text else parsed.code
+    return repr(wire)
 
 
 def find_firmware(given: str | None) -> Path | None:
@@ -86,8 +95,8 @@ class Harness:
                 elif ' corrupted ' in line or ' dropped ' in line:
                     print(f"hil: the amplifier link {line.split(' ', 1)[1].strip()}", file=sys.stderr, flush=True)
                 elif ' board F ' in line:
-                    print(f'hil: the board sent {line.split(" board ", 1)[1].strip()}', file=sys.stderr,
-                          flush=True)
+                    print(f'hil: the board faulted: {_fault_words(line.split(" board ", 1)[1].strip())}',
+                          file=sys.stderr, flush=True)
                 elif not line.startswith(('t=', 'Loaded ')):    # simavr's own loader lines aside
                     print(f'hil: harness: {line.rstrip()}', file=sys.stderr, flush=True)
         except (BrokenPipeError, ValueError, OSError) as exc:

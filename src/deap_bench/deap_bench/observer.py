@@ -436,6 +436,26 @@ class Observer:
                              resend_after_s=RESEND_AFTER_S)
         return list(response.results)
 
+    def activate(self, node: str, timeout_s: float = 10.0, attempts: int = 5, wait_s: float = 0.5) -> bool:
+        """``ros2 lifecycle set NODE activate``, tried up to ``attempts`` times ``wait_s`` apart.
+
+        For a node that may refuse for a while (the HV driver refuses while the load cell is
+        stale: a start-up burst on a busy machine). True once it accepted, False if it
+        refused every time (its log says why).
+
+        Raises:
+            timeout_error: the node's change_state service is not there or did not answer.
+        """
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+        request = ChangeState.Request(transition=Transition(id=Transition.TRANSITION_ACTIVATE))
+        for attempt in range(attempts):
+            if self.call(ChangeState, f'{node}/change_state', request, timeout_s).success:
+                return True
+            if attempt + 1 < attempts:
+                self.spin_for(wait_s)
+        return False
+
     def get_parameters(self, node: str, names: Sequence[str], timeout_s: float = 10.0) -> dict[str, Any]:
         """Current values of parameters of a running node, as ``ros2 param get`` reads them."""
         from rcl_interfaces.srv import GetParameters

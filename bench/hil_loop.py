@@ -45,7 +45,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import CpuMeter, bench_observer, fmt_ms, summary, write_result
-from loop_analysis import pair_commands
+from loop_analysis import pair_commands, stamp_ns
 
 from deap_bench.starter import BenchStarter
 from deap_common import rosutil
@@ -54,10 +54,6 @@ HOLD_N = 4.0
 PERIOD_NS = 1_000_000
 #: Latency p99 of HIL against the simulated bench's (the issue's target).
 MAX_P99_RATIO = 2.0
-
-
-def _stamp_ns(header: Any) -> int:
-    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
 def _start(starter: BenchStarter, window: str) -> tuple[Any, dict[str, int]]:
@@ -107,7 +103,7 @@ def run_window(window: str, duration_s: float, settle_s: float, log_dir: Path | 
 def _analyse(window: str, wrench: Any, states: Any, commands: Any, cpu: dict[str, Any]) -> dict[str, Any]:
     import numpy as np
     w = wrench.messages()
-    stamps = np.array([_stamp_ns(m.header) for m in w], dtype=np.int64)
+    stamps = np.array([stamp_ns(m.header) for m in w], dtype=np.int64)
     steps = np.rint(np.diff(stamps) / PERIOD_NS).astype(np.int64) if stamps.size > 1 else np.array([], np.int64)
     lost = int(np.sum(np.clip(steps - 1, 0, None)))
     deviation_ms = np.abs(np.diff(stamps) * 1e-6 - 1.0) if stamps.size > 1 else []
@@ -117,7 +113,7 @@ def _analyse(window: str, wrench: Any, states: Any, commands: Any, cpu: dict[str
     s, c = states.messages(), commands.messages()
     pairs, unpaired = pair_commands(s, c, state_arrivals_ns=states.arrival_ns,
                                     command_arrivals_ns=commands.arrival_ns)
-    latency_ms = [(commands.arrival_ns[j] - _stamp_ns(s[i].header)) * 1e-6 for i, j in pairs]
+    latency_ms = [(commands.arrival_ns[j] - stamp_ns(s[i].header)) * 1e-6 for i, j in pairs]
     forces = np.array([m.wrench.force.y for m in w])
     return {'window': window, 'samples': int(stamps.size), 'samples_lost': lost,
             'sampler_deviation_ms': summary(deviation_ms), 'sim_over_wall': speed,

@@ -40,7 +40,8 @@ MAX_SIM_BENCH_CPU_PCT = 60.0
 MAX_GRAPH_CPU_PCT = 120.0
 
 
-def _stamp_ns(header: Any) -> int:
+def stamp_ns(header: Any) -> int:
+    """A message header's stamp [ns]."""
     return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
@@ -74,12 +75,12 @@ def _load_cell_counters(diag: tuple[list[int], list[Any]], window: list[int], wr
             if status.name == 'load_cell':
                 kv = {v.key: v.value for v in status.values}
                 if 'samples' in kv and 'received' in kv:
-                    points.append((_stamp_ns(msgs[i].header), int(kv['samples']), int(kv['received']),
+                    points.append((stamp_ns(msgs[i].header), int(kv['samples']), int(kv['received']),
                                    int(kv.get('dropped', 0))))
     if len(points) < 2:
         return {'reports': len(points)}
     (s0, n0, r0, d0), (s1, n1, r1, d1) = points[0], points[-1]
-    seen = sum(1 for m in wrenches if s0 < _stamp_ns(m.header) <= s1)
+    seen = sum(1 for m in wrenches if s0 < stamp_ns(m.header) <= s1)
     bridge_seen = sum(1 for a in bridge_arrivals_ns if s0 < a <= s1)
     return {'reports': len(points), 'interval_s': (s1 - s0) * 1e-9,
             'bridge_received_by_load_cell': r1 - r0, 'bridge_seen_by_observer': bridge_seen,
@@ -142,9 +143,9 @@ def _chain(data: LoopData, idx: dict[str, list[int]], window_s: float) -> tuple[
     w_arr, w_msgs = rec['/load_cell/wrench']
     s_arr, s_msgs = rec['/controller/state']
     c_arr, c_msgs = rec['/hv_amplifier/command']
-    w_stamps = [_stamp_ns(w_msgs[i].header) for i in idx['/load_cell/wrench']]
-    state_stamps = {_stamp_ns(m.header) for m in s_msgs}
-    all_wrench_stamps = {_stamp_ns(m.header) for m in w_msgs}
+    w_stamps = [stamp_ns(w_msgs[i].header) for i in idx['/load_cell/wrench']]
+    state_stamps = {stamp_ns(m.header) for m in s_msgs}
+    all_wrench_stamps = {stamp_ns(m.header) for m in w_msgs}
     states_in_window = idx['/controller/state']
     pairs, unpaired_states = pair_commands(s_msgs, c_msgs, state_arrivals_ns=s_arr, command_arrivals_ns=c_arr)
     latency_ms, state_after_command_ms = [], []
@@ -152,8 +153,8 @@ def _chain(data: LoopData, idx: dict[str, list[int]], window_s: float) -> tuple[
     for i, k in pairs:
         if t0 <= c_arr[k] <= t1:
             paired_in_window += 1
-            if _stamp_ns(s_msgs[i].header) in all_wrench_stamps:
-                latency_ms.append((c_arr[k] - _stamp_ns(s_msgs[i].header)) * 1e-6)
+            if stamp_ns(s_msgs[i].header) in all_wrench_stamps:
+                latency_ms.append((c_arr[k] - stamp_ns(s_msgs[i].header)) * 1e-6)
                 state_after_command_ms.append((s_arr[i] - c_arr[k]) * 1e-6)
     paired_states = {i for i, _ in pairs}
     chain = {
@@ -163,7 +164,7 @@ def _chain(data: LoopData, idx: dict[str, list[int]], window_s: float) -> tuple[
         'wrench_lost_vs_plant_steps': counts[BRIDGE] - counts['/load_cell/wrench'],
         'wrench_without_controller_state': sum(1 for s in w_stamps if s not in state_stamps),
         'controller_states_not_from_a_wrench': sum(1 for i in states_in_window
-                                                   if _stamp_ns(s_msgs[i].header) not in all_wrench_stamps),
+                                                   if stamp_ns(s_msgs[i].header) not in all_wrench_stamps),
         'states_without_command': sum(1 for i in states_in_window if i not in paired_states),
         'commands_paired': paired_in_window,
         'load_cell_diagnostics': _load_cell_counters(rec['/diagnostics'], idx['/diagnostics'], w_msgs,
@@ -174,7 +175,7 @@ def _chain(data: LoopData, idx: dict[str, list[int]], window_s: float) -> tuple[
     timing = {
         'sensor_to_command_latency_ms': summary(latency_ms, (50.0, 90.0, 99.0, 99.9)),
         'state_after_command_ms': summary(state_after_command_ms),
-        'wrench_stamp_to_observer_ms': summary([(w_arr[i] - _stamp_ns(w_msgs[i].header)) * 1e-6
+        'wrench_stamp_to_observer_ms': summary([(w_arr[i] - stamp_ns(w_msgs[i].header)) * 1e-6
                                                 for i in idx['/load_cell/wrench']]),
         'pairing': {'states': len(s_msgs), 'commands': len(c_msgs), 'pairs': len(pairs),
                     'unpaired_states': unpaired_states},
@@ -229,7 +230,7 @@ def analyse(data: LoopData, floor: dict[str, Any] | None) -> dict[str, Any]:
         'load_average_1min': {'start': data.load_average_1min_at_start, 'end': data.load_average_1min_at_end},
         'hold': _hold(data, idx),
         **timing,
-        'jitter': {'wrench_stamps': _jitter([_stamp_ns(w_msgs[i].header) for i in idx['/load_cell/wrench']]),
+        'jitter': {'wrench_stamps': _jitter([stamp_ns(w_msgs[i].header) for i in idx['/load_cell/wrench']]),
                    'wrench_arrivals': _jitter([w_arr[i] for i in idx['/load_cell/wrench']]),
                    'plant_bridge_arrivals': _jitter([rec[BRIDGE][0][i] for i in idx[BRIDGE]])},
         'loss_vs_rate': loss_vs_rate,

@@ -27,8 +27,6 @@ import signal
 import time
 
 import numpy as np
-from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
@@ -45,17 +43,11 @@ MAX_OVERSHOOT = 0.05      # of the first step, from rest
 MIN_CLAMP_MARGIN_V = 100.0
 
 
-def _activate(probe, status, truth) -> None:
+def _activate(probe, status) -> None:
     """Activate the HV driver. It refuses while the load cell is stale (no sample for 0.2 s
-    of wall time), which simavr on a loaded machine can be: retried on fresh samples, 5 times."""
-    for _ in range(5):
-        reply = probe.call(ChangeState, '/hv_amplifier/change_state',
-                           ChangeState.Request(transition=Transition(id=Transition.TRANSITION_ACTIVATE)))
-        if reply.success:
-            status.wait_for(lambda m: m and m[-1].live, 10.0, 'the driver live')
-            return
-        truth.wait_count(len(truth) + 50, timeout=10.0)
-    raise AssertionError('activation refused 5 times (see the hil log)')
+    of wall time), which simavr on a loaded machine can be: tried 5 times (``Observer.activate``)."""
+    assert probe.activate('/hv_amplifier', attempts=5), 'activation refused 5 times (see the hil log)'
+    status.wait_for(lambda m: m and m[-1].live, 10.0, 'the driver live')
 
 
 def _start(ros_graph, tmp_path, *args: str, params: dict | None = None):
@@ -125,7 +117,7 @@ def test_the_staircase_through_the_firmware_steps_as_on_the_simulated_bench(ros_
     rest = truth.snapshot()[0][-20:]
     assert all(m.voltage_v < 300.0 for m in rest), 'the film is not at rest'
     rest_n = math.fsum(m.force_n for m in rest) / len(rest)
-    _activate(probe, status, truth)
+    _activate(probe, status)
     truth_from = len(truth)
     hil_steps, first = _run_staircase(probe, states)
     film = truth.snapshot()[0][truth_from:]
@@ -153,7 +145,7 @@ def test_the_staircase_through_the_firmware_steps_as_on_the_simulated_bench(ros_
 
 def test_the_board_s_watchdog_zeroes_the_output_when_the_host_is_killed(ros_graph, tmp_path) -> None:
     hil, probe, truth, status = _start(ros_graph, tmp_path)
-    _activate(probe, status, truth)
+    _activate(probe, status)
     _hold(probe, status, truth, 3.0, lambda: (m := truth.last()) is not None and m.voltage_v > 3000.0, 20.0, '3 kV')
     bench_pid = int(re.search(r'the bench runs as process (\d+)', hil.output()).group(1))
     os.kill(bench_pid, signal.SIGKILL)       # no ramp, no E 0 can reach the board now
@@ -171,7 +163,7 @@ def test_the_board_s_watchdog_zeroes_the_output_when_the_host_is_killed(ros_grap
 
 def test_a_breakdown_zeroes_the_output_and_latches_the_host(ros_graph, tmp_path) -> None:
     hil, probe, truth, status = _start(ros_graph, tmp_path, params={'v_kv_max_v': 10000.0})
-    _activate(probe, status, truth)
+    _activate(probe, status)
     _hold(probe, status, truth, 7.2, lambda: any(m.breakdown for m in truth.snapshot()[0]), 20.0, 'the breakdown')
     broke = next(m for m in truth.snapshot()[0] if m.breakdown)
     latched = status.wait_for(lambda m: m and m[-1].fault_code != 0, 5.0, 'the host latched')[-1]
@@ -195,7 +187,7 @@ def test_a_breakdown_zeroes_the_output_and_latches_the_host(ros_graph, tmp_path)
 def test_a_corrupted_fault_line_still_leaves_the_host_faulted(ros_graph, tmp_path) -> None:
     # bit 1 of the F: the board's "F OC" line reaches the host as "D OC", which it rejects
     hil, probe, truth, status = _start(ros_graph, tmp_path, '--noisy-link', 'F:0:1')
-    _activate(probe, status, truth)
+    _activate(probe, status)
     _hold(probe, status, truth, 3.0, lambda: (m := truth.last()) is not None and m.voltage_v > 3000.0, 20.0, '3 kV')
     reply = probe.call(Trigger, '/board/surge', Trigger.Request())
     assert reply.success, reply.message
@@ -214,7 +206,7 @@ def test_a_corrupted_fault_line_still_leaves_the_host_faulted(ros_graph, tmp_pat
 
 def test_the_amplifier_link_pulled_faults_the_host_and_the_board_stops(ros_graph, tmp_path) -> None:
     hil, probe, truth, status = _start(ros_graph, tmp_path)
-    _activate(probe, status, truth)
+    _activate(probe, status)
     _hold(probe, status, truth, 3.0, lambda: (m := truth.last()) is not None and m.voltage_v > 3000.0, 20.0, '3 kV')
     reply = probe.call(Trigger, '/board/unplug_amplifier', Trigger.Request())
     assert reply.success, reply.message

@@ -18,13 +18,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-#: The DAC's full scale at the amplifier input (firmware/core/config.h: 4.096 V reference x 2.5) [mV].
-DAC_FULL_SCALE_MV = 10240
+from deap_bench.hil_plant import DAC_CODES, DAC_FULL_SCALE_MV  # noqa: F401  (tests import it from here)
 
 
 def dac_code(v_sig_v: float) -> int:
     """The 12-bit MCP4921 code the firmware writes for V_sig [V]."""
-    return round(v_sig_v * 1000 * 4096 / DAC_FULL_SCALE_MV)
+    return round(v_sig_v * 1000 * DAC_CODES / DAC_FULL_SCALE_MV)
 
 
 _EVENT_RE = re.compile(r't=(\d+) (\S+) (.*)')

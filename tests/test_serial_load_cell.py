@@ -160,6 +160,25 @@ def test_missing_port_fails_at_start(tmp_path):
         SerialLoadCell(SerialLoadCellSettings(port=str(tmp_path / 'nothing')))
 
 
+def test_on_samples_runs_after_each_chunk_that_queued_samples_and_only_then(board):
+    calls = []
+    lc = SerialLoadCell(SerialLoadCellSettings(port=board.port.host_path,
+                                               stamp_tolerance_s=WRITTEN_AT_ONCE_TOLERANCE_S),
+                        on_samples=lambda: calls.append(lc.stats()['samples']))
+    try:
+        board.write_raw(b'\n')
+        board.write_raw(b'garbage\n')
+        wait_rejected(lc, 1)
+        assert calls == []   # a chunk with no sample in it hands nothing over
+        board.write_sample(1000, 5)
+        wait_samples(lc, 1)
+        assert lc.wait_until(lambda: len(calls) >= 1, TIMEOUT_S)
+        assert calls[0] == 1   # called once the sample is queued: read_available() has it
+        assert [round(s.signal_v / V_PER_COUNT) for s in lc.read_available()] == [5]
+    finally:
+        lc.close()
+
+
 def test_queue_overflow_keeps_newest(board):
     lc = open_backend(board, queue_size=3)
     try:

@@ -463,7 +463,10 @@ int main(int argc, char **argv)
     printf("ready %s %s\n", argv[2], argv[3]);
     fflush(stdout);
     wall_start = wall_now();
-    const avr_cycle_count_t chunk = avr->frequency / 2000;   /* 0.5 ms of simulated time */
+    /* The ptys are pumped and the pace checked every 0.1 ms of simulated time, and the harness
+     * sleeps once it is 0.2 ms ahead: a byte the UART sent reaches its pty within about 0.3 ms
+     * of the wall time it was sent at, as the host would see it from a real board. */
+    const avr_cycle_count_t chunk = avr->frequency / 10000;
     const avr_cycle_count_t plant_period = avr->frequency / 1000;   /* the plant's 1 ms step */
     avr_cycle_count_t next = chunk, next_plant = plant_period;
     while (!quit) {
@@ -484,7 +487,7 @@ int main(int argc, char **argv)
         control_pump(0);
         if (speed > 0) {
             double ahead = (double)avr->cycle / avr->frequency / speed - (wall_now() - wall_start);
-            if (ahead > 0.001)
+            if (ahead > 0.0002)
                 usleep((useconds_t)(ahead * 1e6));
         }
     }

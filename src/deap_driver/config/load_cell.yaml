@@ -10,8 +10,6 @@ load_cell:
     backend: 'sim'
     # frame_id of the published wrench. Start-up only.
     frame_id: 'load_cell'
-    # Rate at which the serial backend is polled [Hz]. Start-up only.
-    poll_rate_hz: 1000.0
     # Period of /diagnostics reports [s].
     diagnostics_period_s: 1.0
     # SCHED_FIFO priority (1-99) of the process (executor and DDS threads), as ros2_control's
@@ -68,7 +66,7 @@ load_cell:
       # After each received chunk the reader waits this long before reading again (bounds
       # wake-ups to 1/this; adds at most this latency); 0 = read every chunk at once [s].
       # Range 0 to 0.1. Start-up only.
-      read_coalesce_s: 0.002
+      read_coalesce_s: 0.0
       # Samples held for the node between two polls; older ones are dropped [samples].
       # Range 1 to 1e+07. Start-up only.
       queue_size: 10000

@@ -2,7 +2,8 @@
 
 ``ros2 run deap_driver load_cell`` reads samples through its backend
 (``backend:=sim`` the plant's wire, ``backend:=serial`` the acquisition
-board, see ``deap_driver.protocol``), applies Eq. 14's calibration, the
+board, see ``deap_driver.protocol``: its reader thread hands each chunk to
+the executor at once, :mod:`deap_common.handover`), applies Eq. 14's calibration, the
 offset and an optional low-pass (``deap_driver.load_cell_logic``) and
 publishes ``geometry_msgs/WrenchStamped`` on ``/load_cell/wrench`` with the
 force in ``force.y`` (the paper's y axis), one message per accepted sample,
@@ -28,6 +29,7 @@ from std_srvs.srv import Trigger
 
 from deap_common import rosutil
 from deap_common.clocks import read_clock_pair
+from deap_common.handover import Handover
 from deap_common.params import ParamSpec, settings_from_mapping, with_prefix
 from deap_common.scheduling import THREAD_PRIORITY_PARAM
 from deap_common.wire_bus import WireBus
@@ -38,8 +40,6 @@ from deap_driver.load_cell_logic import LOAD_CELL_PARAMS, LoadCellLogic, LoadCel
 NODE_PARAMS = (
     diagnostics.BACKEND_PARAM,
     ParamSpec('frame_id', 'load_cell', 'frame_id of the published wrench', read_only=True),
-    ParamSpec('poll_rate_hz', 1000.0, 'Rate at which the serial backend is polled', 'Hz',
-              min=1.0, max=10000.0, read_only=True),
     diagnostics.DIAGNOSTICS_PERIOD_PARAM,
     THREAD_PRIORITY_PARAM,
 )
@@ -114,9 +114,10 @@ class LoadCellNode(Node):
         from deap_driver.backends.serial_load_cell import SerialLoadCell, SerialLoadCellSettings
         settings = settings_from_mapping(SerialLoadCellSettings, self.params.values,
                                          prefix='serial.')
-        backend = SerialLoadCell(settings)
-        self.create_timer(1.0 / self.params['poll_rate_hz'], self._poll)
-        return backend
+        # the reader thread hands each chunk it queued to the executor at once (the stale
+        # check drains too, for samples queued before the node was added to an executor)
+        self._handover = Handover(self, self._poll)
+        return SerialLoadCell(settings, on_samples=self._handover.notify)
 
     def _poll(self) -> None:
         for sample in self._backend.read_available():
@@ -134,6 +135,8 @@ class LoadCellNode(Node):
         self._pub.publish(self._msg)
 
     def _check_stale(self) -> None:
+        if self.params['backend'] == 'serial':
+            self._poll()
         stale = self.logic.is_stale(time.monotonic())
         if stale and not self._was_stale:
             self.get_logger().warning(

@@ -3,8 +3,9 @@
 The board streams ``t_us,raw_counts`` lines (see `deap_driver.protocol`). A
 reader thread (:class:`~deap_driver.backends.serial_link.SerialLink`)
 decodes them as they arrive and queues :class:`~deap_driver.backends.base.Sample`
-items; the node drains the queue with :meth:`SerialLoadCell.read_available`
-from a timer (e.g. 200-1000 Hz), which never blocks. Bad lines are counted
+items, then calls ``on_samples`` (the node triggers a guard condition there);
+the node drains the queue with :meth:`SerialLoadCell.read_available`, which
+never blocks. Bad lines are counted
 by reason and never reach the node. When the device goes away the backend
 reports ``connected = False``, keeps trying to reopen the port, and the
 driver sees no samples (so it reports stale data).
@@ -66,7 +67,7 @@ class SerialLoadCellSettings:
         0.5, 'Period of the attempts to reopen a lost port', 's', min=0.01, max=60.0,
         read_only=True)
     read_coalesce_s: float = setting(
-        0.002, 'After each received chunk the reader waits this long before reading again '
+        0.0, 'After each received chunk the reader waits this long before reading again '
         '(bounds wake-ups to 1/this; adds at most this latency); 0 = read every chunk at once',
         's', min=0.0, max=0.1, read_only=True)
     queue_size: int = setting(
@@ -257,7 +258,10 @@ class SerialLoadCell(LoadCellBackend):
     """The ``serial`` load-cell backend (see the module docstring)."""
 
     def __init__(self, settings: SerialLoadCellSettings | None = None, *,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 on_samples: Callable[[], None] | None = None) -> None:
+        """``on_samples()`` runs in the reader thread after each chunk that queued samples."""
+        self._on_samples = on_samples
         self._settings = settings if settings is not None else SerialLoadCellSettings()
         s = self._settings
         self._decoder = LoadCellStreamDecoder(
@@ -342,10 +346,15 @@ class SerialLoadCell(LoadCellBackend):
 
     # -------------------------------------------------------- reader thread
     def _on_data(self, data: bytes, received_s: float) -> None:
+        if self._queue_chunk(data, received_s) and self._on_samples is not None:
+            self._on_samples()
+
+    def _queue_chunk(self, data: bytes, received_s: float) -> int:
+        """Decode, stamp and queue one chunk; the number of samples queued."""
         with self._lock:
             raw = self._decoder.feed(data)
             if not raw:
-                return
+                return 0
             scale = self._volts_per_signal_count
             stamps = self._board_clock.map_chunk([item.t_us * 1e-6 for item in raw], received_s)
             queue = self._queue
@@ -362,6 +371,7 @@ class SerialLoadCell(LoadCellBackend):
                 queue.append(Sample(stamp_s, item.counts * scale))
                 taken += 1
             self.samples_received += taken
+        return taken
 
     def _on_disconnect(self, reason: str) -> None:
         with self._lock:

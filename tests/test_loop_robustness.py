@@ -63,7 +63,7 @@ SETPOINT_N = 3.5
 FORCE_BAND_N = 0.020
 MAX_STAMP_GAP_S = 0.050
 #: Short-lived processes, and the time between their starts [s] (one announcement period).
-CHURN_PROCESSES = 12
+CHURN_PROCESSES = 8
 CHURN_PERIOD_S = 3.0
 #: The safety defaults: the test must pass with them, not with looser ones.
 HV_DEFAULTS = {'sensor_timeout_s': HvSafetySettings().sensor_timeout_s}

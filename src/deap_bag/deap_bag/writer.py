@@ -25,7 +25,8 @@ the first flush after it reaches either bound, and the next one opened: each fil
 complete MCAP file of its own (header, schemas, channels, the ``rosbag2`` and recording
 records; the run's configuration is in the first). The file is finished (its summary and
 footer written), synced to the disk and closed in a thread of its own, so that the writing
-thread -- in the composed bench, the 1 kHz loop's -- is not held up by it; ``metadata.yaml``
+thread -- in the composed bench, the 1 kHz loop's -- is not held up by it (and CPython's switch
+interval is short meanwhile, so the loop's callbacks do not wait long for the GIL); ``metadata.yaml``
 lists every file with its span and count. A killed recorder loses what the last file held
 unflushed; a file it had split from but not yet finished has every chunk and no summary, and
 is read by scanning.
@@ -43,10 +44,12 @@ and :mod:`.recover` rewrites it as a finished bag.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -83,6 +86,12 @@ DEFAULT_FLUSH_BYTES = 128 * 1024
 DEFAULT_METADATA_INTERVAL_S = 5.0
 #: rosbag2 refuses a split size below 86 KiB (``max_bagfile_size`` of the storage options).
 MIN_SPLIT_BYTES = 86 * 1024
+
+#: CPython's switch interval while a split file is finished [s]. Finishing a ten-minute file
+#: is tens of ms of Python in the retiring thread; at the default 5 ms every callback of the
+#: loop waits up to 5 ms for the GIL, and a chain of them adds up (21-41 ms loop gaps at each
+#: split of a soak hour). At 0.5 ms each wait is at most 0.5 ms, and the retire takes longer.
+RETIRE_SWITCH_INTERVAL_S = 0.0005
 
 _COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
 _LIBRARY = 'deap_bag.writer'
@@ -128,13 +137,43 @@ class _Fsyncer(threading.Thread):
         self.join()
 
 
+class _ShortSwitchInterval:
+    """``sys.setswitchinterval(RETIRE_SWITCH_INTERVAL_S)`` while any retire runs; the interval
+    found before the first is put back after the last (a process that set its own keeps it)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._active = 0
+        self._saved_s = 0.0
+
+    @contextlib.contextmanager
+    def held(self) -> Iterator[None]:
+        with self._lock:
+            if self._active == 0:
+                self._saved_s = sys.getswitchinterval()
+                sys.setswitchinterval(min(self._saved_s, RETIRE_SWITCH_INTERVAL_S))
+            self._active += 1
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._active -= 1
+                if self._active == 0:
+                    sys.setswitchinterval(self._saved_s)
+
+
+_SHORT_SWITCH = _ShortSwitchInterval()
+
+
 def _retire(mcap: McapWriter, file: Any, fsyncer: _Fsyncer | None, serialized: str) -> None:
     """Finish a file the bag has split from, off the writing thread: its last ``rosbag2``
     metadata record, its summary and footer (``McapWriter.finish``: an index record for every
-    chunk, about 40 ms of Python for the 12 000 chunks of ten minutes at 1 kHz), then ``fsync``
-    and close (its fsync thread stopped first)."""
-    mcap.add_metadata('rosbag2', {'serialized_metadata': serialized})
-    mcap.finish()
+    chunk, about 40 ms of Python for the 12 000 chunks of ten minutes at 1 kHz, run with the
+    short switch interval, :data:`RETIRE_SWITCH_INTERVAL_S`), then ``fsync`` and close (its
+    fsync thread stopped first)."""
+    with _SHORT_SWITCH.held():
+        mcap.add_metadata('rosbag2', {'serialized_metadata': serialized})
+        mcap.finish()
     file.flush()
     if fsyncer is not None:
         fsyncer.stop()

@@ -16,6 +16,7 @@ import yaml
 from mcap.reader import make_reader
 
 from deap_bag import BagReader, BagWriter, bench_typestore
+from deap_bag.writer import RETIRE_SWITCH_INTERVAL_S
 
 STORE = bench_typestore()
 T = STORE.types
@@ -151,8 +152,12 @@ def test_the_split_leaves_finishing_the_old_file_to_a_thread_of_its_own(tmp_path
     release = threading.Event()
     finishing: list[str] = []
 
+    switch: list[float] = []
+    before_s = sys.getswitchinterval()
+
     def held_finish(self):
         finishing.append(threading.current_thread().name)
+        switch.append(sys.getswitchinterval())
         assert release.wait(10.0)
         real_finish(self)
     monkeypatch.setattr(Writer, 'finish', held_finish)
@@ -172,6 +177,10 @@ def test_the_split_leaves_finishing_the_old_file_to_a_thread_of_its_own(tmp_path
     release.set()
     w.close()
     assert finishing == ['bag-retire', 'MainThread']    # the last file at close
+    # the retire runs with the short switch interval (the loop's threads wait less for the GIL),
+    # and the process's own is back once it is done
+    assert switch == [RETIRE_SWITCH_INTERVAL_S, before_s]
+    assert sys.getswitchinterval() == before_s
     assert finished(bag / 'run_0.mcap') and finished(bag / 'run_1.mcap')
     with BagReader(bag) as reader:
         assert reader.complete

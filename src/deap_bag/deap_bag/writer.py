@@ -44,12 +44,10 @@ and :mod:`.recover` rewrites it as a finished bag.
 
 from __future__ import annotations
 
-import contextlib
 import os
-import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -66,6 +64,7 @@ from .bag_metadata import (
     serialized_metadata,
     write_metadata_file,
 )
+from .file_retire import Fsyncer, retire_file
 from .qos import RELIABLE_QOS, QosProfile, qos_profiles_to_yaml
 from .run_config import (
     CONFIG_RECORD,
@@ -87,12 +86,6 @@ DEFAULT_METADATA_INTERVAL_S = 5.0
 #: rosbag2 refuses a split size below 86 KiB (``max_bagfile_size`` of the storage options).
 MIN_SPLIT_BYTES = 86 * 1024
 
-#: CPython's switch interval while a split file is finished [s]. Finishing a ten-minute file
-#: is tens of ms of Python in the retiring thread; at the default 5 ms every callback of the
-#: loop waits up to 5 ms for the GIL, and a chain of them adds up (21-41 ms loop gaps at each
-#: split of a soak hour). At 0.5 ms each wait is at most 0.5 ms, and the retire takes longer.
-RETIRE_SWITCH_INTERVAL_S = 0.0005
-
 _COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
 _LIBRARY = 'deap_bag.writer'
 
@@ -101,87 +94,6 @@ _LIBRARY = 'deap_bag.writer'
 class _Topic:
     info: TopicRecordInfo
     channel_id: int
-
-
-class _Fsyncer(threading.Thread):
-    """Runs ``os.fsync`` off the writing thread each time it is asked to."""
-
-    def __init__(self, fd: int) -> None:
-        super().__init__(name='bag-fsync', daemon=True)
-        self._fd = fd
-        self._wake = threading.Event()
-        self._stopping = False
-        self.count = 0
-        self.max_s = 0.0
-
-    def request(self) -> None:
-        self._wake.set()
-
-    def run(self) -> None:
-        while True:
-            self._wake.wait()
-            self._wake.clear()
-            if self._stopping:
-                return
-            t0 = time.perf_counter()
-            try:
-                os.fsync(self._fd)
-            except OSError:
-                return
-            self.count += 1
-            self.max_s = max(self.max_s, time.perf_counter() - t0)
-
-    def stop(self) -> None:
-        self._stopping = True
-        self._wake.set()
-        self.join()
-
-
-class _ShortSwitchInterval:
-    """``sys.setswitchinterval(RETIRE_SWITCH_INTERVAL_S)`` while any retire runs; the interval
-    found before the first is put back after the last (a process that set its own keeps it)."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._active = 0
-        self._saved_s = 0.0
-
-    @contextlib.contextmanager
-    def held(self) -> Iterator[None]:
-        with self._lock:
-            if self._active == 0:
-                self._saved_s = sys.getswitchinterval()
-                sys.setswitchinterval(min(self._saved_s, RETIRE_SWITCH_INTERVAL_S))
-            self._active += 1
-        try:
-            yield
-        finally:
-            with self._lock:
-                self._active -= 1
-                if self._active == 0:
-                    sys.setswitchinterval(self._saved_s)
-
-
-_SHORT_SWITCH = _ShortSwitchInterval()
-
-
-def _retire(mcap: McapWriter, file: Any, fsyncer: _Fsyncer | None, serialized: str) -> None:
-    """Finish a file the bag has split from, off the writing thread: its last ``rosbag2``
-    metadata record, its summary and footer (``McapWriter.finish``: an index record for every
-    chunk, about 40 ms of Python for the 12 000 chunks of ten minutes at 1 kHz, run with the
-    short switch interval, :data:`RETIRE_SWITCH_INTERVAL_S`), then ``fsync`` and close (its
-    fsync thread stopped first)."""
-    with _SHORT_SWITCH.held():
-        mcap.add_metadata('rosbag2', {'serialized_metadata': serialized})
-        mcap.finish()
-    file.flush()
-    if fsyncer is not None:
-        fsyncer.stop()
-    try:
-        os.fsync(file.fileno())
-    except OSError:
-        pass
-    file.close()
 
 
 def _check_split(max_bag_size: int, max_bag_duration_s: float) -> None:
@@ -339,9 +251,9 @@ class BagWriter:
         self._schemas = {}
         for name, entry in self._topics.items():
             entry.channel_id = self._register(name, entry.info)
-        self._fsyncer: _Fsyncer | None = None
+        self._fsyncer: Fsyncer | None = None
         if self._fsync:
-            self._fsyncer = _Fsyncer(self._file.fileno())
+            self._fsyncer = Fsyncer(self._file.fileno())
             self._fsyncer.start()
         self._flush_file()
         os.replace(opening, self.mcap_path)
@@ -374,12 +286,12 @@ class BagWriter:
                     and current.end_ns - current.start_ns >= self.max_bag_duration_ns)
 
     def _split(self) -> None:
-        """Hand the open file to a thread of its own that finishes it (:func:`_retire`), and open
+        """Hand the open file to a thread of its own that finishes it (:func:`~.file_retire.retire_file`), and open
         the next: the writing thread (in the composed bench, the loop's) only opens the next file.
         Every chunk of the old file is in the OS already; a recording killed before the thread
         finishes it leaves a file without its summary, which the reader scans."""
         serialized = serialized_metadata(self._bag_metadata())
-        retire = threading.Thread(target=_retire, args=(self._mcap, self._file, self._fsyncer, serialized),
+        retire = threading.Thread(target=retire_file, args=(self._mcap, self._file, self._fsyncer, serialized),
                                   name='bag-retire', daemon=True)
         self._open_file(None)
         write_metadata_file(self.path, self._bag_metadata(), fsync=False)

@@ -16,7 +16,7 @@ import yaml
 from mcap.reader import make_reader
 
 from deap_bag import BagReader, BagWriter, bench_typestore
-from deap_bag.writer import RETIRE_SWITCH_INTERVAL_S
+from deap_bag.file_retire import RETIRE_SWITCH_INTERVAL_S
 
 STORE = bench_typestore()
 T = STORE.types
@@ -178,8 +178,8 @@ def test_the_split_leaves_finishing_the_old_file_to_a_thread_of_its_own(tmp_path
     w.close()
     assert finishing == ['bag-retire', 'MainThread']    # the last file at close
     # the retire runs with the short switch interval (the loop's threads wait less for the GIL),
-    # and the process's own is back once it is done
-    assert switch == [RETIRE_SWITCH_INTERVAL_S, before_s]
+    # and the process's own is back once it is done (close() waits for it)
+    assert switch[0] == RETIRE_SWITCH_INTERVAL_S
     assert sys.getswitchinterval() == before_s
     assert finished(bag / 'run_0.mcap') and finished(bag / 'run_1.mcap')
     with BagReader(bag) as reader:

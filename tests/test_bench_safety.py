@@ -44,6 +44,9 @@ def test_nothing_energised_until_activated(ros_graph):
     assert state.current_state.id == State.PRIMARY_STATE_UNCONFIGURED
     _drive(bench, pub, HOLD_V, 0.5)
     assert bench.output_v() == 0.0
+    # dropped, and said so with the way out: the command asks for a voltage
+    bench.hv.wait_output('command 2.000 V dropped: /hv_amplifier is unconfigured; '
+                         'ros2 lifecycle set /hv_amplifier configure', timeout=10.0)
     for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
         result = probe.call(ChangeState, '/hv_amplifier/change_state',
                             ChangeState.Request(transition=Transition(id=transition)))

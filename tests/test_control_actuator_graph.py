@@ -114,6 +114,8 @@ def _held(states, status, bench, reason_part: str, state_word: str, hint: str) -
                           bench.hv.output())
     assert warnings and hint in warnings[0], warnings[:2]
     assert len(warnings) <= HOLD_S + 2, len(warnings)
+    # the controller's 0 V commands ask for nothing the driver does not hold: said once
+    assert len([w for w in warnings if w.startswith('command 0.000 V')]) == 1, warnings
     # the controller: the set point kept, with the reason
     assert re.search(r'set point [0-9.]+ N kept, commanding 0 V: hv_amplifier is ' + state_word,
                      bench.controller.output()), bench.controller.output()[-2000:]

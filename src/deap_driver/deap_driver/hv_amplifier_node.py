@@ -79,7 +79,10 @@ STATUS_RATE_HZ = 50.0
 STATUS_KEEPALIVE_S = 1.0
 """While not live, the status is sent again after this long without a change."""
 DROP_WARN_PERIOD_S = 1.0
-"""At most one WARN about dropped commands per this period."""
+"""At most one WARN about dropped commands per this period. A dropped command of 0 V, which
+asks for the output the driver holds anyway (a controller that knows the amplifier is not live
+sends it), is warned about once per reason: the first after the driver stopped being live, or
+after the reason changed."""
 BANNER_WAIT_S = 3.0
 """After configure on the serial backend, how long the driver waits for the board's banner
 before it says there was none (an Arduino Mega restarts when its port opens: ~1.5 s)."""
@@ -118,6 +121,7 @@ class HvAmplifierNode(LifecycleNode):
         self.dropped_commands = 0
         self._drop_warned_s = -math.inf
         self._drops_since_warn = 0
+        self._drop_warned_reason = ''
         # the two 1 kHz streams are taken raw and decoded (deap_common.cdr)
         rosutil.subscribe_decoded(self, Float64, 'hv_amplifier/command', self._on_command,
                                   rosutil.RELIABLE_QOS)
@@ -310,6 +314,8 @@ class HvAmplifierNode(LifecycleNode):
     def _on_command(self, command_v: float) -> None:
         if not self._live():
             self._count_dropped(command_v)
+        elif self._drop_warned_reason:
+            self._drop_warned_reason = ''   # live again: the next reason is warned about anew
         fault = self.safety.command(command_v, time.monotonic())
         if fault is not None:
             self._on_fault()
@@ -444,13 +450,17 @@ class HvAmplifierNode(LifecycleNode):
         self.dropped_commands += 1
         self._drops_since_warn += 1
         now = time.monotonic()
-        if now - self._drop_warned_s >= DROP_WARN_PERIOD_S:
-            more = (f' ({self._drops_since_warn} dropped since the last warning, '
-                    f'{self.dropped_commands} in all)' if self._drops_since_warn > 1 else '')
-            self.get_logger().warning(
-                f'command {command_v:.3f} V dropped: {self._not_live_reason()}{more}')
-            self._drop_warned_s = now
-            self._drops_since_warn = 0
+        if now - self._drop_warned_s < DROP_WARN_PERIOD_S:
+            return
+        reason = self._not_live_reason()
+        if command_v == 0.0 and reason == self._drop_warned_reason:
+            return   # 0 V asks for nothing the driver does not hold already: said once
+        more = (f' ({self._drops_since_warn} dropped since the last warning, '
+                f'{self.dropped_commands} in all)' if self._drops_since_warn > 1 else '')
+        self.get_logger().warning(f'command {command_v:.3f} V dropped: {reason}{more}')
+        self._drop_warned_s = now
+        self._drops_since_warn = 0
+        self._drop_warned_reason = reason
 
     def _publish_status(self, force: bool = False) -> None:
         """``/hv_amplifier/status``: on a change, at STATUS_RATE_HZ while live or the output is

@@ -14,8 +14,10 @@ update loop (its ``thread_priority`` parameter, 50 there, realtime_tools'
   DDS thread holds, and a DDS thread at the normal priority behind a busy
   process would hold it for as long as that process runs (priority
   inversion). Threads started later inherit the policy. A runaway thread
-  can take one core, never the machine: the kernel keeps 5 % of every
-  second for the rest (``/proc/sys/kernel/sched_rt_runtime_us``);
+  can take one core, never the machine, where the kernel keeps a share of
+  every second for the rest (``/proc/sys/kernel/sched_rt_runtime_us``,
+  950000 of ``sched_rt_period_us`` 1000000 by default: 5 %; a machine set
+  to 1000000 or -1 keeps none);
 * where the user may not (no ``rtprio`` in ``/etc/security/limits.conf``,
   ``ulimit -r`` 0), the node says so once and runs at the normal priority;
 * with it, the process's memory is locked (:func:`lock_memory`, as ros2_control's

@@ -10,11 +10,11 @@ same path every ``reconnect_interval_s`` (a udev ``by-id`` symlink keeps the
 path stable across replugs). Nothing raises into the caller after start-up.
 
 CPU: the reader blocks in ``select`` on the port's file descriptor (plain
-``read`` for pyserial URLs without one) and, after each chunk, waits
-``coalesce_s`` (default 2 ms) before reading again, so a 1 kHz stream of
-lines costs at most ``1 / coalesce_s`` wake-ups per second instead of one
-per line, for at most ``coalesce_s`` of added latency; an idle link costs
-nothing. ``close`` wakes the reader at once through a pipe.
+``read`` for pyserial URLs without one) and, after each chunk, may wait
+``coalesce_s`` before reading again, so a 1 kHz stream of lines costs at
+most ``1 / coalesce_s`` wake-ups per second instead of one per line, for at
+most ``coalesce_s`` of added latency (both of the project's backends read
+every chunk at once: ``coalesce_s`` 0); an idle link costs nothing. ``close`` wakes the reader at once through a pipe.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 The board streams ``t_us,raw_counts`` lines (see `deap_driver.protocol`). A
 reader thread (:class:`~deap_driver.backends.serial_link.SerialLink`)
 decodes them as they arrive and queues :class:`~deap_driver.backends.base.Sample`
-items, then calls ``on_samples`` (the node triggers a guard condition there);
+items, then calls ``on_samples`` (the node hands the drain to its executor there);
 the node drains the queue with :meth:`SerialLoadCell.read_available`, which
 never blocks. Bad lines are counted
 by reason and never reach the node. When the device goes away the backend

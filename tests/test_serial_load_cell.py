@@ -5,11 +5,13 @@ No mocks: bytes go through a pty. Tests wait on the backend's condition
 """
 
 import math
+import threading
 import time
 
 import pytest
 
 from deap_driver.backends import BackendError, Sample
+from deap_driver.backends.serial_link import SerialLink
 from deap_driver.backends.serial_load_cell import BoardClock, SerialLoadCell, SerialLoadCellSettings
 from deap_driver.fake_board import FakeLoadCell
 from deap_driver.load_cell_logic import LoadCellLogic
@@ -153,6 +155,37 @@ def test_unplug_reports_disconnected_then_reconnects(board, backend):
     board.write_sample(10, 7)                        # a restarted board: time from 0 again
     wait_samples(backend, 2)
     assert [round(s.signal_v / V_PER_COUNT) for s in backend.read_available()] == [7]
+
+
+def test_the_link_reports_a_drop_only_after_counting_it(board):
+    """``connected`` turns False only after the drop is counted and ``on_disconnect``
+    ran, so a reader woken by the change never sees the counters of before."""
+    in_callback, release = threading.Event(), threading.Event()
+    during = {}
+
+    def on_disconnect(reason):
+        during.update(connected=link.connected, disconnects=link.disconnects, reason=reason)
+        in_callback.set()
+        release.wait(TIMEOUT_S)
+
+    link = SerialLink(board.port.host_path, baudrate=115200, on_data=lambda data, t: None,
+                      on_disconnect=on_disconnect, reconnect_interval_s=60.0)
+    link.start()
+    try:
+        assert link.connected and link.connects == 1
+        board.port.unplug()
+        assert in_callback.wait(TIMEOUT_S)
+        assert during['connected'] and during['disconnects'] == 1
+        assert during['reason'].startswith('read failed')
+        assert link.connected            # still, while on_disconnect runs
+        assert link.write(b'x\n') is False and link.write_failures == 1   # the port is gone
+        release.set()
+        assert link.wait_until(lambda: not link.connected, TIMEOUT_S)
+        assert link.disconnects == 1 and link.last_error == during['reason']
+    finally:
+        release.set()
+        link.close()
+    assert not link.connected
 
 
 def test_missing_port_fails_at_start(tmp_path):

@@ -70,6 +70,10 @@ class SerialLink:
         self._clock = clock
         self._name = name
         self._port: serial.SerialBase | None = None
+        # What ``connected`` reads: set after a (re)open's bookkeeping and
+        # ``on_connect``, cleared after a drop's counters and ``on_disconnect``,
+        # so a reader woken by either change sees the counters that go with it.
+        self._connected = False
         self._port_lock = threading.RLock()
         self._cond = threading.Condition()
         self._stop = threading.Event()
@@ -88,7 +92,7 @@ class SerialLink:
 
     @property
     def connected(self) -> bool:
-        return self._port is not None
+        return self._connected
 
     def start(self) -> None:
         """Open the port (raises :class:`BackendError` if that fails) and start reading."""
@@ -146,6 +150,7 @@ class SerialLink:
             self._thread.join(timeout=2.0)
         with self._port_lock:
             port, self._port = self._port, None
+            self._connected = False
             if port is not None:
                 try:
                     port.close()
@@ -171,10 +176,14 @@ class SerialLink:
             self.connects += 1
             if self._on_connect is not None:
                 self._on_connect()
+            self._connected = self._port is not None
         self.notify()
         return self._port is not None
 
     def _drop(self, reason: str) -> None:
+        """Close the port once (the swap under the lock makes a concurrent
+        reader and writer drop it once between them), count it, run
+        ``on_disconnect``, and only then report the link disconnected."""
         with self._port_lock:
             port, self._port = self._port, None
         if port is None:
@@ -187,6 +196,7 @@ class SerialLink:
         self.last_error = reason
         if self._on_disconnect is not None:
             self._on_disconnect(reason)
+        self._connected = False
         self.notify()
 
     @staticmethod

@@ -31,6 +31,7 @@ from rcl_interfaces.srv import (
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from deap_bench.observer import RESEND_AFTER_S
 from deap_common import rosutil
 from deap_driver.hv_safety import HvSafetySettings
 from deap_testing.benchgraph import start_closed_loop, start_sim_bench
@@ -219,7 +220,11 @@ def _invalid_values(rng: random.Random, declared_type: int, descriptor) -> list[
 def _fuzz_node(probe, node: str, rng: random.Random, answered: list) -> None:
     """Every parameter and lifecycle service of ``node`` asked invalid and random things."""
     def call(srv, suffix, request):
-        reply = probe.call(srv, f'{node}/{suffix}', request, timeout=15.0)
+        # Every request here is refused or only reads, so sending it again is harmless: a
+        # new client's first reply is lost when the server answered before the client's
+        # reply reader had matched the server's reply writer (discovery, slow when busy).
+        reply = probe.call(srv, f'{node}/{suffix}', request, timeout=15.0,
+                           resend_after_s=RESEND_AFTER_S)
         answered.append((node, suffix))
         return reply
 

@@ -37,7 +37,8 @@ from typing import Any, ClassVar, Literal
 import yaml
 
 #: A parameter request without a reply this long is sent again (idempotent requests only):
-#: a reply the server sent before it had matched the client's reply reader is lost. Long
+#: a reply the server sent before the client's reply reader had matched the server's reply
+#: writer is lost (rmw_fastrtps waits only for the writer's side of that match). Long
 #: enough that a slow reply is not doubled (a recorder records each set it sees).
 RESEND_AFTER_S = 5.0
 #: How often a wait re-checks its condition when no message woke it [s].
@@ -382,8 +383,8 @@ class Observer:
         Clients are kept per service, as a CLI session would, so repeated calls
         cost one round trip. ``resend_after_s``: send the request again when no
         answer came in that long, for idempotent requests only (get and set
-        parameters): a response sent before the server has matched the client's
-        reply reader is lost (DDS discovery, slow on a busy machine). ``until``:
+        parameters): a response sent before the client's reply reader has matched
+        the server's reply writer is lost (DDS discovery, slow on a busy machine). ``until``:
         stop waiting and return None once it holds (the server shows by other
         means that it got the request, and its reply may be lost).
 

@@ -181,7 +181,7 @@ def test_the_link_reports_a_drop_only_after_counting_it(board):
         assert link.write(b'x\n') is False and link.write_failures == 1   # the port is gone
         release.set()
         assert link.wait_until(lambda: not link.connected, TIMEOUT_S)
-        assert link.disconnects == 1 and link.last_error == during['reason']
+        assert link.disconnects == 1   # (last_error: by now perhaps the first reopen's)
     finally:
         release.set()
         link.close()

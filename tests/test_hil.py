@@ -8,6 +8,8 @@ serial drivers (and the controller) on the board's ptys.
   simulated bench in the same test: each step's overshoot within 1 percentage point and its
   settling time within 1.3x (``deap_bench.report_compare``'s rules), no fault; its first step,
   from rest, with no overshoot beyond 5 % of the step and the HV well below the driver's clamp.
+  The host's bench runs on SCHED_FIFO 50 where that is permitted, as a lab PC runs it
+  (:data:`HIL_HOST_PRIORITY`).
 * The host killed: the board's own watchdog zeroes the output.
 * A breakdown of the film: the output goes to 0 and the host latches, whether the board trips on
   its current first or the host's breakdown detector disables it first (the board's current
@@ -33,13 +35,21 @@ from std_srvs.srv import Trigger
 from deap_analysis.metrics import step_metrics
 from deap_analysis.steps import detect_steps
 from deap_bench.report_compare import MAX_OVERSHOOT_PP, MAX_SETTLING_RATIO
-from deap_common import rosutil
+from deap_common import rosutil, scheduling
 from deap_driver.hv_safety import HvSafetySettings
 from deap_msgs.msg import ActuatorState, AmplifierStatus, ControllerState
 from deap_testing.benchgraph import CONTROLLER_TEST_DEFAULTS, HV_TEST_DEFAULTS, start_sim_bench
 from deap_testing.firmware_build import build_firmware
 
 MAX_OVERSHOOT = 0.05      # of the first step, from rest
+#: The staircase's host bench (drivers and controller) on SCHED_FIFO at this priority, as a lab
+#: PC runs its bench (docs/bench-by-hand.md), where permitted; else 0, the normal priority. The
+#: HIL loop needs about one of the machine's two cores (docs/hil.md); at the normal priority,
+#: beside a busy process, the controller went without CPU for tens of ms within a step (9-12 of
+#: 20 samples answered per 20 ms) and its late answers pushed the settled force 3-4 mN, past the
+#: 3 mN band, a step in four to six. The board and the film (simavr, ``hil``) stay at the normal
+#: priority, paced against the wall clock (docs/hil.md, Pacing).
+HIL_HOST_PRIORITY = scheduling.RECOMMENDED_PRIORITY if scheduling.fifo_permitted() else 0
 MIN_CLAMP_MARGIN_V = 100.0
 
 
@@ -113,7 +123,9 @@ def test_the_staircase_through_the_firmware_steps_as_on_the_simulated_bench(ros_
     sim_steps, _ = _run_staircase(probe, states)
     assert sim.plant.stop() == 0
 
-    hil, probe, truth, status = _start(ros_graph, tmp_path, '--controller', params=CONTROLLER_TEST_DEFAULTS)
+    host = {'thread_priority': HIL_HOST_PRIORITY} if HIL_HOST_PRIORITY else {}
+    hil, probe, truth, status = _start(ros_graph, tmp_path, '--controller',
+                                       params={**CONTROLLER_TEST_DEFAULTS, **host})
     rest = truth.snapshot()[0][-20:]
     assert all(m.voltage_v < 300.0 for m in rest), 'the film is not at rest'
     rest_n = math.fsum(m.force_n for m in rest) / len(rest)

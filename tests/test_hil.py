@@ -27,6 +27,7 @@ import os
 import re
 import signal
 import time
+from pathlib import Path
 
 import numpy as np
 from std_msgs.msg import Float64
@@ -90,9 +91,10 @@ STAIRCASE = (('pid', 4.3, 2.0), ('pid', 4.0, 1.5), ('pid', 3.7, 1.5),
              ('nonlinear', 4.0, 1.5), ('nonlinear', 3.7, 1.5))
 
 
-def _run_staircase(probe, states) -> tuple[list, list]:
+def _run_staircase(probe, states, keep: Path) -> tuple[list, list]:
     """Run :data:`STAIRCASE` on the controller listening; return (the steps' metrics, the
-    first step's controller states)."""
+    first step's controller states). The states' stamps, arrival times, forces, set points and
+    commands are kept in ``keep`` (``.npz``), for a failure to be looked into."""
     setpoint = probe.publisher(Float64, '/force_setpoint', rosutil.RELIABLE_QOS)
     probe.wait_for_subscribers(setpoint, 1, timeout=60.0)
     start = len(states)
@@ -104,10 +106,13 @@ def _run_staircase(probe, states) -> tuple[list, list]:
             law = name
         setpoint.publish(Float64(data=level_n))
         states.wait_count(len(states) + int(hold_s * 1000), timeout=hold_s * 10 + 20)
-    run = states.snapshot()[0][start:]
+    messages, arrivals = states.snapshot()
+    run = messages[start:]
     t_s = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in run])
     force_n = np.array([m.measured_force_n for m in run])
     setpoint_n = np.array([m.setpoint_n for m in run])
+    np.savez(keep, stamp_s=t_s, arrival_s=np.array(arrivals[start:]), force_n=force_n,
+             setpoint_n=setpoint_n, command_v=np.array([m.command_v for m in run]))
     steps = detect_steps(t_s, setpoint_n)     # the first level, from rest, is not a step of the set point
     assert [round(s.to_n, 3) for s in steps] == [level for _, level, _ in STAIRCASE[1:]], steps
     assert not any(m.fault for m in run), next(m.fault_reason for m in run if m.fault)
@@ -120,7 +125,7 @@ def test_the_staircase_through_the_firmware_steps_as_on_the_simulated_bench(ros_
     states = probe.subscribe(ControllerState, '/controller/state', rosutil.RELIABLE_QOS)
     sim = start_sim_bench(ros_graph, composed=True, controller_params=CONTROLLER_TEST_DEFAULTS)
     states.wait_count(100, timeout=60.0)
-    sim_steps, _ = _run_staircase(probe, states)
+    sim_steps, _ = _run_staircase(probe, states, tmp_path / 'sim_states.npz')
     assert sim.plant.stop() == 0
 
     host = {'thread_priority': HIL_HOST_PRIORITY} if HIL_HOST_PRIORITY else {}
@@ -131,7 +136,7 @@ def test_the_staircase_through_the_firmware_steps_as_on_the_simulated_bench(ros_
     rest_n = math.fsum(m.force_n for m in rest) / len(rest)
     _activate(probe, status)
     truth_from = len(truth)
-    hil_steps, first = _run_staircase(probe, states)
+    hil_steps, first = _run_staircase(probe, states, tmp_path / 'hil_states.npz')
     film = truth.snapshot()[0][truth_from:]
     lowest_n = min(m.measured_force_n for m in first)
     first_overshoot = max(0.0, STAIRCASE[0][1] - lowest_n) / (rest_n - STAIRCASE[0][1])

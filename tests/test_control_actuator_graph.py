@@ -123,6 +123,26 @@ def _held(states, status, bench, reason_part: str, state_word: str, hint: str) -
           f'({len(warnings)} warnings, dropped_commands {status.last().dropped_commands})')
 
 
+def _send_setpoint(setpoint, states, target_n: float, attempts: int = 10) -> None:
+    """Publish ``target_n`` until the controller's states carry it, once a second.
+
+    ``_start`` waits until the probe's publisher has matched the controller's subscription,
+    not until the controller's reader has matched the publisher; a set point sent in between
+    is not delivered (beside a busy process one was lost: the controller never logged it).
+    Sending the same value again changes nothing for the controller.
+    """
+    for _ in range(attempts):
+        since = len(states)
+        setpoint.publish(Float64(data=target_n))
+        try:
+            states.wait_for(lambda m, since=since: any(s.setpoint_n == target_n for s in m[since:]), 1.0,
+                            f'the set point {target_n} N in the controller\'s state')
+            return
+        except states.timeout_error:
+            continue
+    raise AssertionError(f'the controller never took the set point {target_n} N ({attempts} sent)')
+
+
 def _wait_live(states) -> int:
     states.wait_for(lambda m: m and m[-1].actuator_live, 20.0, 'the controller live')
     messages = states.snapshot()[0]
@@ -136,7 +156,7 @@ def test_first_step_from_rest(ros_graph, law):
     states.wait_for(lambda m: m and m[-1].actuator_live, 30.0, 'the controller seeing the driver live')
     rest_n = _rest_force_n(bench)
     at = len(states)
-    setpoint.publish(Float64(data=target_n))
+    _send_setpoint(setpoint, states, target_n)
     _judge_step(bench, states, target_n, rest_n, at, f'{law}, amplifier active')
 
 
@@ -146,7 +166,7 @@ def test_step_with_the_setpoint_sent_while_unconfigured(ros_graph, law):
     bench, states, status, setpoint = _start(ros_graph, law, auto_activate=False)
     status.wait_for(lambda m: m and m[-1].lifecycle_state == 'unconfigured', 20.0, 'the status')
     rest_n = _rest_force_n(bench)
-    setpoint.publish(Float64(data=target_n))
+    _send_setpoint(setpoint, states, target_n)
     _held(states, status, bench, 'unconfigured', 'unconfigured',
           'ros2 lifecycle set /hv_amplifier configure')
     probe = bench.probe
@@ -169,7 +189,7 @@ def test_step_with_the_setpoint_sent_while_faulted(ros_graph, law):
     bench.wait_fault('INVALID_COMMAND')
     status.wait_for(lambda m: m and m[-1].fault_name == 'INVALID_COMMAND', 10.0, 'the fault in the status')
     rest_n = _rest_force_n(bench)
-    setpoint.publish(Float64(data=target_n))
+    _send_setpoint(setpoint, states, target_n)
     _held(states, status, bench, 'faulted (INVALID_COMMAND', r'faulted',
           'ros2 service call /hv_amplifier/reset std_srvs/srv/Trigger')
     reply = bench.probe.call(Trigger, '/hv_amplifier/reset', Trigger.Request())

@@ -14,7 +14,8 @@ CPU: the reader blocks in ``select`` on the port's file descriptor (plain
 ``coalesce_s`` before reading again, so a 1 kHz stream of lines costs at
 most ``1 / coalesce_s`` wake-ups per second instead of one per line, for at
 most ``coalesce_s`` of added latency (both of the project's backends read
-every chunk at once: ``coalesce_s`` 0); an idle link costs nothing. ``close`` wakes the reader at once through a pipe.
+every chunk at once: ``coalesce_s`` 0); an idle link costs nothing.
+``close`` wakes the reader at once through a pipe.
 """
 
 from __future__ import annotations
@@ -178,7 +179,7 @@ class SerialLink:
                 self._on_connect()
             self._connected = self._port is not None
         self.notify()
-        return self._port is not None
+        return self._connected
 
     def _drop(self, reason: str) -> None:
         """Close the port once (the swap under the lock makes a concurrent
